@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from combviz.engine.sim import Results
+from combviz.motion import group_rubbing_motion
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -189,6 +190,7 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
         "contacts": {r["contact"]: {k: v for k, v in r.items() if k != "contact"} for r in rows},
         "bodies": bodies,
         "accelerometers": accel,
+        "rubbing_motion": group_rubbing_motion(res),
     }
     if wear is not None and not wear.empty:
         out["contact_groups"] = out["groups"]

@@ -178,6 +178,31 @@ def _group_sections(summary: dict) -> list[str]:
     return out
 
 
+def _motion_section(summary: dict) -> list[str]:
+    """Which rigid-body motion of each group's two bodies makes its rubbing (combviz.motion)."""
+    rm = summary.get("rubbing_motion") or {}
+    if not rm:
+        return []
+    from combviz.motion import COMPONENTS
+
+    rows = []
+    for g, e in rm.items():
+        parts = e.get("parts_m_s") or {}
+        bodies = ", ".join("/".join(p.get("bodies", [])) for p in e.get("pairs", []))
+        rows.append([group_label(g), bodies,
+                     *[f"{number(parts.get(c)) * 1e3:.3f}" if number(parts.get(c)) is not None else DASH
+                       for c in COMPONENTS],
+                     e.get("largest") or DASH])
+    return ["## What motion makes the rubbing", "",
+            "Each contact's rubbing velocity split exactly into the parts made by the relative "
+            "translation (x axial, y lateral, z radial) and rotation (roll, pitch, yaw) of its two "
+            "bodies about the centroid of all their contacts; load-weighted mean |part|, mm/s. "
+            "For the hula ring: yaw rubs the side fingers, pitch the top and bottom ones, axial "
+            "translation and roll all of them. The largest part names the motion to change.", "",
+            md_table(["group", "bodies", "axial x", "lateral y", "radial z", "roll", "pitch", "yaw",
+                      "largest"], rows), ""]
+
+
 def _finger_section(summary: dict, volumes: dict, worst: str, written: dict) -> list[str]:
     contacts = summary.get("contacts") or {}
     out = ["## Hula seal fingers", ""]
@@ -315,6 +340,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     lines += _design_section(summary)
     lines += _steady_section(summary)
     lines += _group_sections(summary)
+    lines += _motion_section(summary)
     lines += _finger_section(summary, volumes, worst_finger, written)
     lines += _map_section(summary, worst_finger, worst_map, written)
     lines += _series_section(finger1_series, written)

@@ -1,0 +1,100 @@
+"""Which rigid-body motion makes each contact group's rubbing.
+
+A contact's rubbing velocity is the tangential part of the relative velocity of its two bodies
+at the contact point p:  v_rub = P_t [ v_rel(c) + w_rel x (p - c) ],  with c a reference point
+of the body pair (the centroid of all the pair's contact points), v_rel(c) the relative
+velocity of body a against body b at c and w_rel their relative angular velocity.  Splitting
+v_rel(c) and w_rel into their components along the assembly axes (x axial, y lateral, z radial)
+splits v_rub exactly into six parts that add up to it: three translations and three rotations
+(roll about x, pitch about y, yaw about z).  For the hula ring, with c at the ring centre:
+axial translation rubs every finger, yaw the side fingers (axially), pitch the top and bottom
+fingers, lateral translation the top and bottom fingers, radial translation the side fingers,
+roll every finger.
+
+Per group the report gives the load-weighted mean of |part| over time and the group's contacts
+(sum of L*|part| over sum of L, as the group's rubbing velocity is L*V / L), from the sampled
+states (the same samples as the time series).  The parts are signed vectors, so
+their magnitudes need not add up to the rubbing speed; the largest one names the motion to
+change (a stiffness, a mass, a clearance) to change that group's rubbing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from combviz.engine.kernel import CO_N
+
+COMPONENTS = ("axial x", "lateral y", "radial z",
+              "roll (about x)", "pitch (about y)", "yaw (about z)")
+
+
+def point_velocity(states: np.ndarray, point_m: np.ndarray) -> np.ndarray:
+    """Velocity (ns, 3) of the material point of a body at world point ``point_m``.
+
+    states (ns, 13): COM position, quaternion, COM velocity, angular velocity (world)."""
+    r = np.asarray(point_m, float) - states[:, 0:3]
+    return states[:, 7:10] + np.cross(states[:, 10:13], r)
+
+
+def rubbing_parts(states_a, states_b, centre_m, points_m, normals) -> np.ndarray:
+    """The six parts (6, ns, nc, 3) of the rubbing velocity of contacts at ``points_m``
+    (ns, nc, 3) with unit normals ``normals`` (ns, nc, 3): translations x, y, z of the relative
+    velocity at ``centre_m``, then rotations about x, y, z through it."""
+    v = point_velocity(states_a, centre_m) - point_velocity(states_b, centre_m)  # (ns, 3)
+    w = states_a[:, 10:13] - states_b[:, 10:13]
+    r = np.asarray(points_m, float) - np.asarray(centre_m, float)  # (ns, nc, 3)
+    n = np.asarray(normals, float)
+    ns, nc = r.shape[:2]
+    parts = np.zeros((6, ns, nc, 3))
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = 1.0
+        parts[k] = (v[:, k:k + 1, None] * e)  # broadcast over contacts
+        parts[3 + k] = np.cross(w[:, None, k:k + 1] * e, r)
+    parts -= np.sum(parts * n, axis=-1, keepdims=True) * n  # tangential parts only
+    return parts
+
+
+def group_rubbing_motion(res) -> dict[str, dict]:
+    """Per contact group: its bodies, the reference point, the mean |part| of each of the six
+    motion components (m/s) and the largest one."""
+    m = res.window_mask()
+    if not m.any() or not res.contact_names:
+        return {}
+    pts = res.point_world_m[m]
+    nrm = res.contacts[m][:, :, CO_N:CO_N + 3]
+    names = ["ground", *res.body_names]
+    by_pair: dict[tuple[str, str], list[int]] = {}
+    by_group: dict[str, list[int]] = {}
+    pair_of = []
+    for i, name in enumerate(res.contact_names):
+        c = res.design.contacts[name]
+        pair_of.append((c.body_a, c.body_b))
+        by_pair.setdefault(pair_of[-1], []).append(i)
+        by_group.setdefault(c.group or name, []).append(i)
+    centre = {pair: pts[:, idx].reshape(-1, 3).mean(axis=0) for pair, idx in by_pair.items()}
+    load = np.maximum(res.load_n[m], 0.0)
+    out: dict[str, dict] = {}
+    for g, idx in by_group.items():
+        num = np.zeros(6)
+        den = 0.0
+        pairs = []
+        for pair in dict.fromkeys(pair_of[i] for i in idx):
+            sel = [i for i in idx if pair_of[i] == pair]
+            sa = res.bodies[m, names.index(pair[0])]
+            sb = res.bodies[m, names.index(pair[1])]
+            parts = rubbing_parts(sa, sb, centre[pair], pts[:, sel], nrm[:, sel])
+            mag = np.linalg.norm(parts, axis=-1)
+            wgt = load[:, sel]
+            if wgt.sum() <= 0.0:  # never touching: unweighted
+                wgt = np.ones_like(wgt)
+            num += (mag * wgt).sum(axis=(1, 2))
+            den += float(wgt.sum())
+            pairs.append({"bodies": list(pair),
+                          "reference_point_m": [float(x) for x in centre[pair]]})
+        mean = num / den
+        out[g] = {"pairs": pairs,
+                  "parts_m_s": {c: float(x) for c, x in zip(COMPONENTS, mean, strict=True)},
+                  "largest": COMPONENTS[int(np.argmax(mean))]}
+    return out
+

@@ -129,7 +129,7 @@ def build_design(spec: CombustorSpec) -> dict:
     exit_c = np.array([x_tp1, 0.0, 0.0])
     bodies["tp"] = {"mass_kg": T.mass_kg, "com_m": [x_tp0 + T.com_fraction * T.length_m, 0.0, 0.0],
                     "inertia_kg_m2": _inertia(T.inertia_kg_m2), "products": T.products,
-                    "note": "inertia axes = combustor axes (assumed: the reference gives 'own axes')"}
+                    "note": "inertia axes = combustor axes (the reference's own axes mapped in the design file)"}
 
     contacts: dict[str, dict] = {}
     components = {
@@ -297,10 +297,12 @@ def build_design(spec: CombustorSpec) -> dict:
         seal = getattr(fs, which)
         body = f"{which}_seal"
         com = exit_c + 0.008 * e1 + s * (half_h + 0.004) * e3
-        axes = np.column_stack([e3, e1, e2])  # inertia axes: radial, axial, along the seal
+        # inertia axes of the reference's (x, y, z): axial, radial, along the seal (right-handed:
+        # axial x radial = -lateral), as for the liner and TP (see ms9e.toml)
+        axes = np.column_stack([e1, e3, -e2])
         bodies[body] = {"mass_kg": seal.mass_kg, "com_m": _l(com), "inertia_kg_m2": _inertia(seal.inertia_kg_m2),
                         "products": seal.products, "inertia_axes_rpy_rad": _rpy_of(axes),
-                        "note": seal.note or "inertia axes: radial, axial, along the seal (assumed)"}
+                        "note": seal.note or "inertia axes: axial, radial, along the seal (assumed)"}
         wear_common = {"law": "archard", "k": k_def, "side": "a", "component": "floating_seal",
                        "temperature_k": fs.temperature_k, **h_def}
         for j, y in enumerate(ys):

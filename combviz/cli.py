@@ -248,6 +248,9 @@ def cmd_calibrate(args) -> int:
         model = "-" if r["model"] is None else f"{scale * r['model']:.4g} {unit}"
         print(f"  {r['group']:<16} {r['quantity']:<26} {scale * r['target']:>8.4g} {unit:<3}"
               f"{model:>12} {100 * r['residual']:>8.2f}%")
+    for r in rep.get("robust") or []:
+        what = ", ".join(f"{k} = {v}" for k, v in r["overrides"].items())
+        print(f"  robustness: with {what}: max |residual| {100 * r['max_abs_residual']:.2f}%")
     print("  fitted parameters:")
     for k, p in rep["parameters"].items():
         flag = "  (at a bound)" if p["at_bound"] else ""

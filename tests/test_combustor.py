@@ -194,6 +194,47 @@ def test_calibrate_recovers_a_known_parameter(tmp_path):
     assert cal.session.calibration["max_abs_residual"] < 0.005
 
 
+def test_calibrate_robust_points_count_in_the_fit(tmp_path):
+    """Perturbed operating points (settings.robust) are run for every parameter set and their
+    residuals reported; one identical to the nominal point changes nothing."""
+    from combviz.studies.calibrate import calibrate
+
+    t = tmp_path / "targets.toml"
+    freq = "operating_point.dynamic_pressure.harmonics.0.frequency_hz"
+    t.write_text(tomli_w.dumps({
+        "targets": {"hula_side": {"mean_load_n": 140.0}},
+        "parameters": {"hula.lost_preload_n": {"min": 0.0, "max": 80.0, "initial": 5.0}},
+        "settings": {"max_evaluations": 12, "robust": [{freq: 175.0}],
+                     "run": {"duration_s": 0.2, "ramp_s": 0.06, "steady_window_s": 0.06}},
+    }))
+    rep = calibrate(_short_session(tmp_path, "start", "ms9e"), t, tmp_path / "cal.toml", workers=1)
+    assert rep["evaluations"] % 2 == 0  # every parameter set ran twice
+    (rob,) = rep["robust"]
+    assert rob["overrides"] == {freq: 175.0}
+    assert rob["max_abs_residual"] == pytest.approx(rep["max_abs_residual"], abs=1e-12)
+    assert load_session(tmp_path / "cal.toml").session.calibration["robust"][0]["overrides"] == {freq: 175.0}
+
+
+@pytest.mark.parametrize("robust, key", [
+    ({"x": 1}, "settings.robust"),
+    ([{"hula.lost_preload_n": 3.0}], "settings.robust.0.hula.lost_preload_n"),
+    ([{"hula.no_such_key": 3.0}], "hula.no_such_key"),
+])
+def test_calibrate_rejects_bad_robust_points(tmp_path, robust, key):
+    from combviz.studies.calibrate import calibrate
+
+    t = tmp_path / "targets.toml"
+    t.write_text(tomli_w.dumps({
+        "targets": {"hula_side": {"mean_load_n": 140.0}},
+        "parameters": {"hula.lost_preload_n": {"min": 0.0, "max": 80.0}},
+        "settings": {"robust": robust},
+    }))
+    with pytest.raises(InputError) as e:  # before any run
+        calibrate(_short_session(tmp_path, "start", "ms9e"), t, tmp_path / "cal.toml", workers=1)
+    assert key in str(e.value)
+    assert not (tmp_path / "cal.toml").exists()
+
+
 @pytest.fixture(scope="module")
 def baseline_summary(tmp_path_factory):
     out = tmp_path_factory.mktemp("baseline") / "run"

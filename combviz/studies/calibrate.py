@@ -18,6 +18,9 @@ Targets file (TOML)::
     max_evaluations = 200               # local least-squares runs
     global_samples = 0                  # optional Latin-hypercube runs first (seeded, reproducible)
     global_radius = 0.25                # their half-width in the unit box of the bounds
+    robust = [{ "operating_point.dynamic_pressure.harmonics.0.frequency_hz" = 174.0 }]
+                                        # optional perturbed operating points: residuals at each
+                                        # count too, so the fit is not a knife-edge (stick-slip)
     fd_step = 0.03                      # finite-difference step in the unit box
     run = { duration_s = 0.3, ramp_s = 0.08, steady_window_s = 0.1 }   # runs during the fit
 
@@ -84,6 +87,9 @@ class Targets:
     global_radius: float = 0.25
     seed: int = 1
     fd_step: float = 0.03
+    # perturbed operating points (extra overrides each); the fit minimises the residuals at the
+    # nominal point and at every one of these, so it cannot settle on a stick-slip cliff
+    robust: tuple[dict, ...] = ()
 
 
 def _get_by_path(raw: dict, key: str):
@@ -161,11 +167,23 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
         raise InputError("no free parameters", file=str(path), key="parameters",
                          expected='[parameters."key.path"] tables with min and max')
     st = raw.get("settings") or {}
+    robust = st.get("robust", [])
+    if not isinstance(robust, list) or not all(isinstance(r, dict) and r for r in robust):
+        raise InputError("robust is a list of override tables (design key path = value)",
+                         file=str(path), key="settings.robust", value=robust,
+                         expected='[{ "operating_point.dynamic_pressure.harmonics.0.frequency_hz" = 174.0 }]')
+    for j, member in enumerate(robust):
+        for key, v in member.items():
+            if session_raw is not None:
+                set_by_path(copy.deepcopy(session_raw), key, v, file=path)
+            if key in {k for p in params for k in p.keys}:
+                raise InputError("a robust point may not set a free parameter", file=str(path),
+                                 key=f"settings.robust.{j}.{key}")
     return Targets(values, params, int(st.get("max_evaluations", 200)), dict(st.get("run") or {}), path,
                    weights={k: weights.get(k, 1.0) for k in values},
                    global_samples=int(st.get("global_samples", 0)),
                    global_radius=float(st.get("global_radius", 0.25)), seed=int(st.get("seed", 1)),
-                   fd_step=float(st.get("fd_step", 0.03)))
+                   fd_step=float(st.get("fd_step", 0.03)), robust=tuple(dict(r) for r in robust))
 
 
 def _evaluate(args) -> dict:
@@ -192,6 +210,12 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
     for p in tg.parameters:  # every table on each key path must exist in the session's design
         for key in p.keys:
             set_by_path(copy.deepcopy(sess.raw_design), key, p.initial, file=Path(targets_path))
+    for j, mb in enumerate(tg.robust):  # a bad robust point is an input error now, not a failed run
+        try:
+            _session_with(session_path, mb, tg.run)
+        except InputError as exc:
+            raise InputError(f"this override does not apply to {session_path}: {exc}",
+                             file=str(targets_path), key=f"settings.robust.{j}", value=mb) from None
     base_over = dict(raw_session.get("overrides") or {})
     keys = list(tg.values)
     target = np.array([tg.values[k] for k in keys])
@@ -217,14 +241,18 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
 
     pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 else None
 
+    members = [{}, *tg.robust]  # the nominal point first
+    weight = np.tile(weight, len(members))
+
     def run_many(us: list) -> list[np.ndarray]:
-        args = [(session_path, over_of(u), tg.run) for u in us]
+        args = [(session_path, {**over_of(u), **mb}, tg.run) for u in us for mb in members]
         results = list(pool.map(_evaluate, args)) if pool else [_evaluate(a) for a in args]
         out = []
-        for u, r in zip(us, results, strict=True):
-            evals["n"] += 1
-            res = residual_of(r)
-            history.append((np.array(u), res, r))
+        for j, u in enumerate(us):
+            rs = results[j * len(members):(j + 1) * len(members)]
+            evals["n"] += len(members)
+            res = np.concatenate([residual_of(r) for r in rs])
+            history.append((np.array(u), res, rs[0]))
             out.append(res)
         if progress:
             best = min(history, key=lambda h: float(np.sum((h[1] * weight) ** 2)))
@@ -277,6 +305,10 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
             pool.shutdown()
     final = _evaluate((session_path, over_of(u_best), tg.run))
     res = residual_of(final)
+    robust_res = [residual_of(_evaluate((session_path, {**over_of(u_best), **mb}, tg.run)))
+                  for mb in tg.robust]
+    robust_table = [{"overrides": mb, "max_abs_residual": float(np.max(np.abs(r)))}
+                    for mb, r in zip(tg.robust, robust_res, strict=True)]
     fitted = {key: p.from_unit(ui) for p, ui in zip(tg.parameters, u_best, strict=True) for key in p.keys}
     table = []
     for (grp, q), r in zip(keys, res, strict=True):
@@ -293,6 +325,7 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
                                                     1 - p.to_unit(fitted[p.keys[0]])) < 1e-3)}
                        for p in tg.parameters},
         "residuals": table, "steady": final.get("steady"), "error": final.get("error"),
+        "robust": robust_table,
     }
     out_path = Path(out_path)
     if tg.run:  # the session runs as the fit did, so its figures are the fitted ones
@@ -316,6 +349,8 @@ def write_calibrated_session(raw_session: dict, session_path: Path, out_path: Pa
         "evaluations": report["evaluations"], "optimizer": report["optimizer"],
         "residuals": [{k: (v if v is not None else "none") for k, v in r.items()} for r in report["residuals"]],
     }
+    if report.get("robust"):
+        out["calibration"]["robust"] = report["robust"]
     header = (f"# Calibrated by `combviz calibrate` from {session_path} against {report['targets']}\n"
               f"# max |residual| {100 * report['max_abs_residual']:.2f} %, rms "
               f"{100 * report['rms_residual']:.2f} % after {report['evaluations']} runs\n")

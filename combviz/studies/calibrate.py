@@ -21,6 +21,8 @@ Targets file (TOML)::
     robust = [{ "operating_point.dynamic_pressure.harmonics.0.frequency_hz" = 174.0 }]
                                         # optional perturbed operating points: residuals at each
                                         # count too, so the fit is not a knife-edge (stick-slip)
+    select = "sum_of_squares"           # or "max": keep the parameter set with the smallest
+                                        # largest |residual| (least squares still searches)
     fd_step = 0.03                      # finite-difference step in the unit box
     run = { duration_s = 0.3, ramp_s = 0.08, steady_window_s = 0.1 }   # runs during the fit
 
@@ -90,6 +92,7 @@ class Targets:
     # perturbed operating points (extra overrides each); the fit minimises the residuals at the
     # nominal point and at every one of these, so it cannot settle on a stick-slip cliff
     robust: tuple[dict, ...] = ()
+    select: str = "sum_of_squares"  # or "max": how the best parameter set seen is chosen
 
 
 def _get_by_path(raw: dict, key: str):
@@ -172,6 +175,10 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
         raise InputError("robust is a list of override tables (design key path = value)",
                          file=str(path), key="settings.robust", value=robust,
                          expected='[{ "operating_point.dynamic_pressure.harmonics.0.frequency_hz" = 174.0 }]')
+    select = st.get("select", "sum_of_squares")
+    if select not in ("sum_of_squares", "max"):
+        raise InputError("unknown selection", file=str(path), key="settings.select", value=select,
+                         expected='"sum_of_squares" (default) or "max"')
     for j, member in enumerate(robust):
         for key, v in member.items():
             if session_raw is not None:
@@ -183,7 +190,8 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
                    weights={k: weights.get(k, 1.0) for k in values},
                    global_samples=int(st.get("global_samples", 0)),
                    global_radius=float(st.get("global_radius", 0.25)), seed=int(st.get("seed", 1)),
-                   fd_step=float(st.get("fd_step", 0.03)), robust=tuple(dict(r) for r in robust))
+                   fd_step=float(st.get("fd_step", 0.03)), robust=tuple(dict(r) for r in robust),
+                   select=select)
 
 
 def _evaluate(args) -> dict:
@@ -244,6 +252,12 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
     members = [{}, *tg.robust]  # the nominal point first
     weight = np.tile(weight, len(members))
 
+    def score(res: np.ndarray):
+        """How good a residual vector is: the weighted sum of squares, or with select = "max"
+        the largest weighted |residual| first (the criterion 'every target within x %')."""
+        ss = float(np.sum((res * weight) ** 2))
+        return (float(np.max(np.abs(res * weight))), ss) if tg.select == "max" else ss
+
     def run_many(us: list) -> list[np.ndarray]:
         args = [(session_path, {**over_of(u), **mb}, tg.run) for u in us for mb in members]
         results = list(pool.map(_evaluate, args)) if pool else [_evaluate(a) for a in args]
@@ -255,7 +269,7 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
             history.append((np.array(u), res, rs[0]))
             out.append(res)
         if progress:
-            best = min(history, key=lambda h: float(np.sum((h[1] * weight) ** 2)))
+            best = min(history, key=lambda h: score(h[1]))
             progress(f"evaluation {evals['n']}: max |residual| now {np.max(np.abs(out[-1])) * 100:.1f} %, "
                      f"best {np.max(np.abs(best[1])) * 100:.1f} % ({time.perf_counter() - t0:.0f} s)")
         return out
@@ -292,13 +306,14 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
         lhs = qmc.LatinHypercube(d=len(u0), seed=tg.seed).random(tg.global_samples)
         pts = [np.clip(u0 + tg.global_radius * (2 * x - 1), 0.0, 1.0) for x in lhs]
         run_many([u0, *pts])
-        u0 = min(history, key=lambda h: float(np.sum((h[1] * weight) ** 2)))[0]
+        u0 = min(history, key=lambda h: score(h[1]))[0]
     try:
         sol = least_squares(fun, u0, jac=jac, bounds=(0.0, 1.0), x_scale=1.0,
-                            max_nfev=max(2, tg.max_evaluations // (len(u0) + 1)), xtol=1e-3, ftol=1e-4)
-        u_best = min(history, key=lambda h: float(np.sum((h[1] * weight) ** 2)))[0]
-        if float(np.sum(fun(sol.x) ** 2)) <= float(np.sum(fun(u_best) ** 2)):
-            u_best = sol.x
+                            max_nfev=max(2, tg.max_evaluations // ((len(u0) + 1) * len(members))),
+                            xtol=1e-3, ftol=1e-4)
+        # the best parameter set seen (the optimizer's end point is one of them)
+        fun(sol.x)
+        u_best = min(history, key=lambda h: score(h[1]))[0]
         message = sol.message
     finally:
         if pool:

@@ -107,7 +107,11 @@ def test_ms9eu_baseline_reuses_the_calibrated_ms9e_values():
     assert u["overrides_from"] == ["ms9e_baseline.toml"]
     assert not u.get("overrides")  # never tuned on its own
     se, su = load_session(REPO / "sessions" / "ms9e_baseline.toml"), load_session(REPO / "sessions" / "ms9eu_baseline.toml")
-    assert se.run == su.run  # run the same way
+    # run the same way, except longer: the MS9E-U settles more slowly (0.8 s runs fail the
+    # steady check; see the session file)
+    assert se.run.model_copy(update={"duration_s": su.run.duration_s,
+                                     "steady_window_s": su.run.steady_window_s}) == su.run
+    assert su.run.duration_s >= se.run.duration_s
     fe, fu = _flat(se.raw_design), _flat(su.raw_design)
     for key in e["overrides"]:
         k = key if key in fe else key.rsplit(".", 1)[0]
@@ -242,27 +246,51 @@ def baseline_summary(tmp_path_factory):
     return json.loads((out / "summary.json").read_text())
 
 
-def test_calibrated_ms9e_against_the_study(baseline_summary):
-    """The shipped calibration against the study's MS9E table (assets/targets/ms9e.toml).
-    Loads within 10 % for every group; rubbing velocity within 10 % for the nozzle, the top
-    fingers and the floating seal and 15 % for the bottom fingers. The side fingers rub at about
-    half the study's speed: the rigid-body model cannot make them rub 3.4x the top fingers with
-    plausible loads (see the calibration notes) - asserted here only as the ordering the study
-    shows (side fingers rub faster than top and bottom)."""
-    targets = tomllib.loads((REPO / "assets" / "targets" / "ms9e.toml").read_text())["targets"]
+def _targets_si():
     from combviz.units import to_si
 
+    targets = tomllib.loads((REPO / "assets" / "targets" / "ms9e.toml").read_text())["targets"]
+    return {g: (to_si(t["mean_load_n"], "N"), to_si(t["mean_rubbing_velocity_m_s"], "m/s"))
+            for g, t in targets.items()}
+
+
+def test_calibrated_ms9e_against_the_study(baseline_summary):
+    """The shipped calibration against the study's MS9E table (assets/targets/ms9e.toml):
+    every group's mean load and mean rubbing velocity within 10 % (the issue's criterion)."""
     g = baseline_summary["groups"]
-    tol_v = {"nozzle_liner": 0.10, "hula_top": 0.10, "floating_seal": 0.10, "hula_bottom": 0.15}
-    for group, t in targets.items():
-        load = to_si(t["mean_load_n"], "N")
+    for group, (load, v) in _targets_si().items():
         assert g[group]["mean_load_n"] == pytest.approx(load, rel=0.10), group
-        if group in tol_v:
-            v = to_si(t["mean_rubbing_velocity_m_s"], "m/s")
-            assert g[group]["mean_rubbing_velocity_m_s"] == pytest.approx(v, rel=tol_v[group]), group
+        assert g[group]["mean_rubbing_velocity_m_s"] == pytest.approx(v, rel=0.10), group
+    # the study's pattern: side fingers rub about 3.5x faster than top and bottom ones
     side = g["hula_side"]["mean_rubbing_velocity_m_s"]
-    assert side > 1.5 * g["hula_top"]["mean_rubbing_velocity_m_s"]
-    assert side > 1.5 * g["hula_bottom"]["mean_rubbing_velocity_m_s"]
+    assert side > 2.5 * g["hula_top"]["mean_rubbing_velocity_m_s"]
+    assert side > 2.5 * g["hula_bottom"]["mean_rubbing_velocity_m_s"]
+
+
+@pytest.mark.parametrize("freq_hz", [174.0, 176.0])
+def test_calibration_is_not_on_a_stick_slip_cliff(freq_hz):
+    """At 1 Hz either side of the 175 Hz the fit was made at, every load and velocity stays
+    within 15 % of the study: the calibrated point is not a knife-edge of the stick-slip
+    response (an earlier fit moved the nozzle velocity by 70 % at 176 Hz)."""
+    from combviz.engine.sim import simulate
+    from combviz.studies.evaluate import group_values, session_with
+
+    key = "operating_point.dynamic_pressure.harmonics.0.frequency_hz"
+    sess = session_with(REPO / "sessions" / "ms9e_baseline.toml", {key: freq_hz})
+    g = group_values(simulate(sess.design))
+    for group, (load, v) in _targets_si().items():
+        assert g[group]["mean_load_n"] == pytest.approx(load, rel=0.15), group
+        assert g[group]["mean_rubbing_velocity_m_s"] == pytest.approx(v, rel=0.15), group
+
+
+def test_ms9eu_prediction_is_steady(tmp_path):
+    """The shipped MS9E-U prediction settles within its run (its figures are not transients)."""
+    out = tmp_path / "u"
+    assert main(["run", str(REPO / "sessions" / "ms9eu_baseline.toml"), "--out", str(out), "--quiet",
+                 "--no-record"]) == 0
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["steady"]["steady"], summ["steady"]
+    assert summ["inspection_interval_h"] > 0
 
 
 def test_predicted_wear_depths_against_the_study(baseline_summary):

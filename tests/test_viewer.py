@@ -31,6 +31,11 @@ REPO = Path(__file__).resolve().parents[1]
 BASELINE = REPO / "sessions" / "ms9e_baseline.toml"
 
 
+def _calibrated(key: str) -> float:
+    """A calibrated value of the shipped MS9E baseline (it changes when the model is recalibrated)."""
+    return tomllib.loads(BASELINE.read_text())["overrides"][key]
+
+
 @pytest.fixture(scope="module")
 def ms9e():
     sess = load_session(BASELINE)
@@ -72,12 +77,14 @@ def test_initial_values_are_the_sessions_in_display_units(ms9e):
     _, _, controls = ms9e
     v = ctl.initial_values(controls, ms9e[1])
     assert v["stops.lateral_clearance_m[0]"] == 250.0  # 2.5e-4 m in µm, no binary noise
-    assert v["misalignment.tp_bore_offset_m[1]"] == pytest.approx(131.59529, rel=1e-6)  # calibrated
+    bore_um = 1e6 * _calibrated("misalignment.tp_bore_offset_m.1")
+    assert v["misalignment.tp_bore_offset_m[1]"] == pytest.approx(bore_um, rel=1e-6)  # in µm
     kz = v["transition_piece.aft_mount.kz_n_per_m"]
     assert kz == pytest.approx(11.5058, rel=1e-4)  # 65700 lbf/in in N/µm
     p2p = v["operating_point.dynamic_pressure.harmonics[0].peak_to_peak"]
     assert p2p == pytest.approx(12.411, rel=1e-3)  # 1.8 psi in kPa
-    assert v["operating_point.psi_rad"] == pytest.approx(23.806, rel=1e-3)  # calibrated, in deg
+    psi_deg = math.degrees(_calibrated("operating_point.psi_rad"))
+    assert v["operating_point.psi_rad"] == pytest.approx(psi_deg, rel=1e-6)  # in deg
     assert v["hula.temperature_k"] == pytest.approx(550.0)  # °C
     assert v["installation.can_position"] == 1 and isinstance(v["installation.can_position"], int)
     assert v["materials.hula_coating.hardness_table"] == "stellite_6"
@@ -120,7 +127,8 @@ def test_design_overrides_are_whole_lists_of_only_what_changed(ms9e):
     v["installation.can_position"] = 8
     over = ctl.design_overrides(controls, v, spec)
     assert over["stops.lateral_clearance_m"] == pytest.approx([2e-5, 2.5e-4, 2.5e-4])
-    assert over["misalignment.tp_bore_offset_m"] == pytest.approx([-5e-5, 1.3159529e-4])
+    bore = _calibrated("misalignment.tp_bore_offset_m.1")
+    assert over["misalignment.tp_bore_offset_m"] == pytest.approx([-5e-5, bore], rel=1e-9)
     h = over["operating_point.dynamic_pressure.harmonics"]
     assert h[0]["peak_to_peak"] == pytest.approx(2e4) and h[0]["frequency_hz"] == 175.0
     assert "amplitude" not in h[0]
@@ -443,7 +451,8 @@ def test_sim_thread_applies_commands_between_steps(tmp_path):
         while time.time() < t_end and not any("not applied" in t for _, t in st.shared.notices):
             time.sleep(0.05)
         assert any("lost_preload_n" in t for _, t in st.shared.notices)
-        assert st.values["hula.lost_preload_n"] == pytest.approx(31.0095, rel=1e-4)
+        assert st.values["hula.lost_preload_n"] == pytest.approx(_calibrated("hula.lost_preload_n"),
+                                                                 rel=1e-4)
         # session commands, pin, pause/step
         st.queue.put(Command("pin", value=True))
         st.queue.put(Command("save_session", value=("saved_here", False)))

@@ -55,6 +55,27 @@ def rubbing_parts(states_a, states_b, centre_m, points_m, normals) -> np.ndarray
     return parts
 
 
+def rubbing_part_speeds(states_a, states_b, centre_m, points_m, normals) -> np.ndarray:
+    """|part| (6, ns, nc) of ``rubbing_parts`` without forming the vectors (the same numbers,
+    several times faster): a part u has tangential size sqrt(|u|^2 - (u.n)^2)."""
+    v = point_velocity(states_a, centre_m) - point_velocity(states_b, centre_m)  # (ns, 3)
+    w = states_a[:, 10:13] - states_b[:, 10:13]
+    r = np.asarray(points_m, float) - np.asarray(centre_m, float)  # (ns, nc, 3)
+    n = np.asarray(normals, float)
+    rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
+    nx, ny, nz = n[..., 0], n[..., 1], n[..., 2]
+    out = np.empty((6,) + r.shape[:2])
+    for k, nk in enumerate((nx, ny, nz)):  # translation e_k: |v_k| sqrt(1 - n_k^2)
+        out[k] = np.abs(v[:, k:k + 1]) * np.sqrt(np.maximum(1.0 - nk * nk, 0.0))
+    # rotation e_k x r: x -> (0, -rz, ry), y -> (rz, 0, -rx), z -> (-ry, rx, 0)
+    for k, (u2, un) in enumerate((
+            (rz * rz + ry * ry, -rz * ny + ry * nz),
+            (rz * rz + rx * rx, rz * nx - rx * nz),
+            (ry * ry + rx * rx, -ry * nx + rx * ny))):
+        out[3 + k] = np.abs(w[:, k:k + 1]) * np.sqrt(np.maximum(u2 - un * un, 0.0))
+    return out
+
+
 def group_rubbing_motion(res) -> dict[str, dict]:
     """Per contact group: its bodies, the reference point, the mean |part| of each of the six
     motion components (m/s) and the largest one."""
@@ -83,8 +104,7 @@ def group_rubbing_motion(res) -> dict[str, dict]:
             sel = [i for i in idx if pair_of[i] == pair]
             sa = res.bodies[m, names.index(pair[0])]
             sb = res.bodies[m, names.index(pair[1])]
-            parts = rubbing_parts(sa, sb, centre[pair], pts[:, sel], nrm[:, sel])
-            mag = np.linalg.norm(parts, axis=-1)
+            mag = rubbing_part_speeds(sa, sb, centre[pair], pts[:, sel], nrm[:, sel])
             wgt = load[:, sel]
             if wgt.sum() <= 0.0:  # never touching: unweighted
                 wgt = np.ones_like(wgt)

@@ -4,7 +4,7 @@ import numpy as np
 
 from combviz.engine.kernel import CO_N
 from combviz.engine.sim import simulate
-from combviz.motion import COMPONENTS, group_rubbing_motion, rubbing_parts
+from combviz.motion import COMPONENTS, group_rubbing_motion, rubbing_part_speeds, rubbing_parts
 from combviz.spec.load import load_design
 
 
@@ -71,6 +71,8 @@ def test_parts_add_up_to_the_kernels_rubbing_velocity():
         v = res.rubbing_velocity_m_s[m][:, [i]]
         scale = max(float(np.abs(v).max()), 1e-6)
         worst = max(worst, float(np.abs(parts.sum(axis=0) - v).max()) / scale)
+        speeds = rubbing_part_speeds(sa, sb, centre, pts, nrm)  # the fast path: same sizes
+        np.testing.assert_allclose(speeds, np.linalg.norm(parts, axis=-1), rtol=1e-7, atol=1e-12)
     assert worst < 1e-9  # the same float64 arithmetic in another order
 
 

@@ -371,7 +371,10 @@ def test_interrupted_run_leaves_a_valid_recording(tmp_path):
 
 
 def test_ctrl_c_on_the_cli_keeps_the_recording(tmp_path):
-    s = _baseline_session(tmp_path, "sigint", duration_s=20.0, ramp_s=0.05, steady_window_s=19.0)
+    # long enough that it cannot finish before the signal even on a slow, loaded machine (a
+    # 20 s run once did, in a full suite); samples at 1 kHz keep the preallocated series small
+    s = _baseline_session(tmp_path, "sigint", duration_s=100.0, ramp_s=0.05, steady_window_s=99.0,
+                          sample_rate_hz=1000.0)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     p = subprocess.Popen([sys.executable, "-m", "combviz.cli", "run", str(s), "--out", str(out),
@@ -380,7 +383,7 @@ def test_ctrl_c_on_the_cli_keeps_the_recording(tmp_path):
     try:
         # the loop runs once the stream holds a first block of samples (the static meshes
         # are a few hundred kB, a block of 1024 samples of 70 contacts a few MB)
-        t_end = time.monotonic() + 120
+        t_end = time.monotonic() + 60
         while time.monotonic() < t_end and p.poll() is None:
             files = list(tmp_path.glob(".out.recording-*.rrd"))
             if files and files[0].stat().st_size > 1.5e6:

@@ -261,7 +261,7 @@ def test_calibrated_ms9e_against_the_study(baseline_summary):
     for group, (load, v) in _targets_si().items():
         assert g[group]["mean_load_n"] == pytest.approx(load, rel=0.10), group
         assert g[group]["mean_rubbing_velocity_m_s"] == pytest.approx(v, rel=0.10), group
-    # the study's pattern: side fingers rub about 3.5x faster than top and bottom ones
+    # the study's pattern: side fingers rub 3.4-3.7x faster than top and bottom ones (fit: ~3x)
     side = g["hula_side"]["mean_rubbing_velocity_m_s"]
     assert side > 2.5 * g["hula_top"]["mean_rubbing_velocity_m_s"]
     assert side > 2.5 * g["hula_bottom"]["mean_rubbing_velocity_m_s"]

@@ -10,7 +10,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -20,32 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from combviz.engine.sim import Results
+from combviz.fileio import json_safe
 from combviz.motion import group_rubbing_motion
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _clean(x):
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def has_wear(res: Results) -> bool:
@@ -197,7 +172,7 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
         extra = wear.summary()
         extra["groups"] = wear_groups(rows, wear)
         out.update(extra)
-    return _clean(out)
+    return json_safe(out)
 
 
 def contacts_csv(rows: list[dict]) -> str:
@@ -252,7 +227,7 @@ def write_outputs(res: Results, out_dir: Path, *, session_name: str = "", design
         wear = wear_result(res)
         summ = summary(res, session_name=session_name, design_file=design_file, wear=wear)
         if extra:
-            summ.update(_clean(extra))
+            summ.update(json_safe(extra))
         rows = contact_rows(res, wear)
         if "contacts" in outputs:
             (tmp / "contacts.csv").write_text(contacts_csv(rows), encoding="utf-8")

@@ -8,9 +8,10 @@ import csv
 import io
 from pathlib import Path
 
+from combviz.fileio import atomic_write_text
+
 from ._util import (
     DASH,
-    atomic_write_text,
     fmt_hours,
     group_label,
     load_dual,

@@ -2,7 +2,7 @@
 
 Each function takes plain data and returns a Figure; nothing global is changed, so they are
 safe to call from a CLI, a test or a notebook.  Saving is left to the caller
-(``combviz.report._util.atomic_save_figure``).
+(``combviz.fileio.atomic_save_figure``).
 """
 
 from __future__ import annotations

@@ -6,13 +6,13 @@ from pathlib import Path
 
 import numpy as np
 
+from combviz.fileio import atomic_save_figure, atomic_write_text
+
 from . import plots
 from ._util import (
     DASH,
     DRIVER_MEANING,
     MM_PER_IN,
-    atomic_save_figure,
-    atomic_write_text,
     depth_dual,
     fmt,
     fmt_hours,

@@ -47,7 +47,7 @@ import numpy as np
 import tomli_w
 
 from combviz.errors import CombvizError, InputError
-from combviz.outputs import atomic_write_text
+from combviz.fileio import atomic_write_text
 from combviz.spec.load import load_session, read_toml, set_by_path
 from combviz.studies.evaluate import group_values
 from combviz.studies.evaluate import session_with as _session_with

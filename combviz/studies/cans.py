@@ -112,7 +112,7 @@ def can_rows(records: list[dict], interval_h: float) -> list[dict]:
 def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | None = None,
              workers: int | None = None, resume: bool = False, quiet: bool = False,
              run: dict | None = None) -> dict:
-    from combviz.report._util import atomic_save_figure
+    from combviz.fileio import atomic_save_figure
     from combviz.studies.plots import can_ring
 
     session_path = Path(session_path)

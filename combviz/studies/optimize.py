@@ -23,7 +23,7 @@ from pathlib import Path
 import tomli_w
 
 from combviz.errors import CombvizError, InputError
-from combviz.outputs import atomic_write_text
+from combviz.fileio import atomic_write_text
 from combviz.spec.load import builtin_designs
 from combviz.studies.executor import Job, RunStats, run_points, study_client
 from combviz.studies.store import ResultStore
@@ -128,7 +128,7 @@ def run_optimize(study_path: str | Path, out_dir: str | Path | None = None, *,
                  quiet: bool = False, session_out: str | Path | None = None) -> dict:
     from scipy.optimize import differential_evolution
 
-    from combviz.report._util import atomic_save_figure
+    from combviz.fileio import atomic_save_figure
     from combviz.studies.plots import convergence
 
     study = load_study(study_path)

@@ -127,7 +127,7 @@ def best_point(records: list[dict]) -> dict | None:
 def run_sweep(study_path: str | Path, out_dir: str | Path | None = None, *,
               scheduler: str | None = None, workers: int | None = None, resume: bool = False,
               quiet: bool = False) -> dict:
-    from combviz.report._util import atomic_save_figure
+    from combviz.fileio import atomic_save_figure
     from combviz.studies.plots import tornado
 
     study = load_study(study_path)

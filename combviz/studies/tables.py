@@ -16,11 +16,9 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
-from combviz.outputs import atomic_write_text
+from combviz.fileio import atomic_write, atomic_write_text, json_safe
 
 GROUP_QUANTITIES = ["lv_w", "load_n", "rubbing_velocity_m_s", "wear_rate_mm3_per_h",
                     "wear_depth_mm", "max_wear_depth_mm", "limit_mm", "hours_to_limit"]
@@ -88,8 +86,7 @@ def write_csv(rows: list[dict], path: Path) -> Path:
         w.writerow(list(rows[0]))
         for r in rows:
             w.writerow([_cell(v) for v in r.values()])
-    atomic_write_text(path, buf.getvalue())
-    return Path(path)
+    return atomic_write_text(path, buf.getvalue())
 
 
 def write_parquet(rows: list[dict], path: Path) -> Path:
@@ -110,27 +107,9 @@ def write_parquet(rows: list[dict], path: Path) -> Path:
             vals = [None if v is None else float(v) for v in vals]
         data[c] = vals
     table = pa.table(data) if cols else pa.table({})
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    try:
-        pq.write_table(table, tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write(path, lambda tmp: pq.write_table(table, tmp))
 
 
 def write_json(data: dict, path: Path) -> Path:
-    def clean(x):
-        if isinstance(x, dict):
-            return {k: clean(v) for k, v in x.items()}
-        if isinstance(x, list | tuple):
-            return [clean(v) for v in x]
-        if isinstance(x, float) and not math.isfinite(x):
-            return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
-        return x
-
-    atomic_write_text(path, json.dumps(clean(data), indent=2) + "\n")
-    return Path(path)
+    """JSON with NaN as null and infinities as "inf" / "-inf" ('never' is a result here)."""
+    return atomic_write_text(path, json.dumps(json_safe(data, inf_as_text=True), indent=2) + "\n")

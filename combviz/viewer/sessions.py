@@ -11,7 +11,7 @@ from typing import Any
 import tomli_w
 
 from combviz.errors import InputError
-from combviz.outputs import atomic_write_text
+from combviz.fileio import atomic_write_text
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 

@@ -1,0 +1,54 @@
+"""Saved files are written atomically: to a temporary file beside the target, renamed into
+place (readable by all, 0644), and removed again if the write fails.  Plus the one JSON
+cleaner for results (numpy scalars to Python, non-finite floats to null or text)."""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+
+def atomic_write(path: str | Path, write: Callable[[str], None]) -> Path:
+    """Call ``write(tmp_path)`` for a temporary file beside ``path``, then rename it to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    return atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8", newline=""))
+
+
+def atomic_save_figure(fig, path: str | Path, *, dpi: int = 120) -> Path:
+    """Save a matplotlib Figure as PNG."""
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi))
+
+
+def json_safe(x, *, inf_as_text: bool = False):
+    """``x`` with numpy scalars as Python numbers and NaN as None; infinities as None, or as
+    "inf" / "-inf" with ``inf_as_text`` (study tables, where 'never' is a result)."""
+    if isinstance(x, dict):
+        return {k: json_safe(v, inf_as_text=inf_as_text) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [json_safe(v, inf_as_text=inf_as_text) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        if math.isnan(x) or not inf_as_text:
+            return None
+        return "inf" if x > 0 else "-inf"
+    return x

@@ -142,6 +142,18 @@ class World:
     def cid(self) -> int:
         return self.client._client
 
+    def initial_frames(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, dict[str, int]]:
+        """Bodies in slot order (slot 0 = ground): their names (slots 1..nb), t = 0 COM (nb+1, 3)
+        and principal axes (nb+1, 3, 3), and the slot of every body name including "ground"."""
+        infos = sorted(self.bodies, key=lambda i: i.slot)
+        com0 = np.zeros((len(infos) + 1, 3))
+        rot0 = np.tile(np.eye(3), (len(infos) + 1, 1, 1))
+        for i in infos:
+            com0[i.slot] = i.com_m
+            rot0[i.slot] = i.rot0
+        names = tuple(i.name for i in infos)
+        return names, com0, rot0, {n: k + 1 for k, n in enumerate(names)} | {"ground": 0}
+
     def close(self) -> None:
         if self.client._client < 0:
             return

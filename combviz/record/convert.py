@@ -58,15 +58,7 @@ class Layout:
     @classmethod
     def from_world(cls, world, design) -> Layout:
         """From an engine World (its BodyInfo list is in slot order) and its Design."""
-        infos = sorted(world.bodies, key=lambda i: i.slot)
-        nb = len(infos) + 1
-        com0 = np.zeros((nb, 3))
-        rot0 = np.tile(np.eye(3), (nb, 1, 1))
-        for i in infos:
-            com0[i.slot] = i.com_m
-            rot0[i.slot] = i.rot0
-        names = tuple(i.name for i in infos)
-        slot = {n: k + 1 for k, n in enumerate(names)} | {"ground": 0}
+        names, com0, rot0, slot = world.initial_frames()
         cts = [design.contacts[n] for n in world.contact_names]
         return cls(
             body_names=names, com0_m=com0, rot0=rot0,

@@ -138,15 +138,7 @@ def _physics_key(design) -> dict:
 
 
 def layout_of(world, design) -> sc.Layout:
-    infos = sorted(world.bodies, key=lambda i: i.slot)
-    nb = len(infos) + 1
-    com0 = np.zeros((nb, 3))
-    rot0 = np.tile(np.eye(3), (nb, 1, 1))
-    for i in infos:
-        com0[i.slot] = i.com_m
-        rot0[i.slot] = i.rot0
-    names = tuple(i.name for i in infos)
-    slot = {n: k + 1 for k, n in enumerate(names)} | {"ground": 0}
+    names, com0, rot0, slot = world.initial_frames()
     cts = [design.contacts[n] for n in world.contact_names]
     return sc.Layout(body_names=names, com0_m=com0, rot0=rot0,
                      contact_names=tuple(world.contact_names),
@@ -308,6 +300,14 @@ class SimThread:
             self.shared.notices.append((level, text))
             self.shared.notice_count += 1
             self.shared.version += 1
+
+    def _stop_on_error(self, exc: Exception) -> None:
+        """A run that failed (diverged, bad input): say so and pause until the next change."""
+        self._notice("error", str(exc))
+        self._status(mode="error", message=str(exc))
+        self._paused = True
+        with self.shared.lock:
+            self.shared.paused = True
 
     def _status(self, **kw) -> None:
         with self.shared.lock:
@@ -592,11 +592,7 @@ class SimThread:
         except _Abort:
             return
         except CombvizError as exc:
-            self._notice("error", str(exc))
-            self._status(mode="error", message=str(exc))
-            self._paused = True
-            with self.shared.lock:
-                self.shared.paused = True
+            self._stop_on_error(exc)
             return
         self._last_res = res
         self._publish_figures(res, "steady", t_change)
@@ -719,11 +715,7 @@ class SimThread:
                 if len(self.queue):
                     break
         except CombvizError as exc:
-            self._notice("error", str(exc))
-            self._status(mode="error", message=str(exc))
-            self._paused = True
-            with self.shared.lock:
-                self.shared.paused = True
+            self._stop_on_error(exc)
             return
         if self._paused:
             self._publish_frame(sim, sim.t - sim.dt_s)

@@ -84,7 +84,6 @@ def group_rubbing_motion(res) -> dict[str, dict]:
         return {}
     pts = res.point_world_m[m]
     nrm = res.contacts[m][:, :, CO_N:CO_N + 3]
-    names = ["ground", *res.body_names]
     by_pair: dict[tuple[str, str], list[int]] = {}
     by_group: dict[str, list[int]] = {}
     pair_of = []
@@ -102,8 +101,7 @@ def group_rubbing_motion(res) -> dict[str, dict]:
         pairs = []
         for pair in dict.fromkeys(pair_of[i] for i in idx):
             sel = [i for i in idx if pair_of[i] == pair]
-            sa = res.bodies[m, names.index(pair[0])]
-            sb = res.bodies[m, names.index(pair[1])]
+            sa, sb = res.bodies[m, res.slot(pair[0])], res.bodies[m, res.slot(pair[1])]
             mag = rubbing_part_speeds(sa, sb, centre[pair], pts[:, sel], nrm[:, sel])
             wgt = load[:, sel]
             if wgt.sum() <= 0.0:  # never touching: unweighted

@@ -104,8 +104,12 @@ class Results:
     def point_in_b_m(self) -> np.ndarray:
         return self._col(K.CO_PB, 3)
 
+    def slot(self, name: str) -> int:
+        """Index of a body (or "ground", slot 0) in ``bodies``."""
+        return 0 if name == "ground" else self.body_names.index(name) + 1
+
     def body(self, name: str) -> np.ndarray:
-        return self.bodies[:, self.body_names.index(name) + 1]
+        return self.bodies[:, self.slot(name)]
 
     def contact_index(self, name: str) -> int:
         return self.contact_names.index(name)

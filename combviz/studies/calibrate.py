@@ -51,6 +51,7 @@ from combviz.fileio import atomic_write_text
 from combviz.spec.load import load_session, read_toml, set_by_path
 from combviz.studies.evaluate import group_values
 from combviz.studies.evaluate import session_with as _session_with
+from combviz.studies.study import get_by_path
 from combviz.units import to_si
 
 QUANTITIES = {"mean_load_n": "N", "mean_rubbing_velocity_m_s": "m/s"}
@@ -93,18 +94,6 @@ class Targets:
     # nominal point and at every one of these, so it cannot settle on a stick-slip cliff
     robust: tuple[dict, ...] = ()
     select: str = "sum_of_squares"  # or "max": how the best parameter set seen is chosen
-
-
-def _get_by_path(raw: dict, key: str):
-    node = raw
-    for part in key.split("."):
-        if isinstance(node, list) and part.isdigit():
-            node = node[int(part)]
-        elif isinstance(node, dict) and part in node:
-            node = node[part]
-        else:
-            return None
-    return node
 
 
 def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
@@ -156,7 +145,7 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
             lo, hi = (to_si(spec[b], unit) for b in ("min", "max"))
             init = spec.get("initial")
             if init is None and session_raw is not None:
-                cur = _get_by_path(session_raw, keys[0])
+                cur = get_by_path(session_raw, keys[0])
                 init = cur if isinstance(cur, int | float | str) else None
             init = to_si(init, unit) if init is not None else 0.5 * (lo + hi)
         except ValueError as exc:
@@ -179,11 +168,10 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
     if select not in ("sum_of_squares", "max"):
         raise InputError("unknown selection", file=str(path), key="settings.select", value=select,
                          expected='"sum_of_squares" (default) or "max"')
-    for j, member in enumerate(robust):
-        for key, v in member.items():
-            if session_raw is not None:
-                set_by_path(copy.deepcopy(session_raw), key, v, file=path)
-            if key in {k for p in params for k in p.keys}:
+    free = {k for p in params for k in p.keys}
+    for j, member in enumerate(robust):  # whether each key applies is checked by calibrate()
+        for key in member:
+            if key in free:
                 raise InputError("a robust point may not set a free parameter", file=str(path),
                                  key=f"settings.robust.{j}.{key}")
     return Targets(values, params, int(st.get("max_evaluations", 200)), dict(st.get("run") or {}), path,

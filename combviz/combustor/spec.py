@@ -35,15 +35,19 @@ class Installation(Strict):
         return self
 
 
-class Liner(Strict):
+class MovingPart(Strict):
+    """What every moving body of the combustor has (mass and inertia as the reference gives them)."""
     mass_kg: Q("kg", gt=0)
     inertia_kg_m2: Inertia
     products: Literal["tensor", "integral"] = "tensor"
+    note: str = ""
+
+
+class Liner(MovingPart):
     diameter_m: Q("m", gt=0)
     length_m: Q("m", gt=0)
     com_x_m: Q("m")
     wall_thickness_m: Q("m", gt=0)
-    note: str = ""
 
 
 class ForwardSupport(Strict):
@@ -67,17 +71,13 @@ class AftMount(Strict):
     hinge_axis: Literal["radial", "lateral"] = "radial"
 
 
-class TransitionPiece(Strict):
-    mass_kg: Q("kg", gt=0)
-    inertia_kg_m2: Inertia
-    products: Literal["tensor", "integral"] = "tensor"
+class TransitionPiece(MovingPart):
     length_m: Q("m", gt=0)
     overlap_m: Q("m", gt=0) = 0.10
     com_fraction: float = Field(0.45, gt=0, lt=1)
     aft_frame_height_m: Q("m", gt=0) = 0.20
     forward_support: ForwardSupport = ForwardSupport()
     aft_mount: AftMount
-    note: str = ""
 
 
 class Friction(Strict):
@@ -154,13 +154,9 @@ class Hula(Strict):
         return self
 
 
-class FloatingSeal(Strict):
-    mass_kg: Q("kg", gt=0)
-    inertia_kg_m2: Inertia
-    products: Literal["tensor", "integral"] = "tensor"
+class FloatingSeal(MovingPart):
     axial_load_n: Q("N", ge=0) = 75.0
     radial_load_n: Q("N", ge=0) = 75.0
-    note: str = ""
 
 
 class FloatingSeals(Strict):

@@ -37,9 +37,10 @@ def point_velocity(states: np.ndarray, point_m: np.ndarray) -> np.ndarray:
 
 
 def rubbing_parts(states_a, states_b, centre_m, points_m, normals) -> np.ndarray:
-    """The six parts (6, ns, nc, 3) of the rubbing velocity of contacts at ``points_m``
+    """The definition: the six parts (6, ns, nc, 3) of the rubbing velocity of contacts at ``points_m``
     (ns, nc, 3) with unit normals ``normals`` (ns, nc, 3): translations x, y, z of the relative
-    velocity at ``centre_m``, then rotations about x, y, z through it."""
+    velocity at ``centre_m``, then rotations about x, y, z through it.  The summaries use only
+    their sizes, from ``rubbing_part_speeds``; the tests check one against the other."""
     v = point_velocity(states_a, centre_m) - point_velocity(states_b, centre_m)  # (ns, 3)
     w = states_a[:, 10:13] - states_b[:, 10:13]
     r = np.asarray(points_m, float) - np.asarray(centre_m, float)  # (ns, nc, 3)

@@ -37,8 +37,9 @@ def point_velocity(states: np.ndarray, point_m: np.ndarray) -> np.ndarray:
 
 
 def rubbing_parts(states_a, states_b, centre_m, points_m, normals) -> np.ndarray:
-    """The definition: the six parts (6, ns, nc, 3) of the rubbing velocity of contacts at ``points_m``
-    (ns, nc, 3) with unit normals ``normals`` (ns, nc, 3): translations x, y, z of the relative
+    """The definition: the six parts (6, ns, nc, 3) of the rubbing velocity of contacts at
+    ``points_m`` (ns, nc, 3) with unit normals ``normals`` (ns, nc, 3): translations x, y, z of
+    the relative
     velocity at ``centre_m``, then rotations about x, y, z through it.  The summaries use only
     their sizes, from ``rubbing_part_speeds``; the tests check one against the other."""
     v = point_velocity(states_a, centre_m) - point_velocity(states_b, centre_m)  # (ns, 3)

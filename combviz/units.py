@@ -12,6 +12,9 @@ import re
 import pint
 
 _ANGLE_RATE = re.compile(r"rad|rpm|rev|turn|deg|cycle", re.IGNORECASE)
+# "mil" is a thousandth of an inch to anyone who measures clearances; pint reads it as an angle
+# (the artillery mil) and then as dimensionless. Read as pint's "thou".
+_MIL = re.compile(r"(?<![A-Za-z_])mils?(?![A-Za-z_])")
 _NUM_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-z_°].*?)\s*$")
 
 
@@ -39,6 +42,7 @@ def to_si(value: object, unit: str) -> float:
         return float(value)
     if isinstance(value, str):
         ureg = registry()
+        value = _MIL.sub("thou", value)
         try:
             m = _NUM_UNIT.match(value)
             # "350 degC": number and unit apart, so offset units (temperatures) work

@@ -177,3 +177,28 @@ def test_session_unknown_design(tmp_path):
     s = _write(tmp_path, "s.toml", {"design": "nope"})
     with pytest.raises(InputError, match="design not found"):
         load_session(s)
+
+
+def test_mil_is_a_thousandth_of_an_inch():
+    """pint's 'mil' is an angle; a clearance of 10 mil is 0.254 mm."""
+    assert to_si("10 mil", "m") == pytest.approx(2.54e-4, rel=1e-12)
+    assert to_si("4 mils", "m") == pytest.approx(1.016e-4, rel=1e-12)
+    assert to_si("3 milliradian", "rad") == pytest.approx(3e-3)  # other units untouched
+
+
+def test_a_bad_item_of_a_listed_override_is_named(tmp_path):
+    """A per-stop list with imperial items works; one bad item is reported as that item of the
+    session's override, not as 'expected a number'."""
+    good = tmp_path / "good.toml"
+    good.write_text(tomli_w.dumps({"design": "ms9e", "overrides": {
+        "stops.lateral_clearance_m": ["10 mil", "0.01 in", "0.25 mm"]}}))
+    clear = load_session(good).design.contacts["stop_1_lateral_cw"].clearance_m
+    assert clear == pytest.approx(2.54e-4, rel=1e-9)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(tomli_w.dumps({"design": "ms9e", "overrides": {
+        "stops.lateral_clearance_m": ["10 mil", "0.01 in", "-0.2 mm"]}}))
+    with pytest.raises(InputError) as e:
+        load_session(bad)
+    msg = str(e.value)
+    assert str(bad) in msg and '"stops.lateral_clearance_m"[2]' in msg and "-0.2 mm" in msg
+    assert "greater than or equal to 0" in msg

@@ -87,8 +87,11 @@ def validation_to_input_error(
 ) -> InputError:
     """The first error of a pydantic ValidationError as one InputError."""
     errs = exc.errors(include_url=False)
-    # prefer the most specific error (longest location) among those at the first location
-    first = errs[0]
+    # prefer the most specific error (longest location) among those at the first location: for
+    # a value that may be one number or a list, a bad list item is more telling than "not a number"
+    head = _clean_loc(errs[0]["loc"])
+    same = [e for e in errs if _clean_loc(e["loc"])[:len(head)] == head]
+    first = max(same, key=lambda e: len(_clean_loc(e["loc"])))
     parts = _clean_loc(first["loc"])
     key = _key_path(parts)
     if prefix:
@@ -111,9 +114,11 @@ def validation_to_input_error(
     where = file
     if overrides and session_file is not None:
         for ok in overrides:
-            if key == ok or key.startswith(ok + ".") or ok.startswith(key + ".") and etype != "missing":
+            inside = key.startswith((ok + ".", ok + "["))  # an item of the overridden value
+            if key == ok or inside or ok.startswith(key + ".") and etype != "missing":
                 where = session_file
-                key = f"overrides.\"{ok}\"" if key == ok else key
+                if key == ok or inside:
+                    key = f"overrides.\"{ok}\"{key[len(ok):]}"
                 break
     line = None
     try:

@@ -458,3 +458,53 @@ def test_record_options(tmp_path, capsys):
         assert main(["run", str(s), "--out", str(tmp_path / "bad"), "--quiet", *bad]) == 2
         assert "positive" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists() and not list(tmp_path.glob(".bad.*"))
+
+
+def _pids_with(arg: str) -> list[int]:
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if arg in (d / "cmdline").read_bytes().decode(errors="replace"):
+                    pids.append(int(d.name))
+            except OSError:
+                pass
+    return pids
+
+
+def _running(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="parent-death signal is Linux only")
+def test_a_killed_replay_takes_its_web_viewer_with_it(recorded, tmp_path):
+    """Even a SIGKILL of `combviz replay` (no chance to clean up) stops the viewer it started:
+    an orphaned web viewer once kept a core busy for 20 minutes after a test run."""
+    if _rerun_cli() is None:
+        pytest.skip("the rerun CLI is not available")
+    out, _, _ = recorded
+    rrd = tmp_path / "own.rrd"  # a path no other process has on its command line
+    rrd.write_bytes((out / "recording.rrd").read_bytes())
+    with subprocess.Popen([sys.executable, "-m", "combviz.cli", "replay", str(rrd), "--web"],
+                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True) as p:
+        try:
+            assert "http://127.0.0.1" in p.stdout.readline()
+            viewers = [pid for pid in _pids_with(str(rrd)) if pid != p.pid]
+            assert viewers  # the viewer runs
+            p.kill()
+            p.wait(timeout=10)
+            t_end = time.monotonic() + 15
+            while time.monotonic() < t_end and any(_running(v) for v in viewers):
+                time.sleep(0.1)
+            assert not [v for v in viewers if _running(v)]
+        finally:
+            if p.poll() is None:
+                p.kill()
+            for v in _pids_with(str(rrd)):
+                try:
+                    os.kill(v, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass

@@ -1,6 +1,6 @@
 """``combviz replay FILE.rrd``: open a recording in the rerun viewer that ships with
-rerun-sdk (``python -m rerun``) — native where a display exists, else (or with ``--web``) the
-web viewer served on 127.0.0.1, whose URL is printed."""
+rerun-sdk (its ``rerun_cli`` binary, else ``python -m rerun``) — native where a display
+exists, else (or with ``--web``) the web viewer served on 127.0.0.1, whose URL is printed."""
 
 from __future__ import annotations
 
@@ -36,9 +36,24 @@ def web_url(host: str, web_port: int, grpc_port: int) -> str:
     return f"http://{host}:{web_port}/?url={quote(proxy, safe='')}"
 
 
+def _viewer_binary() -> str | None:
+    """The rerun viewer binary that rerun-sdk ships (``rerun_cli/rerun``), if present: run
+    directly it is one process, which can be tied to ours (``python -m rerun`` is a wrapper
+    that starts it as a child)."""
+    if os.environ.get("RERUN_CLI_PATH"):
+        return os.environ["RERUN_CLI_PATH"]
+    try:
+        import rerun_cli
+    except ImportError:
+        return None
+    b = Path(rerun_cli.__file__).parent / ("rerun.exe" if sys.platform == "win32" else "rerun")
+    return str(b) if sys.platform != "darwin" and b.is_file() and os.access(b, os.X_OK) else None
+
+
 def viewer_command(path: Path, *, web: bool, host: str = "127.0.0.1", web_port: int = 0,
                    grpc_port: int = 0) -> list[str]:
-    cmd = [sys.executable, "-m", "rerun", str(path)]
+    exe = _viewer_binary()
+    cmd = [exe, str(path)] if exe else [sys.executable, "-m", "rerun", str(path)]
     if web:
         cmd += ["--web-viewer", "--bind", host, "--web-viewer-port", str(web_port),
                 "--port", str(grpc_port)]
@@ -75,8 +90,12 @@ def replay(path: str | Path, *, web: bool = False, web_port: int | None = None,
     # `python -m rerun` starts the viewer binary as its own child: run it in a new session so
     # that stopping the replay stops the whole group, not just the wrapper (which would orphan
     # a viewer serving on its ports)
+    # On Linux the viewer also gets SIGTERM when this process dies, however it dies (a SIGKILL
+    # leaves no chance to stop the group; an orphaned web viewer once spun a core for 20 min)
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL if web else None,
-                            stderr=subprocess.DEVNULL if web else None, start_new_session=True)
+                            stderr=subprocess.DEVNULL if web else None, start_new_session=True,
+                            preexec_fn=(_die_with_parent(os.getpid()) if sys.platform == "linux"
+                                        else None))
     # a replay ended by SIGTERM (not only Ctrl-C) stops its viewer group too
     old_term = None
     if threading.current_thread() is threading.main_thread():
@@ -94,6 +113,20 @@ def replay(path: str | Path, *, web: bool = False, web_port: int | None = None,
         _stop_group(proc)
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
+
+
+def _die_with_parent(parent_pid: int):
+    """A preexec_fn: PR_SET_PDEATHSIG = SIGTERM in the child, and exit at once if the parent
+    is already gone (the race between fork and prctl)."""
+    import ctypes
+
+    def set_pdeathsig():
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent_pid:
+            os._exit(1)
+
+    return set_pdeathsig
 
 
 def _raise_interrupt(signum, frame):

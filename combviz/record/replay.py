@@ -42,11 +42,12 @@ def _viewer_binary() -> str | None:
     that starts it as a child)."""
     if os.environ.get("RERUN_CLI_PATH"):
         return os.environ["RERUN_CLI_PATH"]
-    try:
-        import rerun_cli
-    except ImportError:
+    import importlib.util
+
+    spec = importlib.util.find_spec("rerun_cli")  # located, not imported
+    if spec is None or not spec.origin:
         return None
-    b = Path(rerun_cli.__file__).parent / ("rerun.exe" if sys.platform == "win32" else "rerun")
+    b = Path(spec.origin).parent / ("rerun.exe" if sys.platform == "win32" else "rerun")
     return str(b) if sys.platform != "darwin" and b.is_file() and os.access(b, os.X_OK) else None
 
 

@@ -15,14 +15,18 @@ import numpy as np
 
 from combviz.laws._jit import JIT
 from combviz.laws.friction import bristle_scalar, coulomb_scalar
-from combviz.laws.normal import hertz_scalar, linear_scalar
+from combviz.laws.normal import hertz_scalar, hertz_series_scalar, linear_scalar
 
 # contact types
 SPHERE_SPHERE, SPHERE_PLANE, SPHERE_IN_BORE, SPHERE_CYLINDER = 0, 1, 2, 3
 # contact float params (cp)
 CP_CA, CP_RA, CP_B1, CP_B2, CP_RB, CP_HALF, CP_OFFSET = 0, 3, 4, 7, 10, 11, 12
 CP_KN, CP_CN, CP_MUS, CP_MUK, CP_KT, CP_CT, CP_VEPS = 13, 14, 15, 16, 17, 18, 19
-NCP = 20
+# Mindlin stick stiffness k_t = CP_KTM N^(1/3) (0: fixed CP_KT), in series with CP_KTS (0: rigid)
+CP_KTM, CP_KTS = 20, 21
+# Hertz in series with a linear spring (the structure behind the contact; 0: rigid)
+CP_KNS = 22
+NCP = 23
 # contact int params (ci)
 CI_TYPE, CI_A, CI_B, CI_NLAW, CI_FLAW = 0, 1, 2, 3, 4
 NCI = 5
@@ -207,15 +211,22 @@ def _forces_vals(cp, ci, cs, i, dt, d, dr, nx, ny, nz, vx, vy, vz):
     """(fn, f_t(3), v_slip(3), friction power) of contact i; updates its friction state."""
     if ci[i, CI_NLAW] == 0:
         fn = linear_scalar(d, dr, cp[i, CP_KN], cp[i, CP_CN])
+    elif cp[i, CP_KNS] > 0.0:
+        fn = hertz_series_scalar(d, dr, cp[i, CP_KN], cp[i, CP_KNS], cp[i, CP_CN])
     else:
         fn = hertz_scalar(d, dr, cp[i, CP_KN], cp[i, CP_CN])
     fl = ci[i, CI_FLAW]
     fx = fy = fz = 0.0
     sx, sy, sz = vx, vy, vz
     if fl == 1:
+        kt = cp[i, CP_KT]
+        if cp[i, CP_KTM] > 0.0 and fn > 0.0:
+            kt = cp[i, CP_KTM] * fn ** (1.0 / 3.0)  # Mindlin: 8 G* a(N)
+            if cp[i, CP_KTS] > 0.0:
+                kt = kt * cp[i, CP_KTS] / (kt + cp[i, CP_KTS])
         fx, fy, fz, z0, z1, z2, stick, sx, sy, sz = bristle_scalar(
             cs[i, 0], cs[i, 1], cs[i, 2], cs[i, 3], vx, vy, vz, nx, ny, nz, fn,
-            cp[i, CP_MUS], cp[i, CP_MUK], cp[i, CP_KT], cp[i, CP_CT], dt,
+            cp[i, CP_MUS], cp[i, CP_MUK], kt, cp[i, CP_CT], dt,
         )
         cs[i, 0] = z0
         cs[i, 1] = z1
@@ -294,13 +305,17 @@ def spring_forces(bs, rot, sp, si, w):
 
 
 @numba.njit(**JIT)
-def load_values(t, ramp_s, lp, li, csv_t, csv_v, csv_off, out):
-    """Scalar value of every load at time t (N, N*m or Pa*area = N)."""
+def load_values(t, ramp_s, dyn_scale, static_on, lp, li, csv_t, csv_v, csv_off, out):
+    """Scalar value of every load at time t (N, N*m or Pa*area = N): static part plus
+    dyn_scale x (harmonics + CSV signal), times the load's scale.  A ramped load ramps on over
+    ramp_s: all of it, or (static_on, a run starting from its installed state where the static
+    loads already act) only its dynamic part."""
     for i in range(lp.shape[0]):
-        v = lp[i, LP_STATIC]
+        vs = lp[i, LP_STATIC]
+        vd = 0.0
         for h in range(li[i, LI_NH]):
             j = LP_H + 3 * h
-            v += lp[i, j] * math.sin(lp[i, j + 1] * t - lp[i, j + 2])
+            vd += lp[i, j] * math.sin(lp[i, j + 1] * t - lp[i, j + 2])
         c = li[i, LI_CSV]
         if c >= 0:
             s0 = csv_off[c, 0]
@@ -310,16 +325,19 @@ def load_values(t, ramp_s, lp, li, csv_t, csv_v, csv_off, out):
             t1 = csv_t[s0 + n - 1]
             if csv_off[c, 2] == 1 and t1 > t0:
                 tt = t0 + (t - t0) % (t1 - t0)
-            v += np.interp(tt, csv_t[s0:s0 + n], csv_v[s0:s0 + n])
-        v *= lp[i, LP_SCALE]
+            vd += np.interp(tt, csv_t[s0:s0 + n], csv_v[s0:s0 + n])
+        vd *= dyn_scale
         if li[i, LI_RAMP] == 1 and ramp_s > 0.0 and t < ramp_s:
-            v *= 0.5 * (1.0 - math.cos(math.pi * t / ramp_s))
-        out[i] = v
+            r = 0.5 * (1.0 - math.cos(math.pi * t / ramp_s))
+            vd *= r
+            if not static_on:
+                vs *= r
+        out[i] = (vs + vd) * lp[i, LP_SCALE]
 
 
 @numba.njit(**JIT)
-def load_forces(bs, rot, t, ramp_s, lp, li, csv_t, csv_v, csv_off, lv, w):
-    load_values(t, ramp_s, lp, li, csv_t, csv_v, csv_off, lv)
+def load_forces(bs, rot, t, ramp_s, dyn_scale, static_on, lp, li, csv_t, csv_v, csv_off, lv, w):
+    load_values(t, ramp_s, dyn_scale, static_on, lp, li, csv_t, csv_v, csv_off, lv)
     for i in range(lp.shape[0]):
         b = li[i, LI_BODY]
         if li[i, LI_FRAME] == 0:
@@ -436,8 +454,9 @@ def step_kernel(
 ):
     """Everything combviz computes in one step (all laws built in).
 
-    sc: [t, dt, ramp_s, max_pen, max_speed, max_omega, first, t_window_start, cycle_s, store]:
-    the contact outputs co are stored only when ``store`` (a sample step) is set."""
+    sc: [t, dt, ramp_s, max_pen, max_speed, max_omega, first, t_window_start, cycle_s, store,
+    dyn_scale, static_on]: the contact outputs co are stored only when ``store`` (a sample
+    step) is set; loads as in ``load_values``."""
     t = sc[0]
     dt = sc[1]
     rotations(bs, rot)
@@ -466,7 +485,7 @@ def step_kernel(
             co[i, CO_FT], co[i, CO_FT + 1], co[i, CO_FT + 2] = fx, fy, fz
             co[i, CO_S], co[i, CO_S + 1], co[i, CO_S + 2] = sx, sy, sz
     spring_forces(bs, rot, sp, si, w)
-    load_forces(bs, rot, t, sc[2], lp, li, csv_t, csv_v, csv_off, lv, w)
+    load_forces(bs, rot, t, sc[2], sc[10], sc[11] > 0.5, lp, li, csv_t, csv_v, csv_off, lv, w)
     accelerometers(bs, rot, ap, ai, aprev, g, dt, sc[6] > 0.5, aout)
     sc[6] = 0.0  # no longer the first step
     check_state(bs, co, sc[3], sc[4], sc[5], status)

@@ -49,8 +49,10 @@ from combviz.errors import InputError
 from combviz.laws import registry
 from combviz.laws.normal import (
     effective_modulus,
+    effective_shear_modulus,
     equivalent_radius,
     hertz_constant,
+    mindlin_coefficient,
     preload_interference,
 )
 from combviz.spec.model import GROUND, LOAD_UNITS, Design
@@ -336,6 +338,10 @@ def _build(design: Design, dt_s: float, c: bullet_client.BulletClient, dfile: st
     return world
 
 
+# contact types whose two surfaces have the radii equivalent_radius needs
+_RADII = ("sphere_sphere", "sphere_plane", "sphere_in_bore", "sphere_cylinder")
+
+
 def _slot(infos, name):
     return 0 if name == GROUND else infos[name].slot
 
@@ -398,12 +404,20 @@ def _pack(design: Design, infos: dict[str, BodyInfo], dt_s: float, dfile: str):
             kn = ct.normal.stiffness_n_per_m or 0.0
         cp[i, K.CP_KN] = kn
         cp[i, K.CP_CN] = ct.normal.damping_n_s_per_m
+        if ct.normal.series_stiffness_n_per_m:
+            if nlaw != "hertz":
+                raise InputError("a series stiffness needs the hertz normal law", file=dfile,
+                                 key=f"{key}.normal.series_stiffness_n_per_m",
+                                 expected="normal.law = 'hertz' (a linear law's stiffness is already the series value)")
+            cp[i, K.CP_KNS] = ct.normal.series_stiffness_n_per_m
         offset = 0.0
         if ct.preload_n:
             law_kind = "hertz" if nlaw == "hertz" else "linear"
             if kn <= 0:
                 raise InputError("a preload needs a stiffness", file=dfile, key=f"{key}.preload_n")
             offset = preload_interference(law_kind, ct.preload_n, kn)
+            if law_kind == "hertz" and ct.normal.series_stiffness_n_per_m:
+                offset += ct.preload_n / ct.normal.series_stiffness_n_per_m
         if ct.clearance_m:
             offset -= ct.clearance_m
         cp[i, K.CP_OFFSET] = offset
@@ -411,6 +425,18 @@ def _pack(design: Design, infos: dict[str, BodyInfo], dt_s: float, dfile: str):
         cp[i, K.CP_MUS] = fr.mu_static
         cp[i, K.CP_MUK] = fr.mu_k
         cp[i, K.CP_KT] = fr.stiffness_n_per_m
+        if fr.tangential_stiffness == "mindlin":
+            if flaw != "bristle" or not ct.materials or ct.type not in _RADII:
+                raise InputError("Mindlin tangential stiffness needs the bristle law, materials "
+                                 "and a contact with radii", file=dfile,
+                                 key=f"{key}.friction.tangential_stiffness", value="mindlin",
+                                 expected="'fixed' for this contact")
+            ma, mb_ = (design.materials[m] for m in ct.materials)
+            consts = (ma.youngs_modulus_pa, ma.poisson_ratio, mb_.youngs_modulus_pa, mb_.poisson_ratio)
+            cp[i, K.CP_KTM] = mindlin_coefficient(
+                effective_modulus(*consts), effective_shear_modulus(*consts),
+                equivalent_radius(ct.type, ct.a.radius_m, getattr(ct.b, "radius_m", None)))
+            cp[i, K.CP_KTS] = fr.series_stiffness_n_per_m or 0.0
         cp[i, K.CP_CT] = fr.damping_n_s_per_m
         cp[i, K.CP_VEPS] = fr.v_eps_m_s
         ci[i, K.CI_NLAW] = registry.NORMAL_LAWS[nlaw].code
@@ -430,6 +456,10 @@ def _pack(design: Design, infos: dict[str, BodyInfo], dt_s: float, dfile: str):
         m = min(masses.get(ct.body_a, math.inf), masses.get(ct.body_b, math.inf))
         k_lin = kn if nlaw == "linear" else (1.5 * kn * math.sqrt(max(offset, 1e-6)) if nlaw == "hertz" else 0.0)
         k_t = fr.stiffness_n_per_m if flaw == "bristle" else 0.0
+        if cp[i, K.CP_KTM] > 0:  # Mindlin: at the preload, or at 1 kN for a contact without one
+            k_t = cp[i, K.CP_KTM] * (ct.preload_n or 1000.0) ** (1.0 / 3.0)
+            if cp[i, K.CP_KTS] > 0:
+                k_t = k_t * cp[i, K.CP_KTS] / (k_t + cp[i, K.CP_KTS])
         for label, k in ((f"{key} normal", k_lin), (f"{key} friction", k_t)):
             if k > 0 and math.isfinite(m):
                 stability.append((label, dt_s * math.sqrt(k / m)))

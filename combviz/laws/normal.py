@@ -31,6 +31,25 @@ def hertz_scalar(delta, delta_rate, kh, c):
     return f if f > 0.0 else 0.0
 
 
+@numba.njit(inline="always", **JIT)
+def hertz_series_scalar(delta, delta_rate, kh, ks, c):
+    """Hertz contact in series with a linear spring ks (the structure behind it): the force F
+    with delta = (F/kh)^(2/3) + F/ks, by Newton's method (g concave: from the upper bound
+    min(kh delta^1.5, ks delta) one step lands below the root, then it rises monotonically)."""
+    if delta <= 0.0:
+        return 0.0
+    f = min(kh * delta * math.sqrt(delta), ks * delta)
+    k23 = kh ** (-2.0 / 3.0)
+    for _ in range(12):
+        if f <= 0.0:
+            f = 1e-12 * ks * delta
+        g = k23 * f ** (2.0 / 3.0) + f / ks - delta
+        dg = (2.0 / 3.0) * k23 * f ** (-1.0 / 3.0) + 1.0 / ks
+        f -= g / dg
+    f += c * delta_rate
+    return f if f > 0.0 else 0.0
+
+
 def linear(delta_m, delta_rate_m_s, params):
     """F = max(0, k*delta + c*d(delta)/dt) for delta > 0, else 0.
 
@@ -85,6 +104,23 @@ def equivalent_radius(contact_type: str, r_a_m: float, r_b_m: float | None) -> f
 def hertz_constant(e_star_pa: float, radius_m: float) -> float:
     """k_h = 4/3 E* sqrt(R): F = k_h delta^1.5."""
     return 4.0 / 3.0 * e_star_pa * math.sqrt(radius_m)
+
+
+def effective_shear_modulus(e1_pa: float, nu1: float, e2_pa: float, nu2: float) -> float:
+    """1/G* = (2-nu1)/G1 + (2-nu2)/G2 with G = E / (2 (1 + nu)) (Johnson eq. 7.40)."""
+    g1, g2 = e1_pa / (2 * (1 + nu1)), e2_pa / (2 * (1 + nu2))
+    return 1.0 / ((2 - nu1) / g1 + (2 - nu2) / g2)
+
+
+def mindlin_coefficient(e_star_pa: float, g_star_pa: float, radius_m: float) -> float:
+    """c such that Mindlin's initial tangential stiffness k_t = 8 G* a = c N^(1/3), with the
+    Hertz contact radius a = (3 N R / (4 E*))^(1/3) (Johnson eqs. 4.22, 7.40)."""
+    return 8.0 * g_star_pa * (3.0 * radius_m / (4.0 * e_star_pa)) ** (1.0 / 3.0)
+
+
+def mindlin_stiffness(normal_n, e_star_pa: float, g_star_pa: float, radius_m: float):
+    """k_t = 8 G* a(N) (N/m) for a normal load N (N, >= 0)."""
+    return mindlin_coefficient(e_star_pa, g_star_pa, radius_m) * np.cbrt(np.maximum(normal_n, 0.0))
 
 
 def preload_interference(law: str, preload_n: float, k: float) -> float:

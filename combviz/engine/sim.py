@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from combviz.engine import kernel as K
-from combviz.engine.world import World, build_world, pb
+from combviz.engine.world import World, build_world, matrix_to_quat, pb
 from combviz.errors import SimulationError
 from combviz.laws import registry
 from combviz.spec.model import Design, Run
@@ -22,6 +22,9 @@ _gls = pb.getLinkStates
 _aef = pb.applyExternalForce
 _aet = pb.applyExternalTorque
 _gjs = pb.getJointStates
+_rjs = pb.resetJointState
+_rbpo = pb.resetBasePositionAndOrientation
+_rbv = pb.resetBaseVelocity
 _sjmca = pb.setJointMotorControlArray
 _step = pb.stepSimulation
 _WF = pb.WORLD_FRAME
@@ -197,12 +200,14 @@ class Simulation:
         self.wrench = np.zeros((self.nb, 6))
         self.acc = np.zeros((nc, K.NAC))
         self.cyc = np.zeros((1, nc, 3))
-        self.sc = np.zeros(10)
+        self.sc = np.zeros(12)
         self.sc[1] = self.dt_s
         self.sc[6] = 1.0
         self.sc[7] = math.inf
         self.sc[8] = 1.0
         self.sc[9] = 1.0  # store the contact outputs (the run loop stores only sample steps)
+        self.sc[10] = 1.0  # dynamic loads on (0 while settling to the installed state)
+        self.sc[11] = 0.0  # static loads ramp with the dynamic ones (1: already on, installed)
         self.step_index = 0
         self.t = 0.0
         self.configure(design.run)
@@ -239,6 +244,9 @@ class Simulation:
         self._bind()
         self.read_states()
         self._warm_up()
+        self.installed: dict | None = None
+        if design.settle.enabled:
+            self.installed = self.settle()
 
     def _warm_up(self) -> None:
         """Load (or compile) the kernels now, on copies, so the first step is not slow."""
@@ -251,6 +259,165 @@ class Simulation:
         (self.cs[:], self.co[:], self.aprev[:], self.aout[:], self.acc[:], self.cyc[:],
          self.wrench[:], self.lv[:], self.status[:], self.rot[:]) = keep
         self.sc[6] = sc6
+
+    # ----------------------------------------------------------------- installed state
+    def _set_state(self, bodies: np.ndarray, joint_q: list[float], scale_v: float) -> None:
+        """Put every body at the given COM poses (free bodies) / joint positions (multibodies),
+        with velocities scaled by ``scale_v`` (0: at rest)."""
+        cid = self._cid
+        for info in self.world.bodies:
+            if info.mb in self._free:
+                b = bodies[info.slot]
+                _rbpo(info.mb, b[:3].tolist(), b[3:7].tolist(), physicsClientId=cid)
+                _rbv(info.mb, (b[7:10] * scale_v).tolist(), (b[10:13] * scale_v).tolist(),
+                     physicsClientId=cid)
+        for d, q in zip(self.world.joint_dofs, joint_q, strict=True):
+            qd = _gjs(d.mb, [d.pb_index], physicsClientId=cid)[0][1]
+            _rjs(d.mb, d.pb_index, q, qd * scale_v, physicsClientId=cid)
+
+    def _joint_q(self) -> list[float]:
+        cid = self._cid
+        return [_gjs(d.mb, [d.pb_index], physicsClientId=cid)[0][0] for d in self.world.joint_dofs]
+
+    def _residuals(self) -> tuple[np.ndarray, np.ndarray]:
+        """Net force (N) and torque (N*m) on each body at rest in the current state: one step from
+        rest gives a = F/m exactly (semi-implicit Euler), the state is then put back."""
+        self.read_states()
+        bodies = self.bs.copy()
+        bodies[:, 7:] = 0.0
+        q = self._joint_q()
+        self._set_state(bodies, q, 0.0)
+        keep = self.cs.copy()
+        self.read_states()
+        self.compute()
+        self._apply_wrenches()
+        _step(self._cid)
+        self.read_states()
+        f = np.zeros(self.nb)
+        tq = np.zeros(self.nb)
+        for info in self.world.bodies:
+            a = self.bs[info.slot, 7:10] / self.dt_s
+            alpha = self.bs[info.slot, 10:13] / self.dt_s
+            r = self.rot[info.slot]
+            inertia = r @ np.diag(info.moments) @ r.T
+            f[info.slot] = info.mass_kg * float(np.linalg.norm(a))
+            tq[info.slot] = float(np.linalg.norm(inertia @ alpha))
+        self.cs[:] = keep
+        self._set_state(bodies, q, 0.0)
+        self.read_states()
+        return f, tq
+
+    def settle(self) -> dict:
+        """Relax to the installed state (see ``combviz.spec.model.Settle``); returns what it did:
+        steps, time, the largest residual force over weight, per-body residual force (N) and
+        torque (N*m) and COM displacement from the assembly position (m)."""
+        st = self.design.settle
+        w = self.world
+        a = w.arrays
+        cp = a["cp"]
+        cid = self._cid
+        names = list(self.design.contacts)
+        off = [i for i, n in enumerate(names) if self.design.contacts[n].group in set(st.frictionless_groups)]
+        mu = cp[off, K.CP_MUS].copy(), cp[off, K.CP_MUK].copy()
+        cp[off, K.CP_MUS] = 0.0
+        cp[off, K.CP_MUK] = 0.0
+        if st.initial or st.initial_joints:
+            self._initial_state(st)
+        self.sc[10] = 0.0  # dynamic loads off
+        self.sc[11] = 1.0  # static loads on at once
+        self.sc[2] = 0.0
+        self.sc[7] = math.inf  # no window accumulation
+        decay = math.exp(-st.damping_rate_per_s * self.dt_s)
+        weights = np.array([max(i.mass_kg, 1e-12) for i in sorted(w.bodies, key=lambda i: i.slot)])
+        g = float(np.linalg.norm(self.design.gravity.vector_m_s2)) or 1.0
+        n_max = int(math.ceil(st.max_duration_s / self.dt_s))
+        wall0 = time.perf_counter()
+        free = [(i.mb, i.slot) for i in w.bodies if i.mb in self._free]
+        dofs = [(d.mb, d.pb_index) for d in w.joint_dofs]
+        ratio = math.inf
+        n = 0
+        try:
+            while n < n_max:
+                self.step()
+                n += 1
+                for mb, slot in free:  # every velocity decays: damped relaxation
+                    b = self.bs[slot]
+                    v, om = _gbv(mb, cid)
+                    _rbv(mb, [x * decay for x in v], [x * decay for x in om], physicsClientId=cid)
+                for mb, j in dofs:
+                    q, qd = _gjs(mb, [j], physicsClientId=cid)[0][:2]
+                    _rjs(mb, j, q, qd * decay, physicsClientId=cid)
+                if n % 100 == 0:
+                    f, tq = self._residuals()
+                    ratio = float(np.max(f[1:] / (weights * g)))
+                    if ratio < st.tolerance:
+                        break
+            f, tq = self._residuals()
+            ratio = float(np.max(f[1:] / (weights * g)))
+        finally:
+            cp[off, K.CP_MUS], cp[off, K.CP_MUK] = mu
+        self.read_states()
+        bodies = self.bs.copy()
+        bodies[:, 7:] = 0.0
+        self._set_state(bodies, self._joint_q(), 0.0)
+        self.read_states()
+        self.step_index = 0
+        self.t = 0.0
+        self.sc[6] = 1.0
+        self.sc[10] = 1.0
+        self.aprev[:] = 0.0
+        _, com0, _, _ = w.initial_frames()
+        disp = self.bs[:, :3] - com0
+        return {
+            "steps": n, "wall_s": time.perf_counter() - wall0,
+            "converged": ratio < st.tolerance, "residual_over_weight": ratio,
+            "residual_force_n": {i.name: float(f[i.slot]) for i in w.bodies},
+            "residual_torque_n_m": {i.name: float(tq[i.slot]) for i in w.bodies},
+            "com_displacement_m": {i.name: disp[i.slot].tolist() for i in w.bodies},
+        }
+
+    def _initial_state(self, st) -> None:
+        w = self.world
+        bodies = self.bs.copy()
+        for info in w.bodies:
+            ib = st.initial.get(info.name)
+            if ib is not None and info.mb in self._free:
+                r_body = _quat_matrix(ib.quaternion_xyzw)
+                bodies[info.slot, :3] = ib.com_m
+                bodies[info.slot, 3:7] = matrix_to_quat(r_body @ info.rot0)
+        q = self._joint_q()
+        for k, d in enumerate(w.joint_dofs):
+            vals = st.initial_joints.get(d.joint)
+            if vals is not None:
+                q[k] = vals[d.dof]
+        self._set_state(bodies, q, 0.0)
+        self.read_states()
+
+    def state_of_bodies(self) -> tuple[dict[str, dict], dict[str, list[float]]]:
+        """The current state as ``Settle.initial`` / ``initial_joints`` entries."""
+        self.read_states()
+        out = {}
+        for info in self.world.bodies:
+            if info.mb in self._free:
+                r_body = self.rot_of(info.slot) @ info.rot0.T
+                out[info.name] = {"com_m": self.bs[info.slot, :3].tolist(),
+                                  "quaternion_xyzw": list(matrix_to_quat(r_body))}
+        joints: dict[str, list[float]] = {}
+        q = self._joint_q()
+        for d, v in zip(self.world.joint_dofs, q, strict=True):
+            joints.setdefault(d.joint, []).append(float(v))
+        return out, joints
+
+    def rot_of(self, slot: int) -> np.ndarray:
+        """Principal-frame rotation matrix of the body in ``slot`` (current state)."""
+        return _quat_matrix(self.bs[slot, 3:7])
+
+    def body_frame(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(R, p0): the body frame's rotation from the assembly frame and the world position of
+        the assembly-frame origin carried by the body, so p_world = p0 + R @ p_assembly."""
+        info = next(i for i in self.world.bodies if i.name == name)
+        r = self.rot_of(info.slot) @ info.rot0.T
+        return r, self.bs[info.slot, :3] - r @ info.com_m
 
     # ----------------------------------------------------------------- pybullet I/O
     def read_states(self) -> None:
@@ -309,7 +476,8 @@ class Simulation:
         self._custom_forces()
         K.assemble_contacts(self.bs, a["ci"], self.co, self.wrench)
         K.spring_forces(self.bs, self.rot, a["sp"], a["si"], self.wrench)
-        K.load_forces(self.bs, self.rot, self.t, self.sc[2], a["lp"], a["li"], a["csv_t"],
+        K.load_forces(self.bs, self.rot, self.t, self.sc[2], self.sc[10], self.sc[11] > 0.5,
+                      a["lp"], a["li"], a["csv_t"],
                       a["csv_v"], a["csv_off"], self.lv, self.wrench)
         K.accelerometers(self.bs, self.rot, a["ap"], a["ai"], self.aprev, a["g"], self.dt_s,
                          self.sc[6] > 0.5, self.aout)
@@ -463,6 +631,15 @@ class Simulation:
             window_start_s=t_win, t_end_s=self.t, cycle_s=cycle, steps=self.step_index,
             wall_s=wall, interrupted=interrupted, stability=list(self.world.stability),
         )
+
+
+def _quat_matrix(q) -> np.ndarray:
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
 
 
 def _stack(dicts: list[dict]) -> dict[str, np.ndarray]:

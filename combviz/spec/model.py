@@ -363,23 +363,35 @@ class NormalLaw(Strict):
 
     For hertz, ``hertz_n_per_m1_5`` may be given, else it is computed from the materials'
     E and nu and the contact curvature: k_h = 4/3 E* sqrt(R_eq).  F is never negative.
+    ``series_stiffness_n_per_m`` (hertz): the structure behind the contact (e.g. a bracket in
+    bending), a linear spring in series: delta = (F/k_h)^(2/3) + F/k_s.
     """
 
     law: str = "linear"
     stiffness_n_per_m: Q("N/m", gt=0) | None = None
     hertz_n_per_m1_5: Q("N/m**1.5", gt=0) | None = None
+    series_stiffness_n_per_m: Q("N/m", gt=0) | None = None
     damping_n_s_per_m: Q("N*s/m", ge=0) = 0.0
     params: dict[str, float] = Field(default_factory=dict)
 
 
 class FrictionLaw(Strict):
     """Friction law. bristle: elasto-plastic stick spring (stiffness, mu_static, mu_kinetic);
-    coulomb: regularized Coulomb mu_kinetic*N*tanh(|v|/v_eps); none: frictionless."""
+    coulomb: regularized Coulomb mu_kinetic*N*tanh(|v|/v_eps); none: frictionless.
+
+    ``tangential_stiffness`` of the bristle law's stick spring: ``"fixed"`` =
+    ``stiffness_n_per_m``; ``"mindlin"`` = the contact's own initial tangential stiffness
+    k_M = 8 G* a at the current normal load N (Mindlin 1949; Johnson, Contact Mechanics, eq. 7.40),
+    with a = (3 N R / 4 E*)^(1/3) the Hertz contact radius (R the contact's equivalent radius,
+    E* and G* from the contact's ``materials``: 1/G* = (2-nu1)/G1 + (2-nu2)/G2), in series with
+    the structure behind the contact, ``series_stiffness_n_per_m`` (none: rigid)."""
 
     law: str = "bristle"
     mu_static: Q("", ge=0, le=5) = 0.3
     mu_kinetic: Q("", ge=0, le=5) | None = None
     stiffness_n_per_m: Q("N/m", gt=0) = 1.0e7
+    tangential_stiffness: Literal["fixed", "mindlin"] = "fixed"
+    series_stiffness_n_per_m: Q("N/m", gt=0) | None = None
     damping_n_s_per_m: Q("N*s/m", ge=0) = 0.0
     v_eps_m_s: Q("m/s", gt=0) = 1.0e-3
     params: dict[str, float] = Field(default_factory=dict)
@@ -707,6 +719,33 @@ class Run(Strict):
         return self.service_hours
 
 
+class InitialBody(Strict):
+    """A body's pose at the start of the run: COM position (world) and the rotation of its body
+    frame from the assembly frame (quaternion x, y, z, w)."""
+    com_m: PointM
+    quaternion_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+
+
+class Settle(Strict):
+    """Start the run from the installed state: the static equilibrium under gravity and the
+    static loads, found before the dynamics by damped relaxation with the design's own laws
+    (dynamic loads off, every velocity decaying at ``damping_rate_per_s``) until the largest
+    residual force on a body is below ``tolerance`` x its weight (checked every 100 steps).
+    Contacts of ``frictionless_groups`` carry no friction while settling: in service the
+    rubbing at those junctions relieves friction of the static loads; the others (e.g. seals
+    pressed on by static pressure) keep theirs.  The run then starts at rest from the settled
+    state with the static loads already on (only the dynamic part ramps on).
+    ``initial`` (per body) and ``initial_joints`` (per joint, one value per degree of freedom)
+    start the relaxation from a known state (e.g. a previous settle)."""
+    enabled: bool = False
+    frictionless_groups: list[str] = Field(default_factory=list)
+    damping_rate_per_s: Q("1/s", gt=0) = 400.0
+    tolerance: float = Field(1e-5, gt=0, lt=1)
+    max_duration_s: Q("s", gt=0, le=100) = 1.0
+    initial: dict[str, InitialBody] = Field(default_factory=dict)
+    initial_joints: dict[str, list[float]] = Field(default_factory=dict)
+
+
 class Gravity(Strict):
     vector_m_s2: Accel = (0.0, 0.0, -9.80665)
 
@@ -789,6 +828,7 @@ class Design(Strict):
     accelerometers: dict[str, Accelerometer] = Field(default_factory=dict)
     components: dict[str, Component] = Field(default_factory=dict)
     run: Run = Run()
+    settle: Settle = Settle()
     meta: dict[str, object] = Field(default_factory=dict)
 
     @model_validator(mode="before")

@@ -108,6 +108,9 @@ def build_design(spec: CombustorSpec) -> dict:
     L, T, st, col, hula, fs = spec.liner, spec.transition_piece, spec.stops, spec.collar, spec.hula, spec.floating_seals
     mis, op = spec.misalignment, spec.operating_point
     r_liner = L.diameter_m / 2
+    # the reference's 356 mm is the flow diameter (its 0.0995 m^2 section): the fingers and stop
+    # brackets sit on the outer surface, one wall thickness out
+    r_out = r_liner + L.wall_thickness_m
     x_hat = np.array([1.0, 0.0, 0.0])
     machine_x, exit_radial = machine_axes(spec.installation.cant_rad)
     g = gravity_vector(spec.installation)
@@ -116,6 +119,10 @@ def build_design(spec: CombustorSpec) -> dict:
     materials = {
         "stop_steel": {"youngs_modulus_pa": 2.0e11, "poisson_ratio": 0.3,
                        "note": "generic high-temperature alloy elastic constants for the Hertz stops (assumed)"},
+        "nozzle_alloy": {"youngs_modulus_pa": 1.8e11, "poisson_ratio": 0.3,
+                         "note": "nozzle tip / liner collar: nickel alloy at ~400 degC (assumed)"},
+        "seal_alloy": {"youngs_modulus_pa": 1.6e11, "poisson_ratio": 0.3,
+                       "note": "floating seal / TP frame / nozzle face: nickel-cobalt alloy at ~700 degC (assumed)"},
     }
     for k, v in spec.materials.items():
         materials[k] = v
@@ -141,21 +148,30 @@ def build_design(spec: CombustorSpec) -> dict:
         "liner_stop": {"footprint_area_m2": st.footprint_area_m2,
                        "note": "no wear limit given in the reference; footprint assumed"},
     }
-    fric = lambda f: {"law": "bristle", "mu_static": f.mu, "stiffness_n_per_m": f.stiffness_n_per_m}  # noqa: E731
+    def fric(f, series_n_per_m: float | None = None) -> dict:
+        out = {"law": "bristle", "mu_static": f.mu, "stiffness_n_per_m": f.stiffness_n_per_m}
+        if f.mindlin:
+            k_s = f.series_stiffness_n_per_m or series_n_per_m
+            out["tangential_stiffness"] = "mindlin"
+            if k_s:
+                out["series_stiffness_n_per_m"] = k_s
+        return out
     k_def = spec.wear.k_default
     h_def = {"hardness_pa": spec.wear.hardness_default_pa} if spec.wear.hardness_default_pa else {}
 
     # ------------------------------------------------------------------ liner stops
     fa_c = st.per_stop("fore_aft_clearance_m")
     lat_c = st.per_stop("lateral_clearance_m")
-    r_b = r_liner + st.bracket_height_m
+    r_b = r_out + st.bracket_height_m
     for i in range(st.count):
         phi = st.start_angle_rad + 2 * math.pi * i / st.count
         er, et = radial(phi), tangential(phi)
         base = r_b * er
         junction = f"stop_{i + 1}"
         common = {"group": "liner_stops", "junction": junction, "materials": ["stop_steel", "stop_steel"],
-                  "normal": {"law": "hertz", "damping_n_s_per_m": st.damping_n_s_per_m},
+                  "normal": {"law": "hertz", "damping_n_s_per_m": st.damping_n_s_per_m,
+                             **({"series_stiffness_n_per_m": st.bracket_stiffness_n_per_m}
+                                if st.bracket_stiffness_n_per_m else {})},
                   "friction": fric(st.friction),
                   "wear": {"law": "archard", "k": k_def, "side": "a", "component": "liner_stop",
                            "temperature_k": st.temperature_k, **h_def}}
@@ -188,6 +204,19 @@ def build_design(spec: CombustorSpec) -> dict:
     g_perp = np.array([0.0, g[1], g[2]])
     down = g_perp / np.linalg.norm(g_perp) if np.linalg.norm(g_perp) > 1e-9 else np.array([0.0, 0.0, -1.0])
     noz_off = np.array([0.0, *mis.fuel_nozzle_offset_m])
+    k_collar, k_nozzle_axial = col.stiffness_n_per_m, None
+    if col.nozzle_length_m:
+        e, do, di, ln = (col.nozzle_youngs_modulus_pa, col.nozzle_outer_diameter_m,
+                         col.nozzle_inner_diameter_m, col.nozzle_length_m)
+        i_b = math.pi / 64 * (do**4 - di**4)
+        k_bend = 3 * e * i_b / ln**3  # cantilever tip, radial: 2 spheres share the nozzle
+        k_collar = 1.0 / (1.0 / col.stiffness_n_per_m + 2.0 / k_bend)
+        k_nozzle_axial = e * math.pi / 4 * (do**2 - di**2) / ln / 2
+        assumptions.append(
+            f"fuel nozzle: a {1e3 * ln:.0f} mm cantilever tube ({1e3 * do:.0f}/{1e3 * di:.0f} mm, "
+            f"E {e / 1e9:.0f} GPa): bending {k_bend:.3g} N/m radially in series with the local "
+            f"contact {col.stiffness_n_per_m:.3g} N/m: {k_collar:.3g} N/m per sphere; axially EA/L")
+    col_mat = {"materials": [col.material, col.material]} if col.material else {}
     for name, dx in (("collar_fwd", -col.sphere_spacing_m / 2), ("collar_aft", col.sphere_spacing_m / 2)):
         c = np.array([col.x_m + dx, 0.0, 0.0]) + noz_off
         touch = c - col.sphere_radius_m * down  # the liner hangs on the spheres' tops
@@ -197,9 +226,9 @@ def build_design(spec: CombustorSpec) -> dict:
             "a": {"center_m": _l(c), "radius_m": col.sphere_radius_m},
             "b": {"point_m": [0.0, 0.0, 0.0], "axis": [1.0, 0.0, 0.0],
                   "radius_m": col.sphere_radius_m + col.radial_clearance_m},
-            "normal": {"law": "linear", "stiffness_n_per_m": col.stiffness_n_per_m,
+            "normal": {"law": "linear", "stiffness_n_per_m": k_collar,
                        "damping_n_s_per_m": col.damping_n_s_per_m},
-            "friction": fric(col.friction),
+            "friction": fric(col.friction, k_nozzle_axial), **col_mat,
             "wear": {"law": "archard", "k": k_def, "side": "a", "component": "nozzle",
                      "temperature_k": col.temperature_k, **h_def,
                      "map": {"body": "a", "origin_m": _l(touch), "u_axis": _l(np.cross(x_hat, down)),
@@ -209,8 +238,9 @@ def build_design(spec: CombustorSpec) -> dict:
 
     # ------------------------------------------------------------------ hula seal
     x_h = L.length_m - hula.x_from_liner_aft_m
-    r_f = r_liner + hula.finger_height_m
+    r_f = r_out + hula.finger_height_m
     r_bore = r_f + hula.sphere_radius_m
+    # geometric offsets (assembly frame): the installed hula offset is an outcome (combustor.install)
     shift = np.array([0.0, *mis.tp_bore_offset_m]) - np.array([0.0, *mis.liner_tp_offset_m])
     tilt = _rot_z(-mis.liner_tp_tilt_rad[1]) @ _rot_y(-mis.liner_tp_tilt_rad[0])
     bore_axis = tilt @ x_hat
@@ -277,7 +307,7 @@ def build_design(spec: CombustorSpec) -> dict:
                       {"type": "pin", "axis": other}],
             "stiffness": [am.kz_n_per_m, am.ky_n_per_m, 0.0, 0.0],
             "damping": [am.cz_n_s_per_m, am.cy_n_s_per_m, 0.0, 0.0],
-            "breakaway": [0.0, 0.0, am.breakaway_torque_n_m, 0.0],
+            "breakaway": [0.0, am.lateral_breakaway_n, am.breakaway_torque_n_m, 0.0],
             "rest_position": [mis.tp_nozzle_offset_m[0], mis.tp_nozzle_offset_m[1], 0.0, 0.0],
             "note": (f"aft mount: longitudinal (Kz) and lateral (Ky) sliding springs, hinge about the "
                      f"{am.hinge_axis} axis with break-away torque, free rotation about the other "
@@ -293,6 +323,7 @@ def build_design(spec: CombustorSpec) -> dict:
     ys = (np.linspace(-0.4, 0.4, fs.sub_contacts) * fs.contact_length_m if fs.sub_contacts > 1
           else np.zeros(1))
     loads: dict[str, dict] = {}
+    seal_mat = {"materials": [fs.material, fs.material]} if fs.material else {}
     for which, s in (("outer", 1.0), ("inner", -1.0)):
         seal = getattr(fs, which)
         body = f"{which}_seal"
@@ -316,7 +347,7 @@ def build_design(spec: CombustorSpec) -> dict:
                 "b": {"point_m": _l(edge_n + fs.edge_radius_m * e1), "normal": _l(n_face)},
                 "normal": {"law": "linear", "stiffness_n_per_m": fs.normal_stiffness_n_per_m,
                            "damping_n_s_per_m": fs.damping_n_s_per_m},
-                "friction": fric(fs.friction),
+                "friction": fric(fs.friction), **seal_mat,
                 "wear": {**wear_common, "map": {"body": "a", "origin_m": _l(mid_n), "u_axis": _l(e2),
                                                 "v_axis": _l(s * e3), "size_m": [fs.contact_length_m * 1.3, 0.04],
                                                 "cells": [81, 21], "surface": f"{body}_nozzle_face"}},
@@ -332,7 +363,7 @@ def build_design(spec: CombustorSpec) -> dict:
                 "b": {"point_m": _l(edge_t - s * fs.edge_radius_m * e3), "normal": _l(s * e3)},
                 "normal": {"law": "linear", "stiffness_n_per_m": fs.normal_stiffness_n_per_m,
                            "damping_n_s_per_m": fs.damping_n_s_per_m},
-                "friction": fric(fs.friction),
+                "friction": fric(fs.friction), **seal_mat,
                 "wear": {**wear_common, "map": {"body": "a", "origin_m": _l(mid_t), "u_axis": _l(e2),
                                                 "v_axis": _l(e1), "size_m": [fs.contact_length_m * 1.3, 0.04],
                                                 "cells": [81, 21], "surface": f"{body}_tp_face"}},
@@ -355,37 +386,58 @@ def build_design(spec: CombustorSpec) -> dict:
     dyn = op.dynamic_pressure
     harm = [h.model_dump(exclude_none=True) for h in dyn.harmonics]
 
-    def shifted(extra: float) -> list[dict]:
+    def shifted(delay_rad: float, sign: float) -> list[dict]:
+        """The pressure harmonics delayed (delay_rad at the fundamental, proportional to each
+        harmonic's frequency) and, for a surface the pressure pushes against the load's
+        direction, turned by pi."""
         out = []
         for h in harm:
             h2 = dict(h)
-            h2["phase_rad"] = float(h.get("phase_rad", 0.0)) + extra * h["frequency_hz"] / harm[0]["frequency_hz"]
+            h2["phase_rad"] = (float(h.get("phase_rad", 0.0)) + delay_rad * h["frequency_hz"] / harm[0]["frequency_hz"]
+                               + (math.pi if sign < 0 else 0.0))
             out.append(h2)
         return out
 
+    # areas from the surfaces the pressure acts on: F2 on the TP's inlet end (its bore section),
+    # F3 on its aft frame (height x width, the width 2 pi r / cans of the first-stage nozzle)
+    a2_area = op.a1_m2 * op.a2_ratio if op.a2_ratio is not None else math.pi * r_bore**2
+    exit_w = 2 * math.pi * T.exit_mean_radius_m / spec.installation.cans
+    a3_area = op.a1_m2 * op.a3_ratio if op.a3_ratio is not None else T.aft_frame_height_m * exit_w
+    # phases: a travelling acoustic wave from the head, delay omega x / c
+    c_liner = math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * op.liner_gas_temperature_k)
+    c_tp = math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * op.tp_gas_temperature_k)
+    omega = 2 * math.pi * harm[0]["frequency_hz"] if harm else 0.0
+    psi = op.psi_rad if op.psi_rad is not None else omega * x_tp0 / c_liner
+    xi = op.xi_rad if op.xi_rad is not None else omega * (x_tp0 / c_liner + T.length_m / c_tp)
     a3 = spec.installation.cant_rad if op.f3_angle_rad is None else op.f3_angle_rad
     f3_dir = np.array([math.cos(a3) * math.cos(op.f3_yaw_rad), math.cos(a3) * math.sin(op.f3_yaw_rad),
                        math.sin(a3)])
     f2_dir = np.array([math.cos(op.f2_angle_rad) * math.cos(op.f2_yaw_rad),
                        math.cos(op.f2_angle_rad) * math.sin(op.f2_yaw_rad), math.sin(op.f2_angle_rad)])
+    # the dynamic (internal) pressure pushes the liner's dome upstream (against F1's +x), the TP's
+    # inlet end downstream (+x) and the TP's aft end upstream (against F3's exit direction): the
+    # walls of a duct carry p (A_in x_in - A_out x_out); the static loads keep their directions
     stations = (
-        ("F1", "liner", op.a1_m2, op.f1_static_n, 0.0, [0.0, *op.f1_offset_m], [1.0, 0.0, 0.0]),
-        ("F2", "tp", op.a1_m2 * op.a2_ratio, op.f2_static_n, op.psi_rad, [x_tp0, *op.f2_offset_m],
-         _l(f2_dir)),
-        ("F3", "tp", op.a1_m2 * op.a3_ratio, op.f3_static_n, op.xi_rad,
+        ("F1", "liner", op.a1_m2, op.f1_static_n, 0.0, -1.0, [0.0, *op.f1_offset_m], [1.0, 0.0, 0.0]),
+        ("F2", "tp", a2_area, op.f2_static_n, psi, 1.0, [x_tp0, *op.f2_offset_m], _l(f2_dir)),
+        ("F3", "tp", a3_area, op.f3_static_n, xi, -1.0,
          _l(exit_c + np.array([0.0, *op.f3_offset_m])), _l(f3_dir)),
     )
-    for name, body, area, static_n, phase, point, direction in stations:
+    for name, body, area, static_n, phase, sign, point, direction in stations:
         if area <= 0:
             continue
         ld = {"body": body, "kind": "pressure", "area_m2": area, "direction": direction, "frame": "world",
-              "point_m": point, "static": static_n / area, "harmonics": shifted(phase),
-              "note": f"{name} = {name}s + p_dyn(t - phase) x area"}
+              "point_m": point, "static": static_n / area, "harmonics": shifted(phase, sign),
+              "note": (f"{name} = {name}s {'-' if sign < 0 else '+'} p_dyn(t - {phase:.3f} rad at "
+                       f"the fundamental) x {area:.4g} m^2")}
         if dyn.csv is not None:
-            ld["csv"] = dict(dyn.csv)
+            ld["csv"] = {**dyn.csv, "scale": sign * float(dyn.csv.get("scale", 1.0))}
         loads[name] = ld
-    if dyn.csv is not None and (op.psi_rad or op.xi_rad):
-        assumptions.append("a measured pressure CSV is applied in phase at F2 and F3 (psi, xi apply to harmonics only)")
+    if dyn.csv is not None and (psi or xi):
+        assumptions.append("a measured pressure CSV is applied without delay at F2 and F3 (psi, xi apply to harmonics only)")
+    pressure_meta = {"a2_m2": a2_area, "a3_m2": a3_area, "a2_ratio": a2_area / op.a1_m2,
+                     "a3_ratio": a3_area / op.a1_m2, "psi_rad": psi, "xi_rad": xi,
+                     "sound_speed_liner_m_s": c_liner, "sound_speed_tp_m_s": c_tp}
 
     accelerometers = spec.accelerometers or _default_accelerometers(L, x_tp0, x_tp1, r_liner)
 
@@ -396,10 +448,11 @@ def build_design(spec: CombustorSpec) -> dict:
         "contacts": contacts, "loads": loads, "accelerometers": accelerometers,
         "components": components, "run": spec.run.model_dump(),
         "meta": {**spec.meta, "template": "combustor", "can_position": spec.installation.can_position,
+                 "start": spec.installation.start,
                  "clock_angle_deg": clock_angle_deg(spec.installation), "assumptions": assumptions,
                  "masses_kg": {"liner": L.mass_kg, "tp": T.mass_kg, "inner_seal": fs.inner.mass_kg,
                                "outer_seal": fs.outer.mass_kg},
-                 "hula_finger_limit_m": h_lim},
+                 "hula_finger_limit_m": h_lim, "hula_plane_x_m": x_h, "pressure_loads": pressure_meta},
     }
     return design
 

@@ -23,6 +23,10 @@ Vec2Rad = tuple[Q("rad"), Q("rad")]
 
 class Installation(Strict):
     can_position: int = Field(1, ge=1, description="1 = 12 o'clock, clockwise looking downstream")
+    # "installed": the run starts from the static equilibrium under gravity and the static loads,
+    # with the misalignment offsets and stop clearances as installed (combustor.install);
+    # "assembly": from the weightless assembly position (gravity and loads ramp on)
+    start: Literal["installed", "assembly"] = "installed"
     cans: int = Field(14, ge=1, le=64)
     cant_rad: Q("rad", ge=0, le=1.2) = 0.2269
     gravity_m_s2: Q("m/s**2", ge=0) = 9.80665
@@ -64,6 +68,8 @@ class AftMount(Strict):
     ky_n_per_m: Q("N/m", gt=0)
     cz_n_s_per_m: Q("N*s/m", ge=0) = 2000.0
     cy_n_s_per_m: Q("N*s/m", ge=0) = 500.0
+    # friction of the lateral sliding joint (a clevis sliding on its pin): break-away force
+    lateral_breakaway_n: Q("N", ge=0) = 0.0
     breakaway_torque_n_m: Q("N*m", ge=0)
     radial_offset_m: Q("m") = -0.05
     # the hinge (with the break-away torque) turns about this axis; the other rotation out of
@@ -76,13 +82,20 @@ class TransitionPiece(MovingPart):
     overlap_m: Q("m", gt=0) = 0.10
     com_fraction: float = Field(0.45, gt=0, lt=1)
     aft_frame_height_m: Q("m", gt=0) = 0.20
+    # radius of the first-stage nozzle's mean line: the aft frame's width is 2 pi r / cans
+    exit_mean_radius_m: Q("m", gt=0) = 0.89
     forward_support: ForwardSupport = ForwardSupport()
     aft_mount: AftMount
 
 
 class Friction(Strict):
+    """Bristle friction of a junction.  ``mindlin = true``: the stick spring is the contact's own
+    Mindlin stiffness 8 G* a(N) at the current load, in series with ``series_stiffness_n_per_m``
+    (the structure behind the contact, if given); else the fixed ``stiffness_n_per_m``."""
     mu: Q("", ge=0, le=5) = 0.3
     stiffness_n_per_m: Q("N/m", gt=0) = 1.0e7
+    mindlin: bool = False
+    series_stiffness_n_per_m: Q("N/m", gt=0) | None = None
 
 
 class Stops(Strict):
@@ -98,6 +111,8 @@ class Stops(Strict):
     fore_aft_clearance_m: Q("m", ge=0, le=0.01) | list[Q("m", ge=0, le=0.01)] = 2.5e-4
     lateral_clearance_m: Q("m", ge=0, le=0.01) | list[Q("m", ge=0, le=0.01)] = 2.5e-4
     damping_n_s_per_m: Q("N*s/m", ge=0) = 200.0
+    # the slotted bracket welded to the liner, in series with each face's Hertz contact (None: rigid)
+    bracket_stiffness_n_per_m: Q("N/m", gt=0) | None = None
     friction: Friction = Friction()
     temperature_k: Q("K", gt=0) = 623.15
     footprint_area_m2: Q("m**2", gt=0) = 2.5e-4
@@ -122,6 +137,13 @@ class Collar(Strict):
     sphere_spacing_m: Q("m", gt=0) = 0.012
     radial_clearance_m: Q("m", ge=0, le=0.01) = 2.5e-4
     stiffness_n_per_m: Q("N/m", gt=0) = 5.0e7
+    # the fuel nozzle as a cantilever from the end cover, in series with the local contact
+    # stiffness (radially: bending 3EI/L^3; along the axis, the rubbing direction: EA/L)
+    nozzle_length_m: Q("m", gt=0) | None = None
+    nozzle_outer_diameter_m: Q("m", gt=0) = 0.05
+    nozzle_inner_diameter_m: Q("m", ge=0) = 0.04
+    nozzle_youngs_modulus_pa: Q("Pa", gt=0) = 1.8e11
+    material: str | None = None
     damping_n_s_per_m: Q("N*s/m", ge=0) = 500.0
     friction: Friction = Friction()
     temperature_k: Q("K", gt=0) = 673.15
@@ -171,6 +193,7 @@ class FloatingSeals(Strict):
     friction: Friction = Friction()
     temperature_k: Q("K", gt=0) = 973.15
     limit_m: Q("m", gt=0) = 7.874e-4
+    material: str | None = None  # elastic constants of edge and faces (for Mindlin friction)
 
 
 class Misalignment(Strict):
@@ -192,10 +215,17 @@ class DynamicPressure(Strict):
 class OperatingPoint(Strict):
     dynamic_pressure: DynamicPressure = DynamicPressure()
     a1_m2: Q("m**2", gt=0) = 0.0995
-    a2_ratio: float = Field(0.5, ge=0)
-    a3_ratio: float = Field(0.8, ge=0)
-    psi_rad: Q("rad") = 0.0
-    xi_rad: Q("rad") = 0.0
+    # None: from the geometry (a2: the TP inlet bore; a3: the aft frame, height x 2 pi r / cans)
+    a2_ratio: float | None = Field(None, ge=0)
+    a3_ratio: float | None = Field(None, ge=0)
+    # None: the acoustic delay of a travelling wave from the head, omega x / c, with the speed of
+    # sound c = sqrt(gamma R T) of the liner gas to the interface and of the TP gas beyond it
+    psi_rad: Q("rad") | None = None
+    xi_rad: Q("rad") | None = None
+    liner_gas_temperature_k: Q("K", gt=0) = 1923.15
+    tp_gas_temperature_k: Q("K", gt=0) = 1358.15
+    gamma: float = Field(1.3, gt=1, lt=1.7)
+    gas_constant_j_per_kg_k: Q("J/(kg*K)", gt=0) = 287.0
     f1_static_n: Q("N") = 0.0
     f2_static_n: Q("N") = 0.0
     f3_static_n: Q("N") = 0.0

@@ -157,7 +157,12 @@ def load_design_dict(raw: dict[str, Any], *, file: Path, overrides: dict | None 
     generated = raw.get("template") is not None
     raw = expand_template(raw, file=file, overrides=overrides, session_file=session_file)
     try:
-        return Design.model_validate(raw)
+        design = Design.model_validate(raw)
+        if generated and raw.get("meta", {}).get("start") == "installed":
+            from combviz.combustor.install import install
+
+            design = Design.model_validate(install(raw))
+        return design
     except ValidationError as exc:
         err = validation_to_input_error(
             exc, file=file, overrides=overrides, session_file=session_file

@@ -1,0 +1,139 @@
+"""The installed state of a combustor: where its parts sit under gravity and the static loads.
+
+Before the dynamics the assembly is settled (``Simulation.settle``: damped relaxation to the
+static equilibrium under gravity and the static loads), so each design's own sag — a heavier TP
+on its supports, a liner resting on the fuel nozzle and hanging in its hula fingers — is part of
+its physics, and the run starts from rest in that state. What the declared geometry means:
+
+* **misalignment offsets are geometric**, in the assembly frame, as the drawings and the casing
+  give them: the TP bore against the TP's own support points (``tp_bore_offset_m``, a feature of
+  the TP), the fuel nozzle against the stops (``fuel_nozzle_offset_m``, both on the casing), the
+  TP against the first-stage nozzle at the aft mount. They are not relative to any part's sag,
+  so one number is one physical misalignment in every design. The *installed* hula offset (TP
+  bore axis from the liner's finger-ring centre, the concentricity a field check sees) is an
+  outcome: it carries the liner's aft weight on the fingers and cannot be chosen. It is
+  reported (``meta.installed.hula_offset_m``), as is the installed collar gap.
+* **stop clearances are installed gaps**: the fore-aft (rebound) and lateral clearances are set
+  and checked with the liner in place, so each stop face is shimmed until its installed gap is
+  the declared clearance (to 0.05 µm); a face the sag would close is opened to its clearance.
+
+While settling, the junctions that rub in service are frictionless (the 175 Hz micro-slip
+relieves their friction of the static loads, so the static loads go where the stiffnesses send
+them, not where the assembly order left them); the floating seals keep their friction (pressed on
+by static pressure, it is their only restraint along the seal at a side can).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+HULA_GROUPS = ("hula_top", "hula_side", "hula_bottom", "hula_oblique")
+# while settling, junctions that rub in service (175 Hz micro-slip relieves their friction of the
+# static loads) are frictionless; the floating seals, pressed on by static pressure and sliding
+# little, keep theirs (without it a seal has no lateral restraint at a side can)
+FRICTIONLESS_GROUPS = ("liner_stops", "nozzle_liner", *HULA_GROUPS)
+TOL_M = 5e-8
+MAX_ITER = 8
+
+
+def _faces(raw: dict) -> list[str]:
+    return [n for n, c in raw["contacts"].items()
+            if c.get("group") == "liner_stops" and "clearance_m" in c]
+
+
+def _fingers(raw: dict) -> list[str]:
+    return [n for n, c in raw["contacts"].items() if c.get("group") in HULA_GROUPS]
+
+
+def apply_shims(raw: dict, bore_shim_m: np.ndarray, face_shim_m: dict[str, float]) -> dict:
+    """A copy of the design dict with the TP bore moved by ``bore_shim_m`` (assembly frame, on
+    the TP) and each stop face's ground sphere moved away from the liner's by its shim (the gap
+    grows by the shim)."""
+    out = dict(raw)
+    contacts = {n: dict(c) for n, c in raw["contacts"].items()}
+    for n in _fingers(raw):
+        b = dict(contacts[n]["b"])
+        b["point_m"] = [float(p + s) for p, s in zip(b["point_m"], bore_shim_m, strict=True)]
+        contacts[n]["b"] = b
+    for n, s in face_shim_m.items():
+        a = np.asarray(contacts[n]["a"]["center_m"], float)
+        b = dict(contacts[n]["b"])
+        cb = np.asarray(b["center_m"], float)
+        b["center_m"] = (cb - s * (a - cb) / np.linalg.norm(a - cb)).tolist()
+        contacts[n]["b"] = b
+    out["contacts"] = contacts
+    return out
+
+
+def hula_offset_m(sim, raw: dict) -> np.ndarray:
+    """Installed offset (y, z) of the TP bore axis from the liner's finger-ring centre, in the
+    hula plane, in the liner's frame."""
+    f = raw["contacts"][_fingers(raw)[0]]
+    ring = np.array([raw["meta"]["hula_plane_x_m"], 0.0, 0.0])
+    r_l, p_l = sim.body_frame("liner")
+    r_t, p_t = sim.body_frame("tp")
+    ring_w = p_l + r_l @ ring
+    bp_w = p_t + r_t @ np.asarray(f["b"]["point_m"], float)
+    ax_w = r_t @ np.asarray(f["b"]["axis"], float)
+    ax_w /= np.linalg.norm(ax_w)
+    closest = bp_w + ax_w * float((ring_w - bp_w) @ ax_w)
+    rel = r_l.T @ (closest - ring_w)
+    return rel[1:]
+
+
+def face_gaps_m(sim, raw: dict) -> dict[str, float]:
+    """Installed gap of every stop face with a clearance (negative: closed)."""
+    from combviz.engine import kernel as K
+
+    sim.read_states()
+    sim.compute()
+    names = list(raw["contacts"])
+    return {n: -float(sim.co[names.index(n), K.CO_DELTA]) for n in _faces(raw)}
+
+
+def install(raw: dict) -> dict:
+    """The design dict (raw, from ``build_design``) with its stop faces shimmed so that the
+    installed gaps are the declared clearances, and ``settle`` set to start from that state.
+    ``meta.installed`` records the shims, the residual, each body's sag and the installed hula
+    offset and collar loads."""
+    from combviz.engine.sim import Simulation
+    from combviz.spec.model import Design
+
+    clearances_m = {n: float(raw["contacts"][n]["clearance_m"]) for n in _faces(raw)}
+    bore = np.zeros(3)  # the bore is never shimmed (its offset is geometric; see above)
+    faces = {n: 0.0 for n in _faces(raw)}
+    settle = {**raw.get("settle", {}), "enabled": True, "frictionless_groups": list(FRICTIONLESS_GROUPS)}
+    history = []
+    state = None
+    for it in range(1, MAX_ITER + 1):
+        cur = apply_shims(raw, bore, faces)
+        cur["settle"] = {**settle, **(state or {})}
+        sim = Simulation(Design.model_validate(cur))
+        try:
+            off = hula_offset_m(sim, cur)
+            gaps = face_gaps_m(sim, cur)
+            info = sim.installed
+            bodies, joints = sim.state_of_bodies()
+        finally:
+            sim.close()
+        state = {"initial": bodies, "initial_joints": joints}
+        err_f = {n: clearances_m[n] - g for n, g in gaps.items()}
+        worst = max([abs(e) for e in err_f.values()], default=0.0)
+        history.append(worst)
+        if worst < TOL_M:
+            break
+        for n, e in err_f.items():
+            faces[n] += e
+    cur["settle"] = {**settle, **state}
+    disp = info["com_displacement_m"]
+    cur["meta"] = {**cur["meta"], "installed": {
+        "iterations": len(history), "worst_error_m": history[-1], "converged": history[-1] < TOL_M,
+        "hula_offset_m": off.tolist(),
+        "face_shims_m": faces, "residual_over_weight": info["residual_over_weight"],
+        "settle_steps": info["steps"],
+        "com_displacement_m": disp,
+        "sag_m": {b: float(math.hypot(*v[1:])) for b, v in disp.items()},
+    }}
+    return cur

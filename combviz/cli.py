@@ -69,6 +69,11 @@ def cmd_run(args) -> int:
     out = _out_dir(args, sess.name)
     if out.exists() and not out.is_dir():
         raise InputError("output path exists and is not a folder", file=str(out), key="--out")
+    ens = None
+    if args.ensemble:  # checked before anything runs: a session without one is refused
+        from combviz.studies.ensemble import session_ensemble
+
+        ens = session_ensemble(args.session)
     run = sess.run
     print(f"combviz: {sess.name}: design '{sess.design.name or sess.design_path.stem}' "
           f"({len(sess.design.bodies)} bodies, {len(sess.design.contacts)} contacts), "
@@ -83,8 +88,9 @@ def cmd_run(args) -> int:
                                   magnification=args.magnification)
         with rec.attach(sim) if rec else contextlib.nullcontext():
             res = sim.run(run, progress=Progress("simulating", enabled=not args.quiet))
+        extra = _run_ensemble(args, ens, res) if ens is not None and not res.interrupted else None
         summ = write_outputs(res, out, session_name=sess.name, design_file=str(sess.design_path),
-                             add_files=rec.add_files(res) if rec else None)
+                             add_files=rec.add_files(res) if rec else None, extra=extra)
     finally:
         sim.close()
         if rec is not None and (kept := rec.abort()) is not None:  # a run that failed
@@ -124,13 +130,36 @@ def cmd_run(args) -> int:
                 row += (f" {f(v.get('wear_depth_mm'), '9.4f')} {f(v.get('limit_mm'), '9.3f')}"
                         f" {f(v.get('hours_to_limit'), '11,.0f')} {v.get('driver') or '-':>8}")
             lines.append(row)
+    if summ.get("ensemble"):
+        from combviz.studies.ensemble import run_lines
+
+        lines += run_lines(summ["ensemble"])
     if (out / "report.md").exists():
         lines.append(f"  report: {out / 'report.md'}")
     print("\n".join(lines))
-    return 130 if res.interrupted else 0
+    return 130 if res.interrupted or (ens is not None and extra is None) else 0
 
 
-def _run_session(path: str, out: Path, *, quiet: bool) -> tuple[dict, object]:
+def _run_ensemble(args, ens, res) -> dict | None:
+    """{"ensemble": block} of ``combviz run --ensemble`` (None when interrupted: the run is
+    written without it)."""
+    from combviz.outputs import wear_result
+    from combviz.studies.ensemble import run_ensemble
+    from combviz.studies.evaluate import point_figures
+
+    block = run_ensemble(args.session, ens, point_figures(res, wear_result(res)),
+                         scheduler=args.scheduler, workers=args.workers, quiet=args.quiet)
+    if block is None:
+        print("combviz: ensemble interrupted: the run is written without its band",
+              file=sys.stderr)
+        return None
+    return {"ensemble": block}
+
+
+def _run_session(path: str, out: Path, *, quiet: bool,
+                 figures: bool = False) -> tuple[dict, object, dict | None]:
+    """Run and write one session of a comparison; with ``figures`` also the run's study figures
+    (``evaluate.point_figures``, as an ensemble member's are computed)."""
     from combviz.engine.sim import Simulation
     from combviz.outputs import write_outputs
     from combviz.spec.load import load_session
@@ -143,7 +172,12 @@ def _run_session(path: str, out: Path, *, quiet: bool) -> tuple[dict, object]:
         sim.close()
     summ = write_outputs(res, out / sess.name, session_name=sess.name,
                          design_file=str(sess.design_path))
-    return summ, sess
+    if not figures:
+        return summ, sess, None
+    from combviz.outputs import wear_result
+    from combviz.studies.evaluate import point_figures
+
+    return summ, sess, point_figures(res, wear_result(res))
 
 
 def cmd_compare(args) -> int:
@@ -156,18 +190,38 @@ def cmd_compare(args) -> int:
     if sa.name == sb.name:
         raise InputError("the two sessions have the same name", file=str(args.session_b),
                          expected="two different sessions")
-    summ_a, _ = _run_session(args.session_a, out, quiet=args.quiet)
-    summ_b, _ = _run_session(args.session_b, out, quiet=args.quiet)
+    ensembles = None
+    if args.ensemble:  # both must take the same ensemble: members are paired across A and B
+        from combviz.studies.ensemble import compare_ensembles
+
+        ensembles = compare_ensembles(args.session_a, args.session_b)
+    want = ensembles is not None
+    summ_a, _, best_a = _run_session(args.session_a, out, quiet=args.quiet, figures=want)
+    summ_b, _, best_b = _run_session(args.session_b, out, quiet=args.quiet, figures=want)
     a = report_summary(summ_a, sa.design)
     b = report_summary(summ_b, sb.design)
+    block = None
+    if ensembles is not None:
+        from combviz.studies.ensemble import compare_ensemble
+
+        block = compare_ensemble(args.session_a, args.session_b, best_a, best_b,
+                                 ensembles=ensembles, scheduler=args.scheduler,
+                                 workers=args.workers, quiet=args.quiet)
+        if block is None:
+            print("combviz: ensemble interrupted: the comparison is written without its band",
+                  file=sys.stderr)
     md, csv_path = write_comparison(out, a=a, b=b, name_a=sa.design.name or sa.name,
-                                    name_b=sb.design.name or sb.name)
+                                    name_b=sb.design.name or sb.name, ensemble=block)
     print(f"wrote {md} and {csv_path} (runs in {out}/{sa.name}/, {out}/{sb.name}/)")
     for name, s in ((sa.design.name, a), (sb.design.name, b)):
         ih = s.get("inspection_interval_h")
         print(f"  {name}: inspection interval "
               f"{'-' if ih is None else f'{ih:,.0f} h'}, set by {s.get('interval_set_by')}")
-    return 0
+    if block is not None:
+        from combviz.studies.ensemble import compare_lines
+
+        print("\n".join(compare_lines(block)))
+    return 130 if ensembles is not None and block is None else 0
 
 
 def cmd_check(args) -> int:
@@ -258,6 +312,16 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def _ensemble_args(p: argparse.ArgumentParser, help_text: str) -> None:
+    p.add_argument("--ensemble", action="store_true", help=help_text)
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="with --ensemble: run the members on this Dask cluster (default: a local "
+                        "cluster started and stopped here)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="with --ensemble: workers of the local cluster (default: one per core, "
+                        "at most 2)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="combviz", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -270,6 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="recording sample rate (default: 10 per cycle of the highest harmonic)")
     r.add_argument("--magnification", type=float, default=1000.0, metavar="X",
                    help="the recording's 3D motion magnification (default 1000: 1 um shows as 1 mm)")
+    _ensemble_args(r, "after the run, evaluate the session's calibration ensemble and report "
+                      "each group's band (median, spread) beside the best fit")
     r.set_defaults(func=cmd_run)
     c = sub.add_parser("check", help="validate a session or design file")
     c.add_argument("session")
@@ -281,6 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("session_b")
     cp.add_argument("--out", help="output folder (default runs/compare_A_vs_B)")
     cp.add_argument("--quiet", action="store_true")
+    _ensemble_args(cp, "evaluate each calibration-ensemble member on both sessions and report "
+                       "the band of its paired change")
     cp.set_defaults(func=cmd_compare)
     k = sub.add_parser("calibrate", help="fit free parameters to target loads and velocities")
     k.add_argument("session")

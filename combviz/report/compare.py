@@ -178,30 +178,136 @@ def comparison_markdown(rows: list[dict], a: dict, b: dict, name_a: str, name_b:
     return "\n".join(lines).rstrip() + "\n"
 
 
-def comparison_csv(rows: list[dict], name_a: str, name_b: str) -> str:
+# the ensemble's paired-change entry of each compared quantity: (key in the block's groups,
+# SI -> CSV unit); see combviz.studies.ensemble.paired_block
+_ENSEMBLE_KEYS = {"mean_load": ("load_n", 1.0),
+                  "mean_rubbing_velocity": ("rubbing_velocity_m_s", 1e3), "lv": ("lv_w", 1.0)}
+_WORDS = {q[1]: q[5] for q in GROUP_QUANTITIES}
+_WORDS["inspection_interval"] = ("longer interval", "shorter interval")
+ENSEMBLE_CSV_COLUMNS = [
+    "ensemble_members", "ensemble_change_pct_median", "ensemble_change_pct_min",
+    "ensemble_change_pct_max", "ensemble_change_pct_p10", "ensemble_change_pct_p90",
+    "ensemble_change_median", "ensemble_change_min", "ensemble_change_max",
+    "ensemble_members_up", "ensemble_members_down", "ensemble_direction"]
+
+
+def attach_ensemble(rows: list[dict], ensemble: dict | None) -> None:
+    """Give each group quantity row and the interval row its paired-change band
+    (``row["ensemble"]``: the block's entry, plus ``scale`` SI -> CSV unit and ``sign``, the
+    'sign depends on the calibration' note or None)."""
+    if not ensemble:
+        return
+    from combviz.studies.ensemble import direction_text, sign_note
+
+    n = ensemble.get("evaluated") or 0
+    for r in rows:
+        if r["quantity"] == "inspection_interval":
+            p, scale = ensemble.get("inspection_interval_h"), 1.0
+        elif r["quantity"] in _ENSEMBLE_KEYS:
+            key, scale = _ENSEMBLE_KEYS[r["quantity"]]
+            p = ((ensemble.get("groups") or {}).get(r["group"]) or {}).get(key)
+        else:
+            continue
+        if p:
+            more, less = _WORDS[r["quantity"]]
+            r["ensemble"] = {**p, "scale": scale, "sign": sign_note(p, n, more, less),
+                             "direction": direction_text(p, n, more, less)}
+
+
+def _ensemble_csv(r: dict, n: int) -> list[str]:
+    e = r.get("ensemble")
+    if not e:
+        return [""] * len(ENSEMBLE_CSV_COLUMNS)
+    pct, d, sc = e["change_pct"], e["delta"], e["scale"]
+    scaled = [None if d[k] is None else d[k] * sc for k in ("median", "min", "max")]
+    return [str(n), *(_csv_value(pct[k]) for k in ("median", "min", "max", "p10", "p90")),
+            *(_csv_value(x) for x in scaled), str(e["members_up"]), str(e["members_down"]),
+            e["direction"]]
+
+
+def comparison_csv(rows: list[dict], name_a: str, name_b: str,
+                   ensemble: dict | None = None) -> str:
     col_a, col_b = _unique_names(name_a, name_b)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["quantity", "group", "unit", col_a, col_b, "change_pct", "conclusion"])
+    extra = ENSEMBLE_CSV_COLUMNS if ensemble else []
+    w.writerow(["quantity", "group", "unit", col_a, col_b, "change_pct", "conclusion", *extra])
+    n = (ensemble or {}).get("evaluated") or 0
     for r in rows:
         p = r["change_pct"]
         w.writerow([r["quantity"], r["group"], r["unit"], _csv_value(r["a"]),
-                    _csv_value(r["b"]), "" if p is None else f"{p:.3f}", r["conclusion"]])
+                    _csv_value(r["b"]), "" if p is None else f"{p:.3f}", r["conclusion"],
+                    *(_ensemble_csv(r, n) if ensemble else [])])
     return buf.getvalue()
 
 
-def write_comparison(out_dir: Path, *, a: dict, b: dict, name_a: str,
-                     name_b: str) -> tuple[Path, Path]:
+def _pct_band_md(b: dict) -> tuple[str, str, str]:
+    """median, 'min to max', '10 to 90 %' of a band of % changes."""
+    if not b.get("n"):
+        return DASH, DASH, DASH
+    dec = DASH if b.get("p10") is None else f"{b['p10']:+.1f} to {b['p90']:+.1f} %"
+    return f"{b['median']:+.1f} %", f"{b['min']:+.1f} to {b['max']:+.1f} %", dec
+
+
+def ensemble_markdown(rows: list[dict], ensemble: dict) -> list[str]:
+    """The comparison's 'Calibration ensemble' section."""
+    n, total = ensemble.get("evaluated") or 0, ensemble.get("members") or 0
+    lines = ["## Calibration ensemble: prediction band of each change", "",
+             f"Each of the {total} members of the calibration ensemble ({ensemble.get('source')}) "
+             "is run on both designs; the band is of each member's own change (B − A) / A, "
+             f"over the {n} members evaluated on both: median, min to max"
+             + (" and 10–90 %" if n >= 5 else "") + ". The best fit's change (the tables above) "
+             "is beside it. The band spans parameter sets that all fit the calibration targets "
+             "within tolerance; it does not include model-form error.", ""]
+    for f in ensemble.get("failed") or []:
+        lines.append(f"- member {f['member']} failed and is left out: {f['error']}")
+    if ensemble.get("failed"):
+        lines.append("")
+    table, last = [], None
+    for r in rows:
+        e = r.get("ensemble")
+        if not e:
+            continue
+        if r["quantity"] == "inspection_interval":
+            cell = "inspection interval"
+            q = ""
+        else:
+            cell = group_label(r["group"]) if r["group"] != last else " "
+            q = _MD_QUANTITY[r["quantity"]]
+        last = r["group"]
+        med, rng, dec = _pct_band_md(e["change_pct"])
+        word = f"**{e['sign']}**" if e["sign"] else e["direction"]
+        table.append([cell, q, _pct_md(r["change_pct"]), med, rng, *([dec] if n >= 5 else []),
+                      word])
+    lines += [md_table(["group", "quantity", "best fit", "ensemble median", "min to max",
+                        *(["10–90 %"] if n >= 5 else []), "direction"], table)]
+    sb = ensemble.get("interval_set_by") or {}
+    for side, label in (("a", "A"), ("b", "B")):
+        if sb.get(side):
+            lines.append(f"- interval of {label} set by: " + ", ".join(
+                f"{c} in {k} of {n} members" for c, k in sb[side].items()))
+    return lines + [""]
+
+
+def write_comparison(out_dir: Path, *, a: dict, b: dict, name_a: str, name_b: str,
+                     ensemble: dict | None = None) -> tuple[Path, Path]:
     """Write ``out_dir/comparison.md`` and ``out_dir/comparison.csv`` comparing run summaries
     ``a`` and ``b`` (each with an extra ``"masses_kg": {body: kg}``); return both paths.
 
     Changes are (b - a) / a.  The L·V change is reported as the change of wear ("-30 % less
     wear"), Archard's wear rate being proportional to L·V.  Missing values and groups show
-    as "—" (empty in the CSV)."""
+    as "—" (empty in the CSV).
+
+    ``ensemble``: the paired calibration-ensemble block (``studies.ensemble.paired_block``):
+    adds a section to the markdown and the band columns to the CSV."""
     out_dir = Path(out_dir)
     a, b = a or {}, b or {}
     rows = comparison_rows(a, b)
-    md = atomic_write_text(out_dir / "comparison.md",
-                           comparison_markdown(rows, a, b, name_a, name_b))
-    cs = atomic_write_text(out_dir / "comparison.csv", comparison_csv(rows, name_a, name_b))
+    attach_ensemble(rows, ensemble)
+    text = comparison_markdown(rows, a, b, name_a, name_b)
+    if ensemble:
+        text = text + "\n" + "\n".join(ensemble_markdown(rows, ensemble)).rstrip() + "\n"
+    md = atomic_write_text(out_dir / "comparison.md", text)
+    cs = atomic_write_text(out_dir / "comparison.csv",
+                           comparison_csv(rows, name_a, name_b, ensemble))
     return md, cs

@@ -178,6 +178,53 @@ def _group_sections(summary: dict) -> list[str]:
     return out
 
 
+def _band_cells(b: dict, dual, *, deciles: bool) -> list[str]:
+    """best fit, median, 'min to max' (and '10 to 90 %') of one band (studies.ensemble.band)."""
+    if not b or not b.get("n"):
+        return [dual(b.get("best") if b else None), DASH, DASH] + ([DASH] if deciles else [])
+    cells = [dual(b.get("best")), dual(b["median"]), f"{dual(b['min'])} to {dual(b['max'])}"]
+    if deciles:
+        cells.append(DASH if b.get("p10") is None else f"{dual(b['p10'])} to {dual(b['p90'])}")
+    return cells
+
+
+def _ensemble_section(summary: dict) -> list[str]:
+    """The calibration ensemble's band of each group's L, V, L·V and of the interval
+    (``summary["ensemble"]``, written by ``combviz run --ensemble``)."""
+    e = summary.get("ensemble")
+    if not e:
+        return []
+    n = e.get("evaluated") or 0
+    how = "through `overrides_from`" if e.get("taken_through_overrides_from") else "its own"
+    out = ["## Calibration ensemble: prediction band", "",
+           f"The session's calibration ensemble ({how}, from `{e.get('source')}`): "
+           f"{n} of {e.get('members')} members evaluated, each the session with that member's "
+           "parameter values in place of the best fit's. Band: median, min to max"
+           + (" and 10–90 %" if n >= 5 else "") + " over the members; the best fit (this run) "
+           "beside. The members all fit the calibration targets within tolerance, so the band "
+           "is what the calibration leaves undetermined; it does not include model-form error.",
+           ""]
+    out += [f"- member {f['member']} failed and is left out: {f['error']}"
+            for f in e.get("failed") or []]
+    rows = []
+    for g, q in (e.get("groups") or {}).items():
+        for key, label, dual in (("load_n", "mean load", load_dual),
+                                 ("rubbing_velocity_m_s", "mean rubbing velocity", velocity_dual),
+                                 ("lv_w", "L·V", lv_dual)):
+            rows.append([group_label(g) if key == "load_n" else " ", label,
+                         *_band_cells(q.get(key) or {}, dual, deciles=n >= 5)])
+    rows.append(["inspection interval", "", *_band_cells(e.get("inspection_interval_h") or {},
+                                                         fmt_hours, deciles=n >= 5)])
+    out += [md_table(["group", "quantity", "best fit", "ensemble median", "min to max"]
+                     + (["10–90 %"] if n >= 5 else []), rows)]
+    sb = e.get("interval_set_by") or {}
+    if sb.get("members"):
+        out += [f"Interval set by {sb.get('best') or DASH} in the best fit; in the ensemble by "
+                + ", ".join(f"{c} ({k} of {n} members)" for c, k in sb["members"].items()) + ".",
+                ""]
+    return out
+
+
 def _motion_section(summary: dict) -> list[str]:
     """Which rigid-body motion of each group's two bodies makes its rubbing (combviz.motion)."""
     rm = summary.get("rubbing_motion") or {}
@@ -340,6 +387,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     lines += _design_section(summary)
     lines += _steady_section(summary)
     lines += _group_sections(summary)
+    lines += _ensemble_section(summary)
     lines += _motion_section(summary)
     lines += _finger_section(summary, volumes, worst_finger, written)
     lines += _map_section(summary, worst_finger, worst_map, written)

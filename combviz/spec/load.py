@@ -296,6 +296,25 @@ class LoadedSession(Strict):
         return self.path.stem if self.path else self.design_path.stem
 
 
+def overrides_from_sessions(path: Path, sess: Session) -> list[tuple[Path, Session]]:
+    """The sessions named by ``sess.overrides_from`` (relative to the folder of ``path``, the
+    file ``sess`` was read from), validated, in the order their overrides apply (before the
+    session's own).  Everything a session takes from another (its overrides, its calibration
+    ensemble) is found through this one function."""
+    out = []
+    for inc in sess.overrides_from:
+        ipath = (path.parent / inc) if not Path(inc).is_absolute() else Path(inc)
+        if not ipath.exists():
+            raise InputError("session not found", file=str(path), key="overrides_from", value=inc,
+                             expected="a session file (relative to this session)")
+        try:
+            other = Session.model_validate(read_toml(ipath))
+        except ValidationError as exc:
+            raise validation_to_input_error(exc, file=ipath) from None
+        out.append((ipath, other))
+    return out
+
+
 def load_session(path: str | Path) -> LoadedSession:
     """Load a session (or, if the file is a design, a session of that design with defaults)."""
     path = Path(path)
@@ -316,15 +335,7 @@ def load_session(path: str | Path) -> LoadedSession:
         )
     rawd = copy.deepcopy(read_design_raw(dpath))
     overrides: dict[str, Any] = {}
-    for inc in sess.overrides_from:
-        ipath = (path.parent / inc) if not Path(inc).is_absolute() else Path(inc)
-        if not ipath.exists():
-            raise InputError("session not found", file=str(path), key="overrides_from", value=inc,
-                             expected="a session file (relative to this session)")
-        try:
-            other = Session.model_validate(read_toml(ipath))
-        except ValidationError as exc:
-            raise validation_to_input_error(exc, file=ipath) from None
+    for _, other in overrides_from_sessions(path, sess):
         overrides.update(other.overrides)
     overrides.update(sess.overrides)
     for key, value in overrides.items():

@@ -349,3 +349,30 @@ def test_sign_note_needs_a_significant_change_each_way():
         "1 of 3 no significant change")
     q = _paired([100.0, 100.0], [110.0, 99.9])  # the -0.1 % is noise, not a sign
     assert sign_note(q, 2, "higher load", "lower load") is None
+
+
+def test_five_members_give_the_10_90_range_in_summary_and_report(tmp_path):
+    """run_block and the report section on constructed member figures (no simulation)."""
+    from pathlib import Path as P
+
+    from combviz.report.report import _ensemble_section
+    from combviz.studies.ensemble import Ensemble, Member, run_block
+
+    loads = [50.0, 10.0, 40.0, 20.0, 30.0]  # median 30; 10 % point 10 + 0.4 * 10 = 14
+
+    def figs(load, interval, comp):
+        return {"groups": {"g": {"load_n": load, "rubbing_velocity_m_s": 1e-3,
+                                 "lv_w": load * 1e-3}},
+                "inspection_interval_h": interval, "set_by": {"component": comp}}
+
+    ens = Ensemble(P("x.toml"), True, tuple(Member(i, {"k": 1.0}) for i in range(1, 6)))
+    members = [figs(v, 1000.0 * v, "nozzle" if v > 20 else "seal") for v in loads]
+    block = run_block(ens, figs(33.0, 3300.0, "nozzle"), members)
+    b = block["groups"]["g"]["load_n"]
+    assert (b["best"], b["median"], b["min"], b["max"]) == (33.0, 30.0, 10.0, 50.0)
+    assert b["p10"] == pytest.approx(14.0) and b["p90"] == pytest.approx(46.0)
+    assert block["inspection_interval_h"]["median"] == 30000.0
+    assert block["interval_set_by"]["members"] == {"nozzle": 3, "seal": 2}
+    text = "\n".join(_ensemble_section({"ensemble": block}))
+    assert "10–90 %" in text and "14.00 N" in text and "46.00 N" in text
+    assert "nozzle (3 of 5 members)" in text

@@ -78,9 +78,11 @@ def rubbing_part_speeds(states_a, states_b, centre_m, points_m, normals) -> np.n
     return out
 
 
-def group_rubbing_motion(res) -> dict[str, dict]:
+def group_rubbing_motion(res, *, own_parts: bool = False) -> dict[str, dict]:
     """Per contact group: its bodies, the reference point, the mean |part| of each of the six
-    motion components (m/s) and the largest one."""
+    motion components (m/s) and the largest one.  With ``own_parts``, also each moving body's
+    own share (``own_parts_m_s``: body -> component -> m/s): the same parts with the other body
+    held still, so a relative part says which of the two bodies makes it."""
     m = res.window_mask()
     if not m.any() or not res.contact_names:
         return {}
@@ -101,6 +103,8 @@ def group_rubbing_motion(res) -> dict[str, dict]:
         num = np.zeros(6)
         den = 0.0
         pairs = []
+        own: dict[str, np.ndarray] = {}
+        own_den: dict[str, float] = {}
         for pair in dict.fromkeys(pair_of[i] for i in idx):
             sel = [i for i in idx if pair_of[i] == pair]
             sa, sb = res.bodies[m, res.slot(pair[0])], res.bodies[m, res.slot(pair[1])]
@@ -112,9 +116,21 @@ def group_rubbing_motion(res) -> dict[str, dict]:
             den += float(wgt.sum())
             pairs.append({"bodies": list(pair),
                           "reference_point_m": [float(x) for x in centre[pair]]})
+            if own_parts:
+                still = np.zeros_like(sa)
+                for body, (s1, s2) in ((pair[0], (sa, still)), (pair[1], (still, sb))):
+                    if body == "ground":
+                        continue
+                    m1 = rubbing_part_speeds(s1, s2, centre[pair], pts[:, sel], nrm[:, sel])
+                    own[body] = own.get(body, 0.0) + (m1 * wgt).sum(axis=(1, 2))
+                    own_den[body] = own_den.get(body, 0.0) + float(wgt.sum())
         mean = num / den
         out[g] = {"pairs": pairs,
                   "parts_m_s": {c: float(x) for c, x in zip(COMPONENTS, mean, strict=True)},
                   "largest": COMPONENTS[int(np.argmax(mean))]}
+        if own_parts:
+            out[g]["own_parts_m_s"] = {
+                body: {c: float(x) for c, x in zip(COMPONENTS, v / own_den[body], strict=True)}
+                for body, v in own.items()}
     return out
 

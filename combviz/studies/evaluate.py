@@ -144,9 +144,10 @@ def point_figures(res, wear) -> dict:
 
 def evaluate_point(task: dict) -> dict:
     """Run one point.  ``task``: {"session": raw session dict (absolute paths), "label": str,
-    "name": str, "overrides": {key path: value}, "run": {run settings}}.  Returns the point's
-    figures (see ``point_figures``) with "error" None, or {"error": message}; never raises
-    for a failing simulation."""
+    "name": str, "overrides": {key path: value}, "run": {run settings}, optionally
+    "rubbing_motion": true}.  Returns the point's figures (see ``point_figures``; with
+    "rubbing_motion", also ``combviz.motion.group_rubbing_motion`` with each body's own parts)
+    with "error" None, or {"error": message}; never raises for a failing simulation."""
     from combviz.engine.sim import simulate
     from combviz.errors import CombvizError
     from combviz.outputs import wear_result
@@ -159,6 +160,10 @@ def evaluate_point(task: dict) -> dict:
                                     name=task.get("name", ""), label=task.get("label", ""))
             res = simulate(sess.design, design_file=str(sess.design_path))
         figs = point_figures(res, wear_result(res))
+        if task.get("rubbing_motion"):
+            from combviz.motion import group_rubbing_motion
+
+            figs["rubbing_motion"] = group_rubbing_motion(res, own_parts=True)
         figs["error"] = None
     except CombvizError as exc:
         figs = {"error": str(exc)}

@@ -195,8 +195,8 @@ def make_changes(diffs: dict[str, tuple[Any, Any]],
     for d in diffs:
         if d not in owner:
             order.setdefault(_default_name(d), []).append(d)
-    return [Change(name, tuple(keys), {k: diffs[k][0] for k in keys}, {k: diffs[k][1] for k in keys})
-            for name, keys in order.items()]
+    return [Change(name, tuple(keys), {k: diffs[k][0] for k in keys},
+                   {k: diffs[k][1] for k in keys}) for name, keys in order.items()]
 
 
 # ------------------------------------------------------------------------------- run settings
@@ -228,7 +228,7 @@ def common_run(run_a: dict, run_b: dict, *, file_a: str, file_b: str) -> tuple[d
 
 def _fmt_si(v, key: str) -> str:
     if isinstance(v, float | int) and not isinstance(v, bool):
-        unit = key_unit(key) or ""
+        unit = {"hour": "h", "kg*m**2": "kg·m²"}.get(key_unit(key) or "", key_unit(key) or "")
         return f"{v:.6g} {unit}".strip()
     return json.dumps(v) if isinstance(v, list | dict) else str(v)
 
@@ -236,10 +236,16 @@ def _fmt_si(v, key: str) -> str:
 # ------------------------------------------------------------------------------- points
 
 
-def _set_deep(d: dict, parts: list[str], value) -> None:
+def _set_deep(d: dict, parts: list[str], value, fill) -> None:
+    """d[parts] = value; a missing table on the way is ``fill(its index in parts)``."""
     node: Any = d
-    for p in parts[:-1]:
-        node = node[int(p)] if isinstance(node, list) else node[p]
+    for i, p in enumerate(parts[:-1]):
+        if isinstance(node, list):
+            node = node[int(p)]
+            continue
+        if not isinstance(node.get(p), dict | list):
+            node[p] = fill(i)
+        node = node[p]
     last = parts[-1]
     if isinstance(node, list):
         node[int(last)] = value
@@ -248,22 +254,40 @@ def _set_deep(d: dict, parts: list[str], value) -> None:
 
 
 def change_overrides(change: Change, *, values: dict[str, Any], target_raw: dict,
-                     target_spec: dict) -> tuple[dict, dict]:
+                     target_spec: dict, session_overrides: dict | None = None,
+                     file: str | None = None) -> tuple[dict, dict]:
     """Overrides and run settings that give the target session ``values`` at the change's key
     paths.  A key whose table the target's design does not state is written as the innermost
-    missing table, taken whole from the target's resolved values."""
+    missing table, taken whole from the target's resolved values.  A key inside a table the
+    target session itself overrides as a whole (``"wear" = {...}``) is written into that
+    override (a session's overrides are not applied in a guaranteed order after a TOML round
+    trip: tables come after plain keys)."""
     overrides: dict[str, Any] = {}
     run: dict[str, Any] = {}
+    own = session_overrides or {}
+
+    def resolved(path: str):
+        return copy.deepcopy(_plain(get_by_path(target_spec, path)))
+
     for key in change.keys:
         v = values[key]
         if v == _ABSENT:
             raise InputError("this value exists in one design only: it cannot be applied or "
-                             "removed by an override", key=key,
+                             "removed by an override", file=file, key=key,
                              expected="a value both designs have")
         if key.startswith("run."):
             run[key[4:]] = v
             continue
         parts = key.split(".")
+        holder = next((k for k, ov in own.items() if isinstance(ov, dict)
+                       and key.startswith(k + ".")), None)
+        if holder is not None:
+            if holder not in overrides:
+                overrides[holder] = copy.deepcopy(own[holder])
+            n = len(holder.split("."))
+            _set_deep(overrides[holder], parts[n:], v,
+                      lambda i, n=n, parts=parts: resolved(".".join(parts[:n + i + 1])))
+            continue
         cut = len(parts) - 1  # the parent must exist in the target's raw design
         for i in range(1, len(parts)):
             if not isinstance(get_by_path(target_raw, ".".join(parts[:i])), dict | list):
@@ -274,8 +298,9 @@ def change_overrides(change: Change, *, values: dict[str, Any], target_raw: dict
             continue
         table = ".".join(parts[:cut + 1])
         if table not in overrides:
-            overrides[table] = copy.deepcopy(_plain(get_by_path(target_spec, table)))
-        _set_deep(overrides[table], parts[cut + 1:], v)
+            overrides[table] = resolved(table)
+        _set_deep(overrides[table], parts[cut + 1:], v,
+                  lambda i, c=cut, parts=parts: resolved(".".join(parts[:c + i + 2])))
     return overrides, run
 
 
@@ -290,12 +315,17 @@ class PointDef:
 
 
 def build_points(changes: list[Change], *, raw_a: dict, raw_b: dict, spec_a: dict,
-                 spec_b: dict) -> list[PointDef]:
+                 spec_b: dict, own_a: dict | None = None, own_b: dict | None = None,
+                 file_a: str | None = None, file_b: str | None = None) -> list[PointDef]:
+    """A, B, then per change A with it added and B with it removed.  raw_*: the sessions'
+    resolved raw designs; spec_*: their resolved specs; own_*: their own overrides."""
     pts = [PointDef("A", "A", None, "base", {}, {}), PointDef("B", "B", None, "base", {}, {})]
     for c in changes:
-        o, r = change_overrides(c, values=c.b, target_raw=raw_a, target_spec=spec_a)
+        o, r = change_overrides(c, values=c.b, target_raw=raw_a, target_spec=spec_a,
+                                session_overrides=own_a, file=file_a)
         pts.append(PointDef(f"A + {c.name}", "A", c, "add", o, r))
-        o, r = change_overrides(c, values=c.a, target_raw=raw_b, target_spec=spec_b)
+        o, r = change_overrides(c, values=c.a, target_raw=raw_b, target_spec=spec_b,
+                                session_overrides=own_b, file=file_b)
         pts.append(PointDef(f"B - {c.name}", "B", c, "remove", o, r))
     return pts
 
@@ -355,7 +385,7 @@ def motion_path(ref: dict, pt: dict, g: str) -> dict:
     mp = (pt.get("rubbing_motion") or {}).get(g) or {}
     pr, pp = mr.get("parts_m_s") or {}, mp.get("parts_m_s") or {}
     deltas = {c: _sub(pp.get(c), pr.get(c)) for c in pp if _sub(pp.get(c), pr.get(c)) is not None}
-    if not deltas:
+    if not deltas or not any(deltas.values()):
         return {}
     comp = max(deltas, key=lambda c: abs(deltas[c]))
     pairs = mp.get("pairs") or mr.get("pairs") or []
@@ -383,6 +413,8 @@ def path_sentence(g: str, row: dict) -> str:
         return f"{g}: no result ({row['error']})"
     if row.get("delta_lv_w") is None:
         return f"{g}: not in both points"
+    if row["delta_lv_w"] == row.get("delta_load_n") == row.get("delta_rubbing_velocity_m_s") == 0:
+        return f"{g}: no effect (L, V and L·V unchanged)"
     s = f"{g}: L·V {row['delta_lv_w']:+.3g} W"
     if row.get("delta_lv_pct_of_a") is not None:
         s += f" ({row['delta_lv_pct_of_a']:+.1f} % of A)"
@@ -392,7 +424,8 @@ def path_sentence(g: str, row: dict) -> str:
     if row.get("delta_rubbing_velocity_m_s") is not None:
         s += f"; V {_mm_s(row['delta_rubbing_velocity_m_s'])}"
     if row.get("motion_part"):
-        s += (f", mostly {row['motion_pair']} relative {MOTION_WORDS.get(row['motion_part'], row['motion_part'])}"
+        part = MOTION_WORDS.get(row["motion_part"], row["motion_part"])
+        s += (f", mostly {row['motion_pair']} relative {part}"
               f" ({_mm_s(row['delta_motion_part_m_s'])}")
         if row.get("motion_body"):
             s += (f", chiefly the {row['motion_body']}'s own motion, "
@@ -421,7 +454,7 @@ def _row(change: str, keys, direction: str, g: str, ref_label: str, pt_label: st
         "delta_lv_pct_of_a": None if dlv is None or not a_vals.get("lv") else
         100.0 * dlv / a_vals["lv"],
         "dln_load": dln_l, "dln_velocity": dln_v, "dln_lv": _dln(r1["lv"], r0["lv"]),
-        "driven_by": None if dln_l is None or dln_v is None else
+        "driven_by": None if dln_l is None or dln_v is None or dln_l == dln_v == 0.0 else
         ("load" if abs(dln_l) > abs(dln_v) else "velocity"),
         "interval_ref_h": i0, "interval_h": i1, "delta_interval_h": _sub(i1, i0),
         "interval_set_by_ref": s0, "interval_set_by": s1,
@@ -489,6 +522,12 @@ def _signed(x, fn) -> str:
     return ("+" if v > 0 else "") + fn(v)
 
 
+def _pct(row: dict, none: str, fmt: str = "{}") -> str:
+    """A row's ΔL·V in % of A ('+12.3 %'), or ``none``."""
+    v = row.get("delta_lv_pct_of_a")
+    return none if v is None else fmt.format(f"{v:+.1f} %")
+
+
 def _value_text(key: str, v) -> str:
     from combviz.report._util import mass_dual
 
@@ -543,8 +582,7 @@ def attribution_markdown(rep: dict, rows: list[dict]) -> str:
                       velocity_dual(t["rubbing_velocity_ref_m_s"]),
                       velocity_dual(t["rubbing_velocity_m_s"]),
                       lv_dual(t["lv_ref_w"]), lv_dual(t["lv_w"]),
-                      DASH if t["delta_lv_pct_of_a"] is None else f"{t['delta_lv_pct_of_a']:+.1f} %",
-                      DASH if ia["delta_lv_pct_of_a"] is None else f"{ia['delta_lv_pct_of_a']:+.1f} %",
+                      _pct(t, DASH), _pct(ia, DASH),
                       t["driven_by"] or DASH])
     out += [md_table(["group", "L (A)", "L (B)", "V (A)", "V (B)", "L·V (A)", "L·V (B)",
                       "ΔL·V", "interaction (at A)", "driven by"], hrows), ""]
@@ -554,7 +592,7 @@ def attribution_markdown(rep: dict, rows: list[dict]) -> str:
                 and r["change"] != "interaction"]
         names = list(dict.fromkeys(r["change"] for r in mine))
 
-        def get(name, d):
+        def get(name, d, mine=mine):
             return next(r for r in mine if r["change"] == name and r["direction"] == d)
 
         def size(name):
@@ -568,10 +606,8 @@ def attribution_markdown(rep: dict, rows: list[dict]) -> str:
             ad, rm = get(n, "add"), get(n, "remove")
             trows.append([
                 i, n,
-                _signed(ad["delta_lv_w"], lv_dual) + (
-                    "" if ad["delta_lv_pct_of_a"] is None else f" ({ad['delta_lv_pct_of_a']:+.1f} %)"),
-                _signed(rm["delta_lv_w"], lv_dual) + (
-                    "" if rm["delta_lv_pct_of_a"] is None else f" ({rm['delta_lv_pct_of_a']:+.1f} %)"),
+                _signed(ad["delta_lv_w"], lv_dual) + _pct(ad, "", " ({})"),
+                _signed(rm["delta_lv_w"], lv_dual) + _pct(rm, "", " ({})"),
                 _signed(ad["delta_load_n"], load_dual), _signed(rm["delta_load_n"], load_dual),
                 _signed(ad["delta_rubbing_velocity_m_s"], velocity_dual),
                 _signed(rm["delta_rubbing_velocity_m_s"], velocity_dual),
@@ -579,9 +615,7 @@ def attribution_markdown(rep: dict, rows: list[dict]) -> str:
         for r in rows:
             if r["group"] == g and r["direction"] == "total":
                 trows.append(["", "**A → B total**",
-                              _signed(r["delta_lv_w"], lv_dual) + (
-                                  "" if r["delta_lv_pct_of_a"] is None
-                                  else f" ({r['delta_lv_pct_of_a']:+.1f} %)"), DASH,
+                              _signed(r["delta_lv_w"], lv_dual) + _pct(r, "", " ({})"), DASH,
                               _signed(r["delta_load_n"], load_dual), DASH,
                               _signed(r["delta_rubbing_velocity_m_s"], velocity_dual), DASH,
                               r["driven_by"] or DASH])
@@ -590,7 +624,8 @@ def attribution_markdown(rep: dict, rows: list[dict]) -> str:
         ia, ir = inter["add"], inter["remove"]
         trows.append(["", "interaction (total − Σ added; total + Σ removed)",
                       _signed(ia["delta_lv_w"], lv_dual), _signed(ir["delta_lv_w"], lv_dual),
-                      _signed(ia["delta_load_n"], load_dual), _signed(ir["delta_load_n"], load_dual),
+                      _signed(ia["delta_load_n"], load_dual),
+                      _signed(ir["delta_load_n"], load_dual),
                       _signed(ia["delta_rubbing_velocity_m_s"], velocity_dual),
                       _signed(ir["delta_rubbing_velocity_m_s"], velocity_dual), ""])
         out += [md_table(["rank", "change", "ΔL·V added to A", "ΔL·V removed from B",
@@ -637,7 +672,7 @@ def attribution_figure(rows: list[dict], *, title: str):
     axes = np.atleast_1d(fig.subplots(nrows, cols, squeeze=False)).ravel()
     y = np.arange(len(names) + 1)
     for ax, g in zip(axes, groups, strict=False):
-        def pct(name, d, sign=1.0):
+        def pct(name, d, sign=1.0, g=g):
             r = next((r for r in rows if r["group"] == g and r["change"] == name
                       and r["direction"] == d), None)
             v = None if r is None else r.get("delta_lv_pct_of_a")
@@ -691,14 +726,24 @@ def prepare(session_a: str | Path, session_b: str | Path,
     raws = {"A": absolute_session(read_toml(pa), pa.parent),
             "B": absolute_session(read_toml(pb), pb.parent)}
     points = build_points(changes, raw_a=sa.raw_design, raw_b=sb.raw_design, spec_a=spec_a,
-                          spec_b=spec_b)
+                          spec_b=spec_b, own_a=raws["A"].get("overrides"),
+                          own_b=raws["B"].get("overrides"), file_a=str(pa), file_b=str(pb))
     files = {"A": pa, "B": pb}
     specs = {"A": spec_a, "B": spec_b}
     for pt in points:  # resolve every point now: a value the design refuses is bad input
         o = {**pt.overrides}
         label = f"{files[pt.session]} ({pt.label})"
-        sess = session_from_raw(raws[pt.session], o, {**run, **pt.run},
-                                name=files[pt.session].stem, label=label)
+        try:
+            sess = session_from_raw(raws[pt.session], o, {**run, **pt.run},
+                                    name=files[pt.session].stem, label=label)
+        except InputError as exc:
+            if pt.change is None:
+                raise
+            what = "added alone to A" if pt.direction == "add" else "removed alone from B"
+            raise InputError(f"the change '{pt.change.name}' {what} is not a valid design "
+                             f"({exc.detail})", file=exc.file, key=exc.key, value=exc.value,
+                             expected="the values it depends on in one change: --group "
+                                      "NAME=KEY,KEY") from None
         check_point(pt, sess, spec_ref=specs[pt.session], file=label)
     token = hashlib.sha1(json.dumps([raws, run, [(c.name, c.keys) for c in changes]],
                                     sort_keys=True, default=str).encode()).hexdigest()[:12]
@@ -746,11 +791,12 @@ def run_attribute(session_a: str | Path, session_b: str | Path, out_dir: str | P
                          "delta_h": _sub(ih, r_ih), "error": figs[p.label].get("error")})
     errors = [{"point": p.label, "error": figs[p.label]["error"]} for p in prep["points"]
               if figs[p.label].get("error")]
+    la, lb = sa.design.name or sa.name, sb.design.name or sb.name
+    if la == lb:  # the same design: the sessions tell them apart
+        la, lb = sa.name, sb.name
     rep = {
-        "a": {"session": str(prep["path_a"]), "label": sa.design.name or sa.name,
-              "name": sa.name},
-        "b": {"session": str(prep["path_b"]), "label": sb.design.name or sb.name,
-              "name": sb.name},
+        "a": {"session": str(prep["path_a"]), "label": la, "name": sa.name},
+        "b": {"session": str(prep["path_b"]), "label": lb, "name": sb.name},
         "changes": [{"name": c.name, "keys": list(c.keys), "a": c.a, "b": c.b} for c in changes],
         "run": prep["run"], "run_notes": prep["run_notes"],
         "points": len(prep["points"]), "computed": stats.done, "skipped": stats.skipped,

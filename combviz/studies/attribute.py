@@ -29,8 +29,9 @@
    else velocity-driven.
 5. **Physical path**: the group's rubbing velocity splits exactly into the relative
    translations and rotations of its two bodies (``combviz.motion``); the row names the part
-   whose load-weighted mean size changed most, and which body's own motion changed that part
-   most (the same part with the other body held still).
+   whose load-weighted mean size changed most, and how the same part of each body's own motion
+   changed (the part with the other body held still): which body's motion the change acts
+   through.
 
 Writes ``results.jsonl`` (as points arrive; ``--resume``), ``attribution.csv`` (one row per
 change x direction x group, SI), ``attribution.md``, ``attribution.png`` and
@@ -226,9 +227,20 @@ def common_run(run_a: dict, run_b: dict, *, file_a: str, file_b: str) -> tuple[d
     return out, notes
 
 
+def _unit(key: str) -> str:
+    """The SI unit of a key path: its name's suffix, or its table's (inertia_kg_m2.xx)."""
+    parts = key.split(".")
+    for i in range(len(parts), 0, -1):
+        u = key_unit(".".join(parts[:i]))
+        if u is not None:
+            return u
+    return ""
+
+
 def _fmt_si(v, key: str) -> str:
     if isinstance(v, float | int) and not isinstance(v, bool):
-        unit = {"hour": "h", "kg*m**2": "kg·m²"}.get(key_unit(key) or "", key_unit(key) or "")
+        unit = _unit(key)
+        unit = {"hour": "h", "kg*m**2": "kg·m²"}.get(unit, unit)
         return f"{v:.6g} {unit}".strip()
     return json.dumps(v) if isinstance(v, list | dict) else str(v)
 
@@ -396,8 +408,11 @@ def motion_path(ref: dict, pt: dict, g: str) -> dict:
     own = {b: _sub(op[b].get(comp), (orr.get(b) or {}).get(comp)) for b in op}
     own = {b: d for b, d in own.items() if d is not None}
     if own:
-        body = max(own, key=lambda b: abs(own[b]))
-        out.update(motion_body=body, delta_motion_body_m_s=own[body], motion_own_delta_m_s=own)
+        ranked = sorted(own, key=lambda b: -abs(own[b]))
+        out.update(motion_body=ranked[0], delta_motion_body_m_s=own[ranked[0]],
+                   motion_own_delta_m_s=own)
+        if len(ranked) > 1:
+            out.update(motion_other_body=ranked[1], delta_motion_other_body_m_s=own[ranked[1]])
     return out
 
 
@@ -406,9 +421,10 @@ def _mm_s(x: float) -> str:
 
 
 def path_sentence(g: str, row: dict) -> str:
-    """'hula_top: L·V +0.21 W (+25 % of A), velocity-driven (d ln V +0.20, d ln L +0.02);
-    V +0.31 mm/s, mostly liner/transition_piece relative lateral (y) translation (+0.25 mm/s,
-    chiefly the transition_piece's own motion, +0.28 mm/s); L +2.1 N'."""
+    """'hula_top: L·V +0.21 W (+25 % of A), velocity-driven (d ln L +0.02, d ln V +0.20);
+    V +0.31 mm/s, mostly liner/tp relative lateral (y) translation (+0.25 mm/s; the same part
+    of each body's own motion: tp +0.28 mm/s, liner +0.03 mm/s); L +2.1 N'.  A body's own
+    part can exceed the relative one when both bodies move together."""
     if row.get("error"):
         return f"{g}: no result ({row['error']})"
     if row.get("delta_lv_w") is None:
@@ -428,8 +444,11 @@ def path_sentence(g: str, row: dict) -> str:
         s += (f", mostly {row['motion_pair']} relative {part}"
               f" ({_mm_s(row['delta_motion_part_m_s'])}")
         if row.get("motion_body"):
-            s += (f", chiefly the {row['motion_body']}'s own motion, "
+            s += (f"; the same part of each body's own motion: {row['motion_body']} "
                   f"{_mm_s(row['delta_motion_body_m_s'])}")
+            if row.get("motion_other_body"):
+                s += (f", {row['motion_other_body']} "
+                      f"{_mm_s(row['delta_motion_other_body_m_s'])}")
         s += ")"
     if row.get("delta_load_n") is not None:
         s += f"; L {row['delta_load_n']:+.3g} N"
@@ -462,7 +481,7 @@ def _row(change: str, keys, direction: str, g: str, ref_label: str, pt_label: st
     }
     mp = motion_path(ref, pt, g)
     for k in ("motion_pair", "motion_part", "delta_motion_part_m_s", "motion_body",
-              "delta_motion_body_m_s"):
+              "delta_motion_body_m_s", "motion_other_body", "delta_motion_other_body_m_s"):
         row[k] = mp.get(k)
     row["path"] = path_sentence(g, row)
     return row
@@ -529,10 +548,12 @@ def _pct(row: dict, none: str, fmt: str = "{}") -> str:
 
 
 def _value_text(key: str, v) -> str:
-    from combviz.report._util import mass_dual
+    from combviz.report._util import KG_PER_LB, M_PER_IN, mass_dual
 
     if key.endswith("mass_kg") and isinstance(v, int | float):
         return mass_dual(v)
+    if _unit(key) == "kg*m**2" and isinstance(v, int | float):
+        return f"{v:.4g} kg·m² ({v / (KG_PER_LB * M_PER_IN**2):,.5g} lb·in²)"
     if isinstance(v, float) and key.endswith("_m") and abs(v) < 10:
         return f"{v:.6g} m ({1e3 * v:.4g} mm, {v / 0.0254:.4g} in)"
     return _fmt_si(v, key)
@@ -655,6 +676,17 @@ def attribution_markdown(rep: dict, rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def _wrap(name: str, width: int = 22) -> str:
+    """A change name on lines of about ``width`` characters, broken after dots or spaces."""
+    lines, cur = [], ""
+    for tok in name.replace(".", ".\0").replace(" ", " \0").split("\0"):
+        if cur and len(cur) + len(tok) > width:
+            lines.append(cur.rstrip())
+            cur = ""
+        cur += tok
+    return "\n".join([*lines, cur.rstrip()])
+
+
 def attribution_figure(rows: list[dict], *, title: str):
     """Per group, ΔL·V in % of A's value by change: added to A and the contribution at B
     (B minus B without the change), side by side; the total A -> B last."""
@@ -668,8 +700,8 @@ def attribution_figure(rows: list[dict], *, title: str):
     n = len(groups)
     cols = min(3, n)
     nrows = math.ceil(n / cols)
-    fig = _figure(4.6 * cols, 0.5 + (0.42 * (len(names) + 1) + 1.0) * nrows)
-    axes = np.atleast_1d(fig.subplots(nrows, cols, squeeze=False)).ravel()
+    fig = _figure(1.6 + 3.6 * cols, 0.5 + (0.5 * (len(names) + 1) + 1.0) * nrows)
+    axes = np.atleast_1d(fig.subplots(nrows, cols, squeeze=False, sharey=True)).ravel()
     y = np.arange(len(names) + 1)
     for ax, g in zip(axes, groups, strict=False):
         def pct(name, d, sign=1.0, g=g):
@@ -686,11 +718,11 @@ def attribution_figure(rows: list[dict], *, title: str):
                 label="removed alone from B (sign: B − B without it)")
         ax.barh(y, tot, height=0.5, color="#555555", label="total A → B")
         ax.axvline(0.0, color="black", lw=0.8)
-        ax.set_yticks(y, [*names, "total A → B"], fontsize=7)
-        ax.invert_yaxis()
+        ax.set_yticks(y, [*(_wrap(nm) for nm in names), "total A → B"], fontsize=7)
         ax.set_title(g, fontsize=9)
         ax.set_xlabel("ΔL·V, % of A", fontsize=8)
         ax.tick_params(axis="x", labelsize=7)
+    axes[0].invert_yaxis()  # shared: once
     for ax in axes[n:]:
         ax.axis("off")
     handles, labels = axes[0].get_legend_handles_labels()

@@ -197,6 +197,10 @@ def test_a_value_that_changes_no_load_or_motion_is_attributed_nothing(tmp_path, 
     # the rubbing-motion parts came back with each body's own share
     rm = figs["A"]["rubbing_motion"]["hula_side"]
     assert set(rm["own_parts_m_s"]) == {"liner", "tp"} and rm["parts_m_s"]["yaw (about z)"] > 0
+    # against the ground (the fuel nozzle) the liner's own motion is the relative motion
+    noz = figs["A"]["rubbing_motion"]["nozzle_liner"]
+    assert [sorted(p["bodies"]) for p in noz["pairs"]] == [["ground", "liner"]]
+    assert noz["own_parts_m_s"] == {"liner": noz["parts_m_s"]}
     md = (out / "attribution.md").read_text()
     assert "## Inspection interval" in md and "hula.lost_preload_n" in md
     assert (out / "attribution.png").stat().st_size > 10000

@@ -107,12 +107,20 @@ def cmd_run(args) -> int:
         from combviz.run_report import interval_text
 
         ih = summ.get("inspection_interval_h")
-        lines.append(f"  inspection interval: {ih:,.0f} h, set by {interval_text(summ.get('interval_set_by'))}"
+        basis = summ.get("depth_basis") or "component"
+        lines.append(f"  inspection interval ({basis} depth): {ih:,.0f} h, set by "
+                     f"{interval_text(summ.get('interval_set_by'))}"
                      if ih is not None else "  inspection interval: no component reaches a wear limit")
+        for b, iv in (summ.get("inspection_intervals") or {}).items():
+            if b != basis and iv.get("hours") is not None:
+                lines.append(f"  (with the {b} depth: {iv['hours']:,.0f} h, set by "
+                             f"{interval_text(iv.get('set_by'))})")
+        lines += [f"  warning: {c['status']}" for c in (summ.get("components") or {}).values()
+                  if c.get("status")]
     if groups:
         head = f"  {'group':<16} {'load N':>9} {'V mm/s':>8} {'L*V W':>9}"
         if wear:
-            head += f" {'depth mm':>9} {'limit mm':>9} {'to limit h':>11} {'driver':>8}"
+            head += f" {'depth mm':>9} {'worst mm':>9} {'limit mm':>9} {'to limit h':>11} {'driver':>8}"
         lines.append(head)
         for g, v in groups.items():
             row = (f"  {g:<16} {v['mean_load_n']:>9.2f} {1e3 * v['mean_rubbing_velocity_m_s']:>8.3f} "
@@ -121,7 +129,8 @@ def cmd_run(args) -> int:
                 def f(x, fmt):
                     width = int(fmt.split(".")[0].rstrip(","))
                     return format(x, fmt) if isinstance(x, int | float) else "-".rjust(width)
-                row += (f" {f(v.get('wear_depth_mm'), '9.4f')} {f(v.get('limit_mm'), '9.3f')}"
+                row += (f" {f(v.get('wear_depth_mm'), '9.4f')} {f(v.get('max_wear_depth_mm'), '9.4f')}"
+                        f" {f(v.get('limit_mm'), '9.3f')}"
                         f" {f(v.get('hours_to_limit'), '11,.0f')} {v.get('driver') or '-':>8}")
             lines.append(row)
     if (out / "report.md").exists():

@@ -41,6 +41,8 @@ WEAR_COLUMNS = [
     "junction", "component", "wear_law", "wearing_body", "position_x_m", "position_y_m",
     "position_z_m", "position_angle_deg", "hardness_pa", "hardness_source", "wear_rate_mm3_per_h",
     "rate_method", "wear_volume_mm3", "wear_depth_mm", "limit_mm", "hours_to_limit", "driver",
+    # life readings: the junction's depth, and the component's under the design's depth_basis
+    "junction_wear_depth_mm", "depth_basis", "component_wear_depth_mm", "component_hours_to_limit",
 ]
 
 

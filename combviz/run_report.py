@@ -12,7 +12,12 @@ def interval_text(set_by) -> str | None:
     if set_by is None or isinstance(set_by, str):
         return set_by
     group = set_by.get("group") or set_by.get("junction") or "?"
-    extra = [f"{k} {set_by[k]}" for k in ("component", "junction") if set_by.get(k)]
+    if set_by.get("applied") == "component":  # the component's depth over its footprint
+        n = len(set_by.get("junctions") or [])
+        extra = [f"component {set_by.get('component')} over its {n} junctions",
+                 f"worst junction {set_by.get('junction')}"]
+    else:
+        extra = [f"{k} {set_by[k]}" for k in ("component", "junction") if set_by.get(k)]
     return f"{group} ({', '.join(extra)})" if extra else group
 
 
@@ -20,6 +25,9 @@ def report_summary(summary: dict, design) -> dict:
     """The summary as the report writers read it (interval_set_by as text, masses, assumptions)."""
     s = dict(summary)
     s["interval_set_by"] = interval_text(summary.get("interval_set_by"))
+    s["inspection_intervals"] = {
+        b: {"hours": iv.get("hours"), "set_by": interval_text(iv.get("set_by"))}
+        for b, iv in (summary.get("inspection_intervals") or {}).items()}
     meta = design.meta or {}
     s["masses_kg"] = meta.get("masses_kg") or {n: b.mass_kg for n, b in design.bodies.items()}
     assumptions = list(meta.get("assumptions") or [])

@@ -26,6 +26,48 @@ import numpy as np
 from combviz.combustor.spec import CombustorSpec
 
 HULA_SECTOR_RAD = math.radians(22.5)
+# default liner-stop wear limit as a fraction of the block thickness (stops.wear_limit_m unset):
+# a wear allowance of a tenth of a load-bearing block's section, typical practice for wear blocks
+# and pads; the reference gives no stop limit.
+STOP_WEAR_ALLOWANCE = 0.10
+
+
+def hula_finger_limit(hula, r_liner_m: float) -> tuple[float, float, str]:
+    """(crown radius R (m), depth limit h (m), note) of a hula finger, from its geometry.
+
+    The finger is a leaf spring bowed into a circular arch of chord ``finger_length_m`` (L)
+    whose crown stands s = finger_height_m + sphere_radius_m above the liner (it spans the
+    radial gap to the TP bore): R = L^2 / (8 s) + s / 2 (``crown_radius_m`` overrides).  The
+    crown is idealized as a sphere of that radius, as the contact model's finger sphere.
+    "Wear diamond patterns must not touch": the flat worn on a sphere to depth h is a circle of
+    radius sqrt(2 R h - h^2); it spans the finger width w = pitch - slot (pitch at the bore
+    radius), so its edge meets the neighbour's scar across the slot, at
+    h = R - sqrt(R^2 - w^2 / 4) (~ w^2 / (8 R)).  No hours enter."""
+    s = hula.finger_height_m + hula.sphere_radius_m
+    r_bore = r_liner_m + s
+    pitch = 2 * math.pi * r_bore / hula.fingers
+    width = pitch - hula.slot_width_m
+    if hula.crown_radius_m is not None:
+        crown, how = hula.crown_radius_m, "hula.crown_radius_m (design value)"
+    else:
+        crown = hula.finger_length_m**2 / (8 * s) + s / 2
+        how = (f"arch of the bowed finger: L = {1e3 * hula.finger_length_m:g} mm, crown height s = "
+               f"finger_height_m + sphere_radius_m = {1e3 * s:g} mm, R = L^2/(8 s) + s/2")
+    if width <= 0 or width / 2 > crown:
+        raise ValueError(
+            f"hula: the finger width {1e3 * width:.3g} mm (pitch - hula.slot_width_m) does not "
+            f"fit its crown of radius {1e3 * crown:.3g} mm (hula.finger_length_m, "
+            "hula.crown_radius_m); expected 0 < width < 2 x crown radius")
+    h_lim = crown - math.sqrt(crown**2 - width**2 / 4)
+    note = (f"'wear diamond patterns must not touch' (reference), per finger: crown R = "
+            f"{1e3 * crown:.2f} mm ({how}); the flat worn to depth h has radius "
+            f"sqrt(2 R h - h^2) and spans the finger width w = pitch - slot = {1e3 * pitch:.2f} - "
+            f"{1e3 * hula.slot_width_m:g} = {1e3 * width:.2f} mm (meeting the neighbour's scar "
+            f"across the slot) at h = R - sqrt(R^2 - w^2/4) = {1e3 * h_lim:.3f} mm")
+    if hula.finger_thickness_m is None:
+        note += ("; the finger's wearable thickness is not given (hula.finger_thickness_m): "
+                 "wear-through is not checked")
+    return crown, h_lim, note
 
 
 def machine_axes(cant_rad: float) -> tuple[np.ndarray, np.ndarray]:
@@ -132,14 +174,34 @@ def build_design(spec: CombustorSpec) -> dict:
                     "note": "inertia axes = combustor axes (the reference's own axes mapped in the design file)"}
 
     contacts: dict[str, dict] = {}
+    # ------------------------------------------------------------------ components (wear limits)
+    # footprint_area_m2 is per junction (combviz.spec.Component): a component's footprint is its
+    # junctions x that area, and its depth under wear.depth_basis = "component" (the study's
+    # reading) is its junctions' total worn volume over that footprint.
+    if st.wear_limit_m is not None:
+        stop_limit, stop_src = st.wear_limit_m, "stops.wear_limit_m (design value)"
+    else:
+        stop_limit = STOP_WEAR_ALLOWANCE * st.block_thickness_m
+        stop_src = (f"assumed: {STOP_WEAR_ALLOWANCE:.0%} of the {1e3 * st.block_thickness_m:g} mm "
+                    "block thickness (stops.block_thickness_m), a wear allowance that leaves the "
+                    "block its bearing section; the reference gives no stop limit (set "
+                    "stops.wear_limit_m)")
     components = {
-        "nozzle": {"limit_m": col.limit_m, "footprint_area_m2": col.worn_width_m * col.worn_length_m,
-                   "note": "limit 0.06 in over a 90 deg arc; worn width 0.50 in x about 4 in (reference)"},
-        "floating_seal": {"limit_m": fs.limit_m,
-                          "footprint_area_m2": fs.contact_length_m * fs.contact_width_m,
-                          "note": "allowable 0.031 in over 0.2 x 7.5 in per junction (reference)"},
-        "liner_stop": {"footprint_area_m2": st.footprint_area_m2,
-                       "note": "no wear limit given in the reference; footprint assumed"},
+        "nozzle": {
+            "limit_m": col.limit_m, "footprint_area_m2": col.worn_width_m * col.worn_length_m,
+            "note": ("reference: limit 0.06 in over a 90 deg arc; footprint the worn width "
+                     "0.50 in x about 4 in, one junction (the collar on its two nozzle spheres)")},
+        "floating_seal": {
+            "limit_m": fs.limit_m, "footprint_area_m2": fs.contact_length_m * fs.contact_width_m,
+            "note": ("reference: allowable 0.031 in; footprint 0.2 x 7.5 in per seal contact, "
+                     "i.e. per junction (outer/inner seal against the TP and the nozzle: 4 "
+                     "junctions, component footprint 4 x 0.2 x 7.5 in)")},
+        "liner_stop": {
+            "limit_m": stop_limit, "footprint_area_m2": st.footprint_area_m2,
+            "part_size_m": st.block_thickness_m,
+            "note": (f"limit {stop_src}; footprint per stop assumed (stops.footprint_area_m2); "
+                     f"part: the {1e3 * st.block_thickness_m:g} mm block; {st.count} junctions "
+                     "(one per stop)")},
     }
     fric = lambda f: {"law": "bristle", "mu_static": f.mu, "stiffness_n_per_m": f.stiffness_n_per_m}  # noqa: E731
     k_def = spec.wear.k_default
@@ -215,15 +277,10 @@ def build_design(spec: CombustorSpec) -> dict:
     tilt = _rot_z(-mis.liner_tp_tilt_rad[1]) @ _rot_y(-mis.liner_tp_tilt_rad[0])
     bore_axis = tilt @ x_hat
     bore_point = np.array([x_h, 0.0, 0.0]) + shift
-    pitch = 2 * math.pi * r_bore / hula.fingers
-    width = pitch - hula.slot_width_m
-    h_lim = width**2 / (8 * hula.crown_radius_m)
+    crown, h_lim, finger_note = hula_finger_limit(hula, r_liner)
     components["hula_finger"] = {
-        "limit_m": h_lim, "crown_radius_m": hula.crown_radius_m,
-        "note": (f"'wear diamond patterns must not touch': a finger crowned with radius R = "
-                 f"{hula.crown_radius_m:g} m (assumed) worn to depth h has a scar of width 2 sqrt(2 R h); "
-                 f"it spans the finger width w = pitch - slot = {1e3 * width:.2f} mm (and touches the "
-                 f"neighbour's scar across the slot) at h = w^2 / (8 R) = {1e3 * h_lim:.3f} mm"),
+        "limit_m": h_lim, "crown_radius_m": crown, "note": finger_note,
+        **({"part_size_m": hula.finger_thickness_m} if hula.finger_thickness_m else {}),
     }
     preload = hula.preload_n - hula.lost_preload_n
     hula_mat = hula.material if hula.material in materials else None
@@ -394,7 +451,8 @@ def build_design(spec: CombustorSpec) -> dict:
         "gravity": {"vector_m_s2": g},
         "materials": materials, "bodies": bodies, "joints": joints, "springs": springs,
         "contacts": contacts, "loads": loads, "accelerometers": accelerometers,
-        "components": components, "run": spec.run.model_dump(),
+        "components": components, "wear": {"depth_basis": spec.wear.depth_basis},
+        "run": spec.run.model_dump(),
         "meta": {**spec.meta, "template": "combustor", "can_position": spec.installation.can_position,
                  "clock_angle_deg": clock_angle_deg(spec.installation), "assumptions": assumptions,
                  "masses_kg": {"liner": L.mass_kg, "tp": T.mass_kg, "inner_seal": fs.inner.mass_kg,

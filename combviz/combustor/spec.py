@@ -101,6 +101,8 @@ class Stops(Strict):
     friction: Friction = Friction()
     temperature_k: Q("K", gt=0) = 623.15
     footprint_area_m2: Q("m**2", gt=0) = 2.5e-4
+    # allowed wear depth of a stop; None: STOP_WEAR_ALLOWANCE x block_thickness_m (build.py)
+    wear_limit_m: Q("m", gt=0) | None = None
 
     def per_stop(self, name: str) -> list[float]:
         v = getattr(self, name)
@@ -143,8 +145,11 @@ class Hula(Strict):
     k_wear: Q("", ge=0) = 4.8e-4
     material: str = "hula_coating"
     temperature_k: Q("K", gt=0) = 823.15
-    crown_radius_m: Q("m", gt=0) = 0.15
+    finger_length_m: Q("m", gt=0) = 0.05  # axial length of the bowed spring finger
+    # crown radius of the finger tip; None: the arch radius of the bowed finger (build.py)
+    crown_radius_m: Q("m", gt=0) | None = None
     slot_width_m: Q("m", ge=0) = 0.002
+    finger_thickness_m: Q("m", gt=0) | None = None  # wearable thickness at the crown (part size)
     map_size_m: Q("m", gt=0) = 0.04
 
     @model_validator(mode="after")
@@ -213,6 +218,7 @@ class OperatingPoint(Strict):
 class WearData(Strict):
     k_default: Q("", ge=0) = 5e-4
     hardness_default_pa: Q("Pa", gt=0) | None = None
+    depth_basis: Literal["component", "worst_junction"] = "component"  # see spec.WearSettings
 
 
 class CombustorSpec(Strict):

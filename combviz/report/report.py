@@ -58,7 +58,58 @@ def _headline(summary: dict) -> list[str]:
             else:
                 line += (f" No component reaches its wear limit within the "
                          f"{fmt_hours(service)} service period analysed.")
+    basis = summary.get("depth_basis")
+    if basis:
+        line += f" Depth basis: **{basis}** ({BASIS_MEANING.get(basis, basis)})."
+        for b, iv in (summary.get("inspection_intervals") or {}).items():
+            if b != basis:
+                h = number(iv.get("hours"))
+                line += (f" With the {b} depth it would be {fmt_hours(h)}, set by "
+                         f"{iv.get('set_by') or DASH}." if h is not None
+                         else f" With the {b} depth no component reaches a limit.")
     return [line, ""]
+
+
+BASIS_MEANING = {
+    "component": "the study's reading: a component's worn volume over its whole footprint, "
+                 "i.e. its junctions' mean L·V; crowned hula fingers per finger",
+    "worst_junction": "the deepest junction over its own footprint",
+}
+
+
+def _components_section(summary: dict) -> list[str]:
+    """Each wearing component: limit and its source, depth by both bases, part size, status."""
+    comps = summary.get("components") or {}
+    if not comps:
+        return []
+    service = number((summary.get("settings") or {}).get("service_hours"))
+    hrs = fmt_hours(service) if service is not None else "the service hours"
+    rows = []
+    for c, d in comps.items():
+        bb = d.get("by_basis") or {}
+        comp_b, worst_b = bb.get("component") or {}, bb.get("worst_junction") or {}
+        h_c, h_w = number(comp_b.get("hours_to_limit")), number(worst_b.get("hours_to_limit"))
+        rows.append([
+            f"`{c}`", depth_dual(d.get("limit_mm")),
+            depth_dual(comp_b.get("wear_depth_mm")) + (
+                " (per finger)" if comp_b.get("applied") == "per_junction" else ""),
+            fmt_hours(h_c) if h_c is not None else DASH,
+            f"{depth_dual(d.get('worst_junction_wear_depth_mm'))} (`{d.get('worst_junction')}`)",
+            fmt_hours(h_w) if h_w is not None else DASH,
+            depth_dual(d.get("part_size_mm")) if number(d.get("part_size_mm")) is not None
+            else "not given",
+            d.get("status") or "ok"])
+    out = ["## Components: limits and life", "",
+           f"Depth after {hrs} by both readings: the component's (its junctions' total worn "
+           "volume over its footprint: the number of junctions × the per-junction footprint) and "
+           "the worst junction's (over its own footprint). The hula fingers are read per finger "
+           "under both. The interval follows the selected basis "
+           f"(**{summary.get('depth_basis') or 'component'}**).", "",
+           md_table(["component", "limit", f"component depth after {hrs}", "hours to limit",
+                     "worst junction depth", "hours to limit", "part size", "status"], rows),
+           "Where each limit comes from:", ""]
+    out += [f"- `{c}`: {d.get('limit_source') or d.get('note') or DASH}" for c, d in comps.items()]
+    return out + [""]
 
 
 def _value(v) -> str:
@@ -147,7 +198,8 @@ def _group_sections(summary: dict) -> list[str]:
     for g, d in groups.items():
         h = number(d.get("hours_to_limit"))
         wear.append([name(g), fmt(d.get("wear_rate_mm3_per_h"), unit="mm³/h"),
-                     depth_dual(d.get("wear_depth_mm")), depth_dual(d.get("limit_mm")),
+                     depth_dual(d.get("wear_depth_mm")), depth_dual(d.get("max_wear_depth_mm")),
+                     depth_dual(d.get("limit_mm")),
                      fmt_hours(h) if h is not None else
                      (f"{DASH} (no limit given)" if number(d.get("limit_mm")) is None else DASH)])
     out = ["## Contact groups", "",
@@ -156,8 +208,11 @@ def _group_sections(summary: dict) -> list[str]:
            md_table(["group", "contacts", "mean load", "mean rubbing velocity", "L·V",
                      "driver"], [[c if c is not None else DASH for c in r] for r in loads]),
            f"Wear extrapolated to {hrs}:", "",
-           md_table(["group", "wear rate", f"depth after {hrs}", "depth limit",
-                     "hours to limit"], wear)]
+           md_table(["group", "wear rate", f"depth after {hrs}", "worst junction depth",
+                     "depth limit", "hours to limit"], wear),
+           "Depth and hours to limit follow the depth basis: the group's junctions' total volume "
+           "over their footprint (component basis), or its worst junction (worst_junction basis, "
+           "and always for the per-finger hula criterion).", ""]
     # driver explanation, once per driver kind present
     by_driver: dict[str, list[str]] = {}
     for g, d in groups.items():
@@ -340,6 +395,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     lines += _design_section(summary)
     lines += _steady_section(summary)
     lines += _group_sections(summary)
+    lines += _components_section(summary)
     lines += _motion_section(summary)
     lines += _finger_section(summary, volumes, worst_finger, written)
     lines += _map_section(summary, worst_finger, worst_map, written)

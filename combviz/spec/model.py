@@ -506,11 +506,19 @@ class Component(Strict):
     """A wearing part and its limit.  Depth from worn volume: over a fixed worn footprint
     (``footprint_area_m2``: depth = V / A) or, for a crowned (spherical) surface worn flat,
     the removed spherical cap V = pi h^2 (R - h/3) (``crown_radius_m``: h solved exactly;
-    h = sqrt(V / (pi R)) for h << R).  ``limit_m`` is the allowed depth."""
+    h = sqrt(V / (pi R)) for h << R).  ``limit_m`` is the allowed depth.
+
+    ``footprint_area_m2`` is **per junction**: each junction of the component wears its own
+    footprint of that area (the reference's 0.2 x 7.5 in is one floating-seal contact), so the
+    component's footprint is (number of its junctions) x ``footprint_area_m2``.  A crown is
+    per junction too (each finger its own crown and its own criterion).
+    ``part_size_m``: the part's thickness along the worn direction (a depth beyond it is not
+    physical: the part is worn through), checked and reported when given."""
 
     limit_m: Q("m", gt=0) | None = None
     footprint_area_m2: Q("m**2", gt=0) | None = None
     crown_radius_m: Q("m", gt=0) | None = None
+    part_size_m: Q("m", gt=0) | None = None
     note: str = ""
 
     @model_validator(mode="after")
@@ -707,6 +715,16 @@ class Run(Strict):
         return self.service_hours
 
 
+class WearSettings(Strict):
+    """How depth is read for life.  ``depth_basis``: "component" (default, the study's
+    reading: a component's depth is its junctions' total worn volume over the component's
+    footprint, i.e. its mean L*V through Archard) or "worst_junction" (the deepest junction
+    over its own footprint).  The inspection interval and what sets it follow this basis;
+    crowned components (the hula fingers) keep their per-junction criterion under both."""
+
+    depth_basis: Literal["component", "worst_junction"] = "component"
+
+
 class Gravity(Strict):
     vector_m_s2: Accel = (0.0, 0.0, -9.80665)
 
@@ -788,6 +806,7 @@ class Design(Strict):
     loads: dict[str, Load] = Field(default_factory=dict)
     accelerometers: dict[str, Accelerometer] = Field(default_factory=dict)
     components: dict[str, Component] = Field(default_factory=dict)
+    wear: WearSettings = WearSettings()
     run: Run = Run()
     meta: dict[str, object] = Field(default_factory=dict)
 

@@ -109,8 +109,9 @@ def _finite(x) -> float | None:
 
 def point_figures(res, wear) -> dict:
     """The small dict a study keeps of one run: per group L*V, load, velocity, wear rate, depth
-    at the service hours, limit and hours to limit; per component the worst junction's depth
-    and hours; the inspection interval and what sets it; the steady-window check."""
+    at the service hours, limit and hours to limit; per component its depth and hours under
+    the design's depth basis and the worst junction's beside them; the inspection interval
+    (both bases) and what sets it; the steady-window check."""
     groups: dict[str, dict] = {}
     for g, v in group_values(res).items():
         groups[g] = {"lv_w": v["mean_lv_w"], "load_n": v["mean_load_n"],
@@ -130,13 +131,24 @@ def point_figures(res, wear) -> dict:
             })
         for c, w in wear.components.items():
             components[c] = {"hours_to_limit": _finite(w.get("hours_to_limit")),
-                             "wear_depth_mm": _finite(w.get("max_wear_depth_mm")),
+                             "wear_depth_mm": _finite(w.get("wear_depth_mm")),
                              "limit_mm": _finite(w.get("limit_mm")),
-                             "worst_junction": w.get("worst_junction")}
+                             "worst_junction": w.get("worst_junction"),
+                             "worst_junction_wear_depth_mm": _finite(
+                                 w.get("worst_junction_wear_depth_mm")),
+                             "worst_junction_hours_to_limit": _finite(
+                                 w.get("worst_junction_hours_to_limit")),
+                             "exceeds_part": w.get("exceeds_part"), "status": w.get("status")}
         out["inspection_interval_h"] = _finite(wear.inspection_interval_h)
+        out["depth_basis"] = wear.depth_basis
         sb = wear.interval_set_by or {}
-        out["set_by"] = {k: sb.get(k) for k in ("group", "component", "junction")} if sb else None
+        out["set_by"] = ({k: sb.get(k) for k in ("group", "component", "junction", "applied")}
+                         if sb else None)
+        out["intervals"] = {b: {"hours": _finite(iv["hours"]),
+                                "component": (iv["set_by"] or {}).get("component")}
+                            for b, iv in wear.intervals.items()}
         out["service_hours"] = wear.service_hours
+    out["gravity_m_s2"] = [float(v) for v in res.design.gravity.vector_m_s2]
     st = res.steady()
     out["steady"] = {"steady": st.get("steady"), "max_change": _finite(st.get("max_change"))}
     return out

@@ -26,13 +26,24 @@ def _hours(h) -> str:
         return "-"
     if math.isinf(h):
         return "no wear"
+    if h >= 1e6:
+        return f"{h / 1e6:.3g}M h"
     return f"{h / 1000:.1f}k h" if h >= 1000 else f"{h:.0f} h"
 
 
-def can_ring(rows: list[dict], *, interval_h: float, thresholds: str, title: str = "") -> Figure:
+# (column prefix, label, bar colour) of the components shown per can
+RING_COMPONENTS = (("hula", "hula seal (worst finger)", "#4C72B0"),
+                   ("floating_seal", "floating seal", "#8172B3"),
+                   ("nozzle", "fuel nozzle", "#DD8452"),
+                   ("liner_stop", "liner stops", "#937860"))
+
+
+def can_ring(rows: list[dict], *, service_h: float, thresholds: str, title: str = "") -> Figure:
     """The ring of cans looking downstream (can 1 at 12 o'clock, numbered clockwise): each can
-    a circle whose outer ring is coloured by its hula-seal severity and its centre by its
-    fuel-nozzle severity; beside it the ring, hours to limit of both per can."""
+    a circle whose outer ring is coloured by its hula-seal severity, its middle ring by its
+    floating-seal severity and its centre by its fuel-nozzle severity (severity against the
+    service hours S); beside it the hours to limit of each component per can, with S, 2 S and
+    each can's computed inspection interval."""
     fig = _figure(13.0, 6.6)
     ax, bx = fig.subplots(1, 2, width_ratios=[1.05, 1.0])
     ax.set_aspect("equal")
@@ -47,50 +58,59 @@ def can_ring(rows: list[dict], *, interval_h: float, thresholds: str, title: str
     for row in rows:
         th = math.radians(row["clock_angle_deg"])
         x, y = R * math.sin(th), R * math.cos(th)
-        hula = SEVERITY_COLOURS[row["hula_severity"]]
-        noz = SEVERITY_COLOURS[row["nozzle_severity"]]
-        ax.add_patch(Wedge((x, y), r_can, 0, 360, width=0.42 * r_can, color=hula, lw=0))
-        ax.add_patch(Circle((x, y), 0.5 * r_can, color=noz, lw=0))
+        sev = {p: SEVERITY_COLOURS[row.get(f"{p}_severity") or "n/a"]
+               for p, _, _ in RING_COMPONENTS}
+        ax.add_patch(Wedge((x, y), r_can, 0, 360, width=0.3 * r_can, color=sev["hula"], lw=0))
+        ax.add_patch(Wedge((x, y), 0.7 * r_can, 0, 360, width=0.25 * r_can,
+                           color=sev["floating_seal"], lw=0))
+        ax.add_patch(Circle((x, y), 0.45 * r_can, color=sev["nozzle"], lw=0))
         ax.add_patch(Circle((x, y), r_can, fill=False, lw=0.8, color="black"))
         if row.get("error"):
             ax.text(x, y, "x", ha="center", va="center", fontsize=14, color="black")
         lx, ly = (R + 0.43) * math.sin(th), (R + 0.43) * math.cos(th)
         ax.text(lx, ly, f"{row['position']}", ha="center", va="center", fontsize=11,
                 fontweight="bold")
-        rt = R + 0.66 + 0.12 * abs(math.sin(th))  # side labels are wide
+        rt = R + 0.7 + 0.14 * abs(math.sin(th))  # side labels are wide
         tx, ty = rt * math.sin(th), rt * math.cos(th)
         ax.text(tx, ty, f"H {_hours(row.get('hula_hours_to_limit'))}\n"
+                        f"F {_hours(row.get('floating_seal_hours_to_limit'))}\n"
                         f"N {_hours(row.get('nozzle_hours_to_limit'))}",
-                ha="center", va="center", fontsize=6.5, color="#333333")
-    ax.set_xlim(-2.0, 2.0)
-    ax.set_ylim(-2.6, 2.05)  # room for the legend below the ring
-    ax.text(0, 1.98, "top (12 o'clock)", ha="center", fontsize=8, color="#555555")
-    ax.text(0, -1.98, "bottom", ha="center", fontsize=8, color="#555555")
+                ha="center", va="center", fontsize=6.0, color="#333333")
+    ax.set_xlim(-2.05, 2.05)
+    ax.set_ylim(-2.65, 2.1)  # room for the legend below the ring
+    ax.text(0, 2.02, "top (12 o'clock)", ha="center", fontsize=8, color="#555555")
+    ax.text(0, -2.02, "bottom", ha="center", fontsize=8, color="#555555")
     handles = [Patch(color=SEVERITY_COLOURS[s], label=s) for s in ("severe", "mild", "light")]
     ax.legend(handles=handles, loc="lower center", fontsize=8, frameon=False, ncols=3,
-              title="outer ring: hula seal (worst finger); centre: fuel nozzle",
-              title_fontsize=8)
+              title="outer ring: hula seal (worst finger, H); middle: floating seal (F); "
+                    "centre: fuel nozzle (N)", title_fontsize=7.5)
     ax.set_title("looking downstream, cans numbered clockwise\n" + thresholds, fontsize=9)
 
     pos = np.array([r["position"] for r in rows])
-    top = 4.0 * interval_h  # bars beyond 4 intervals are cut and labelled with their value
-    for key, label, off, colour in (("hula_hours_to_limit", "hula seal (worst finger)", -0.2,
-                                     "#4C72B0"),
-                                    ("nozzle_hours_to_limit", "fuel nozzle", 0.2, "#DD8452")):
+    top = 4.0 * service_h  # bars beyond 4 S are cut and labelled with their value
+    shown = [c for c in RING_COMPONENTS
+             if any(isinstance(r.get(f"{c[0]}_hours_to_limit"), int | float) for r in rows)]
+    width = 0.8 / max(len(shown), 1)
+    for k, (prefix, label, colour) in enumerate(shown):
+        off = (k - (len(shown) - 1) / 2) * width
+        key = f"{prefix}_hours_to_limit"
         h = np.array([np.nan if r.get(key) is None else r[key] for r in rows], float)
-        bx.bar(pos + off, np.minimum(h, top), width=0.38, color=colour, label=label)
+        bx.bar(pos + off, np.minimum(h, top), width=0.95 * width, color=colour, label=label)
         for p, v in zip(pos, h, strict=True):
             if np.isfinite(v) and v > top or np.isinf(v):
                 bx.text(p + off, 0.985 * top, _hours(float(v)), rotation=90, ha="center",
-                        va="top", fontsize=6.5, color="white")
-    bx.axhline(interval_h, color="#C44E52", ls="--", lw=1.0,
-               label=f"inspection interval I = {interval_h:,.0f} h")
-    bx.axhline(2 * interval_h, color="#E8A33D", ls=":", lw=1.2, label="2 I")
+                        va="top", fontsize=6.0, color="white")
+    ii = np.array([np.nan if r.get("inspection_interval_h") is None
+                   else min(r["inspection_interval_h"], top) for r in rows], float)
+    bx.plot(pos, ii, "k_", ms=14, mew=2.0, label="computed inspection interval (per can)")
+    bx.axhline(service_h, color="#C44E52", ls="--", lw=1.0,
+               label=f"service hours S = {service_h:,.0f} h")
+    bx.axhline(2 * service_h, color="#E8A33D", ls=":", lw=1.2, label="2 S")
     bx.set_ylim(0, top)
     bx.set_xticks(pos)
     bx.set_xlabel("can position (1 = top, clockwise looking downstream)")
     bx.set_ylabel("hours to wear limit")
-    bx.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.11), ncols=2,
+    bx.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.11), ncols=3,
               frameon=False)
     bx.grid(axis="y", alpha=0.3)
     if title:

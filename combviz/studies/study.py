@@ -455,7 +455,8 @@ def quantity(figs: dict, name: str, groups: list[str] | None = None) -> float | 
     """A number from a point's figures: a path ("inspection_interval_h",
     "groups.hula_side.hours_to_limit", "components.nozzle.wear_depth_mm") or an aggregate over
     groups (max_lv_w, max_wear_rate_mm3_per_h, min_hours_to_limit) or components
-    (max_depth_ratio: worst depth at the service hours over its limit)."""
+    (max_depth_ratio: the largest depth at the service hours over its limit, depth under the
+    design's wear.depth_basis)."""
     if figs.get("error"):
         return None
     gs = {g: v for g, v in (figs.get("groups") or {}).items() if groups is None or g in groups}
@@ -481,13 +482,15 @@ def quantity(figs: dict, name: str, groups: list[str] | None = None) -> float | 
 QUANTITY_HELP = ("inspection_interval_h, max_lv_w, max_wear_rate_mm3_per_h, min_hours_to_limit, "
                  "max_depth_ratio, groups.GROUP.(lv_w|load_n|rubbing_velocity_m_s|"
                  "wear_rate_mm3_per_h|wear_depth_mm|hours_to_limit), "
-                 "components.COMPONENT.(hours_to_limit|wear_depth_mm)")
+                 "components.COMPONENT.(hours_to_limit|wear_depth_mm|"
+                 "worst_junction_hours_to_limit|worst_junction_wear_depth_mm)")
 
 _AGGREGATES = {"inspection_interval_h", "max_lv_w", "max_wear_rate_mm3_per_h",
                "min_hours_to_limit", "max_depth_ratio"}
 _GROUP_Q = {"lv_w", "load_n", "rubbing_velocity_m_s", "wear_rate_mm3_per_h", "wear_depth_mm",
             "max_wear_depth_mm", "limit_mm", "hours_to_limit"}
-_COMP_Q = {"hours_to_limit", "wear_depth_mm", "limit_mm"}
+_COMP_Q = {"hours_to_limit", "wear_depth_mm", "limit_mm", "worst_junction_wear_depth_mm",
+           "worst_junction_hours_to_limit"}
 
 
 def check_quantity(study: Study, name: str, key: str) -> None:

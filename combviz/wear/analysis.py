@@ -19,10 +19,18 @@ inspection interval.
   junction's component, hours to the component's limit (linear in hours over a footprint, as
   sqrt(hours) on a crown: computed from the volume at the limit), driver (combviz.wear.driver).
 * **group** (contact ``group``; default the junction): means over its junctions of mean load,
-  V, L*V, wear rate and depth; the worst junction (first to its limit, else deepest) gives
-  ``max_wear_depth_mm``, ``limit_mm``, ``hours_to_limit``.
-* **inspection interval**: the least hours-to-limit over all junctions with a limit, and which
-  junction / group / component sets it.
+  V, L*V and wear rate; the worst junction (first to its limit, else deepest) gives
+  ``max_wear_depth_mm``, ``limit_mm``, ``worst_junction_hours_to_limit``; depth and hours to
+  limit follow ``design.wear.depth_basis`` (below).
+* **component** (``wear.component``): depth and hours to limit under the design's
+  ``wear.depth_basis``: "component" (default; the study's reading: the junctions' total worn
+  volume over the component's footprint, n_junctions x the per-junction ``footprint_area_m2``
+  = the mean junction's K L V t / (3 H A)) or "worst_junction" (the deepest junction over its
+  own footprint); both are reported (``by_basis``).  A crowned component (hula fingers)
+  keeps its per-junction criterion.  ``part_size_m``: a depth beyond it is flagged; a
+  component without a limit or past its part gets a ``status`` warning.
+* **inspection interval**: the least hours-to-limit over the components under the selected
+  basis, and which component / group / junction sets it; ``intervals`` holds both bases.
 """
 
 from __future__ import annotations
@@ -57,8 +65,10 @@ class WearResult:
     groups: dict[str, dict] = field(default_factory=dict)
     components: dict[str, dict] = field(default_factory=dict)
     maps: dict[str, dict] = field(default_factory=dict)  # surface or contact -> map
-    inspection_interval_h: float | None = None
+    inspection_interval_h: float | None = None  # under depth_basis
     interval_set_by: dict | None = None
+    depth_basis: str = "component"
+    intervals: dict[str, dict] = field(default_factory=dict)  # basis -> {hours, set_by}
     wear_model: dict = field(default_factory=dict)
     excitation_hz: float | None = None
     service_hours: float = 0.0
@@ -79,6 +89,8 @@ class WearResult:
         return {
             "inspection_interval_h": self.inspection_interval_h,
             "interval_set_by": self.interval_set_by,
+            "depth_basis": self.depth_basis,
+            "inspection_intervals": self.intervals,
             "groups": self.groups,
             "components": self.components,
             "junctions": self.junctions,
@@ -186,6 +198,103 @@ def _first_line(doc: str | None) -> str:
 
 def _mm(x):
     return None if x is None else x * 1e3
+
+
+# --------------------------------------------------------------------------- life readings
+
+DEPTH_BASES = ("component", "worst_junction")
+
+
+def _worst_junction(js: dict[str, dict]) -> str:
+    """The junction first to its limit, else the deepest, else the fastest wearing."""
+    hrs = [(j["hours_to_limit"], n) for n, j in js.items() if j["hours_to_limit"] is not None]
+    if hrs:
+        return min(hrs)[1]
+    depths = [(j["wear_depth_mm"], n) for n, j in js.items() if j["wear_depth_mm"] is not None]
+    if depths:
+        return max(depths)[1]
+    return max((j["wear_rate_mm3_per_h"], n) for n, j in js.items())[1]
+
+
+def _reading(basis: str, comp, mean_volume_m3: float, mean_rate_m3_h: float, worst: dict) -> dict:
+    """Depth (mm) at the service hours and hours to the limit of a set of junctions of one
+    component under ``basis``.
+
+    "component" (the study's reading), for a component with a footprint: the junctions'
+    total worn volume over their total footprint (n x the per-junction area), i.e. the mean
+    junction volume (``mean_volume_m3``, rate ``mean_rate_m3_h``) over one junction's
+    footprint: depth = K <L V> t / (3 H A) with <L V> the junctions' mean.  "worst_junction":
+    the worst junction's own depth and hours.  A crowned component keeps its per-junction
+    criterion under both ("per_junction"), as does anything without a footprint."""
+    mean_ok = comp is not None and comp.footprint_area_m2 is not None
+    mean_depth = _mm(geo.depth_from_volume(mean_volume_m3, comp)) if mean_ok else None
+    mean_hours = geo.hours_to_limit(mean_rate_m3_h, comp) if mean_ok else None
+    out = {"mean_depth_mm": mean_depth, "mean_hours": mean_hours}
+    if basis == "component" and mean_ok:
+        return {**out, "applied": "component", "depth_mm": mean_depth, "hours": mean_hours}
+    crowned = comp is not None and comp.crown_radius_m is not None
+    applied = "per_junction" if crowned and basis == "component" else "worst_junction"
+    return {**out, "applied": applied, "depth_mm": worst["wear_depth_mm"],
+            "hours": worst["hours_to_limit"]}
+
+
+def _part_status(name: str, c: dict, service_h: float) -> dict:
+    """Whether the component's worst junction wears deeper than the part, and the warning for
+    a component past its part or without a limit (None when neither)."""
+    part, lim = c["part_size_mm"], c["limit_mm"]
+    d, wj = c["worst_junction_wear_depth_mm"], c["worst_junction"]
+    exceeds = part is not None and d is not None and d > part
+    status = None
+    if exceeds and lim is None:
+        status = (f"{name}: no limit — depth exceeds the part: {d:.3g} mm (junction {wj}) after "
+                  f"{service_h:,.0f} h, part {part:.3g} mm")
+    elif exceeds:
+        h = c["hours_to_limit"]
+        status = (f"{name}: depth {d:.3g} mm (junction {wj}) after {service_h:,.0f} h exceeds "
+                  f"the part ({part:.3g} mm): worn through; its {lim:.3g} mm limit is reached at "
+                  + (f"{h:,.0f} h" if h is not None and math.isfinite(h) else "-"))
+    elif lim is None:
+        dd = c["wear_depth_mm"]
+        status = (f"{name}: no wear limit — depth "
+                  + (f"{dd:.3g} mm" if dd is not None else "unknown")
+                  + f" after {service_h:,.0f} h is not checked against a limit"
+                  + ("" if part is not None else " or a part size"))
+    return {"exceeds_part": exceeds if part is not None else None, "status": status}
+
+
+def _interval(basis: str, comps: dict[str, dict], jout: dict[str, dict]) -> dict:
+    """The least hours to limit over the components under ``basis`` and what sets it."""
+    cands = [
+        (c["by_basis"][basis]["hours_to_limit"], n)
+        for n, c in comps.items()
+        if c["by_basis"][basis]["hours_to_limit"] is not None
+    ]
+    if not cands:
+        return {"hours": None, "set_by": None}
+    h, cname = min(cands)
+    c = comps[cname]
+    r = c["by_basis"][basis]
+    jn = c["worst_junction"]
+    j = jout[jn]
+    if r["applied"] == "component":
+        text = (f"component '{cname}' (its {len(c['junctions'])} junctions' total worn volume over "
+                f"their footprint; worst junction '{jn}', group '{j['group']}') reaches its "
+                f"{c['limit_mm']:.3g} mm limit first")
+    else:
+        text = (f"junction '{jn}' (group '{j['group']}', component '{cname}') reaches its "
+                f"{c['limit_mm']:.3g} mm limit first")
+    return {"hours": h, "set_by": {
+        "basis": basis,
+        "applied": r["applied"],
+        "component": cname,
+        "group": j["group"],
+        "junction": jn,
+        "junctions": c["junctions"] if r["applied"] == "component" else [jn],
+        "contacts": j["contacts"],
+        "limit_mm": c["limit_mm"],
+        "wear_depth_mm_at_service_hours": r["wear_depth_mm"],
+        "text": text,
+    }}
 
 
 # --------------------------------------------------------------------------- analysis
@@ -411,6 +520,12 @@ def analyse(res: Results) -> WearResult:
             "limit_mm": _mm(comp.limit_m) if comp is not None and comp.limit_m else None,
             "hours_to_limit": hours,
             "service_hours": service_h,
+            "part_size_mm": _mm(comp.part_size_m) if comp is not None else None,
+            "exceeds_part": (
+                depth > comp.part_size_m
+                if comp is not None and comp.part_size_m is not None and depth is not None
+                else None
+            ),
             "_feat": feat,
         }
     # driver: medians over wearing junctions
@@ -435,6 +550,7 @@ def analyse(res: Results) -> WearResult:
         r["driver"] = jout[r["junction"]]["driver"]
 
     # ------------------------------------------------------------------ groups
+    basis = design.wear.depth_basis
     gj: dict[str, list[str]] = {}
     for jn, j in jout.items():
         gj.setdefault(j["group"], []).append(jn)
@@ -442,21 +558,7 @@ def analyse(res: Results) -> WearResult:
     for g, jns in gj.items():
         js = [jout[n] for n in jns]
         depths = [j["wear_depth_mm"] for j in js if j["wear_depth_mm"] is not None]
-        limited = [
-            (j["hours_to_limit"], n)
-            for n, j in zip(jns, js, strict=True)
-            if j["hours_to_limit"] is not None
-        ]
-        if limited:
-            worst = min(limited)[1]
-        elif depths:
-            worst = max(
-                (j["wear_depth_mm"], n)
-                for n, j in zip(jns, js, strict=True)
-                if j["wear_depth_mm"] is not None
-            )[1]
-        else:
-            worst = max((j["wear_rate_mm3_per_h"], n) for n, j in zip(jns, js, strict=True))[1]
+        worst = _worst_junction({n: jout[n] for n in jns})
         wj = jout[worst]
         mean_load = float(np.mean([j["mean_load_n"] for j in js]))
         mean_lv = float(np.mean([j["mean_lv_w"] for j in js]))
@@ -476,6 +578,13 @@ def analyse(res: Results) -> WearResult:
             "velocity": sum(j["driver"] == "velocity" for j in js),
         }
         d["junction_drivers"] = counts
+        # the group's own reading (one footprint component): its junctions' total volume over
+        # their total footprint, i.e. the mean junction volume over one junction's footprint
+        comps = {j["component"] for j in js}
+        comp = design.components.get(next(iter(comps))) if len(comps) == 1 else None
+        mean_rate_m3_h = float(np.mean([j["wear_rate_mm3_per_h"] for j in js])) / M3_TO_MM3
+        mean_vol_m3 = float(np.mean([j["wear_volume_mm3"] for j in js])) / M3_TO_MM3
+        rd = _reading(basis, comp, mean_vol_m3, mean_rate_m3_h, wj)
         gout[g] = {
             "mean_load_n": mean_load,
             "mean_rubbing_velocity_m_s": float(
@@ -483,14 +592,19 @@ def analyse(res: Results) -> WearResult:
             ),
             "mean_lv_w": mean_lv,
             "wear_rate_mm3_per_h": float(np.mean([j["wear_rate_mm3_per_h"] for j in js])),
-            "wear_depth_mm": float(np.mean(depths)) if depths else None,
+            "wear_depth_mm": rd["depth_mm"],
             "service_hours": service_h,
             "limit_mm": wj["limit_mm"],
-            "hours_to_limit": wj["hours_to_limit"],
+            "hours_to_limit": rd["hours"],
             "driver": d["driver"],
             # extras
             "wear": True,
             "averaged_over": "junctions",
+            "depth_basis": basis,
+            "depth_basis_applied": rd["applied"],
+            "mean_wear_depth_mm": float(np.mean(depths)) if depths else None,
+            "mean_basis_hours_to_limit": rd["mean_hours"],
+            "worst_junction_hours_to_limit": wj["hours_to_limit"],
             "mean_slip_velocity_m_s": float(np.mean([j["mean_slip_velocity_m_s"] for j in js])),
             "max_wear_depth_mm": max(depths) if depths else None,
             "worst_junction": worst,
@@ -506,40 +620,63 @@ def analyse(res: Results) -> WearResult:
     for cname in sorted({j["component"] for j in jout.values() if j["component"]}):
         comp = design.components[cname]
         js = {n: j for n, j in jout.items() if j["component"] == cname}
-        depths = {n: j["wear_depth_mm"] for n, j in js.items() if j["wear_depth_mm"] is not None}
-        hrs = {n: j["hours_to_limit"] for n, j in js.items() if j["hours_to_limit"] is not None}
-        worst = min(hrs, key=hrs.get) if hrs else (max(depths, key=depths.get) if depths else None)
-        cout[cname] = {
+        n = len(js)
+        worst = _worst_junction(js)
+        wj = jout[worst]
+        vol_m3 = sum(j["wear_volume_mm3"] for j in js.values()) / M3_TO_MM3
+        rate_m3_h = sum(j["wear_rate_mm3_per_h"] for j in js.values()) / M3_TO_MM3
+        # the component's reading: total worn volume over the component's footprint
+        # (n junctions x the per-junction footprint) = mean junction volume over one footprint
+        rd = _reading(basis, comp, vol_m3 / n, rate_m3_h / n, wj)
+        both = {b: _reading(b, comp, vol_m3 / n, rate_m3_h / n, wj) for b in DEPTH_BASES}
+        foot = comp.footprint_area_m2
+        c = {
             "limit_mm": _mm(comp.limit_m),
-            "footprint_area_m2": comp.footprint_area_m2,
+            "limit_source": comp.note,
+            "footprint_area_per_junction_m2": foot,
+            "footprint_area_m2": n * foot if foot is not None else None,
+            "footprint_basis": (
+                f"per junction: each of the {n} junctions wears its own {foot:.4g} m^2; the "
+                f"component's footprint is {n} x that" if foot is not None else None
+            ),
             "crown_radius_m": comp.crown_radius_m,
+            "part_size_mm": _mm(comp.part_size_m),
             "depth_model": geo.depth_model(comp),
             "junctions": sorted(js),
-            "max_wear_depth_mm": max(depths.values()) if depths else None,
+            "total_wear_volume_mm3": vol_m3 * M3_TO_MM3,
+            "total_wear_rate_mm3_per_h": rate_m3_h * M3_TO_MM3,
+            "depth_basis": basis,
+            "depth_basis_applied": rd["applied"],
+            "wear_depth_mm": rd["depth_mm"],
+            "hours_to_limit": rd["hours"],
+            "component_wear_depth_mm": rd["mean_depth_mm"],
+            "component_hours_to_limit": rd["mean_hours"],
             "worst_junction": worst,
-            "hours_to_limit": min(hrs.values()) if hrs else None,
-            "exceeds_limit_within_service": (min(hrs.values()) < service_h) if hrs else None,
+            "worst_junction_wear_depth_mm": wj["wear_depth_mm"],
+            "worst_junction_hours_to_limit": wj["hours_to_limit"],
+            "max_wear_depth_mm": wj["wear_depth_mm"],
+            "by_basis": {
+                b: {"wear_depth_mm": r["depth_mm"], "hours_to_limit": r["hours"],
+                    "applied": r["applied"]}
+                for b, r in both.items()
+            },
+            "exceeds_limit_within_service": (
+                rd["hours"] < service_h if rd["hours"] is not None else None
+            ),
             "note": comp.note,
         }
+        c.update(_part_status(cname, c, service_h))
+        if c["status"]:
+            out.warnings.append(c["status"])
+        cout[cname] = c
 
     # ------------------------------------------------------------------ inspection interval
-    limited = [(j["hours_to_limit"], n) for n, j in jout.items() if j["hours_to_limit"] is not None]
-    if limited:
-        h, jn = min(limited)
-        j = jout[jn]
-        out.inspection_interval_h = h
-        out.interval_set_by = {
-            "junction": jn,
-            "group": j["group"],
-            "component": j["component"],
-            "contacts": j["contacts"],
-            "limit_mm": j["limit_mm"],
-            "wear_depth_mm_at_service_hours": j["wear_depth_mm"],
-            "text": (
-                f"junction '{jn}' (group '{j['group']}', component '{j['component']}') "
-                f"reaches its {j['limit_mm']:.3g} mm limit first"
-            ),
-        }
+    for b in DEPTH_BASES:
+        out.intervals[b] = _interval(b, cout, jout)
+    out.depth_basis = basis
+    sel = out.intervals[basis]
+    out.inspection_interval_h = sel["hours"]
+    out.interval_set_by = sel["set_by"]
 
     # ------------------------------------------------------------------ maps
     out.maps = _build_maps(design, rows, samples, means, dt_sample, service_h, out.warnings)
@@ -548,6 +685,12 @@ def analyse(res: Results) -> WearResult:
         if w.map is not None:
             key = w.map.surface or r["contact"]
             r["map"] = key
+    for r in rows:  # the contact's junction and component readings beside its own depth
+        c = cout.get(r["component"]) or {}
+        r["junction_wear_depth_mm"] = jout[r["junction"]]["wear_depth_mm"]
+        r["depth_basis"] = basis
+        r["component_wear_depth_mm"] = c.get("wear_depth_mm")
+        r["component_hours_to_limit"] = c.get("hours_to_limit")
     for j in jout.values():
         j.pop("_feat")
     out.contacts = rows

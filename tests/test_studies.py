@@ -269,13 +269,16 @@ def test_cans_cover_the_ring_with_gravity_turning(tmp_path, cluster, capsys):
     for r in rows:
         assert r["hula_severity"] in {"severe", "mild", "light"}
         assert r["nozzle_severity"] in {"severe", "mild", "light"}
+        assert r["floating_seal_severity"] in {"severe", "mild", "light"}
+        assert float(r["service_hours"]) == 8000  # the service hours S, not the interval
         assert not r["error"]
     hula = [float(r["hula_hours_to_limit"]) for r in rows]
     assert max(hula) / min(hula) > 1.02  # the positions differ
     assert rows[0]["nozzle_wear_depth_mm"] != rows[7]["nozzle_wear_depth_mm"]
     rep = json.loads((out / "cans.json").read_text())
-    assert "severe < I" in rep["severity_rule"] and rep["interval_h"] == 8000
+    assert "severe < S" in rep["severity_rule"] and rep["service_hours"] == 8000
     assert (out / "can_ring.png").stat().st_size > 0
+    assert "Which cans wear most, and why" in (out / "cans.md").read_text()
     assert "most hula wear at cans" in capsys.readouterr().out
 
 

@@ -105,8 +105,9 @@ def _components_section(summary: dict) -> list[str]:
            "the worst junction's (over its own footprint). The hula fingers are read per finger "
            "under both. The interval follows the selected basis "
            f"(**{summary.get('depth_basis') or 'component'}**).", "",
-           md_table(["component", "limit", f"component depth after {hrs}", "hours to limit",
-                     "worst junction depth", "hours to limit", "part size", "status"], rows),
+           md_table(["component", "limit", f"component depth after {hrs}",
+                     "component hours to limit", "worst junction depth",
+                     "worst junction hours to limit", "part size", "status"], rows),
            "Where each limit comes from:", ""]
     out += [f"- `{c}`: {d.get('limit_source') or d.get('note') or DASH}" for c, d in comps.items()]
     return out + [""]

@@ -155,6 +155,7 @@ def test_depth_past_the_part_and_a_missing_limit_are_flagged(tmp_path):
     assert f"depth {depth:.3g} mm" in lim["status"] and "exceeds the part (1 mm)" in lim["status"]
     assert "no limit — depth exceeds the part" in nolim["status"]
     assert "no wear limit" in bare["status"]
+    assert "deeper than the part" not in lim["status"]
     for c in (lim, nolim, bare):
         assert c["status"] in w.warnings
     assert w.junctions["lim"]["exceeds_part"] is True
@@ -188,6 +189,12 @@ def test_liner_stop_limit_from_the_block_and_the_design_value():
     d2, _ = _ms9e({"stops.wear_limit_m": "1 mm", "stops.block_thickness_m": 0.03})
     assert d2.components["liner_stop"].limit_m == pytest.approx(1e-3)
     assert d2.components["liner_stop"].part_size_m == pytest.approx(0.03)
+    # a limit deeper than the part is flagged
+    res, _ = _part_case()
+    res.design.components["lim"] = res.design.components["lim"].model_copy(
+        update={"limit_m": 2e-3})
+    assert "its limit 2 mm is deeper than the part (1 mm)" in analyse(res).components["lim"][
+        "status"]
     # every wearing component of the MS9E has a limit
     used = {c.wear.component for c in d.contacts.values() if c.wear is not None}
     assert used == {"nozzle", "floating_seal", "liner_stop", "hula_finger"}

@@ -259,6 +259,9 @@ def _part_status(name: str, c: dict, service_h: float) -> dict:
                   + (f"{dd:.3g} mm" if dd is not None else "unknown")
                   + f" after {service_h:,.0f} h is not checked against a limit"
                   + ("" if part is not None else " or a part size"))
+    if lim is not None and part is not None and lim > part:
+        status = ((status + "; ") if status else f"{name}: ") + (
+            f"its limit {lim:.3g} mm is deeper than the part ({part:.3g} mm)")
     return {"exceeds_part": exceeds if part is not None else None, "status": status}
 
 

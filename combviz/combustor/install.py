@@ -131,7 +131,7 @@ def install(raw: dict) -> dict:
     cur["meta"] = {**cur["meta"], "installed": {
         "iterations": len(history), "worst_error_m": history[-1], "converged": history[-1] < TOL_M,
         "hula_offset_m": off.tolist(),
-        "face_shims_m": faces, "residual_over_weight": info["residual_over_weight"],
+        "face_shims_m": faces, "residual_ratio": info["residual_ratio"],
         "settle_steps": info["steps"],
         "com_displacement_m": disp,
         "sag_m": {b: float(math.hypot(*v[1:])) for b, v in disp.items()},

@@ -309,7 +309,8 @@ class Simulation:
 
     def settle(self) -> dict:
         """Relax to the installed state (see ``combviz.spec.model.Settle``); returns what it did:
-        steps, time, the largest residual force over weight, per-body residual force (N) and
+        steps, time, the largest residual force over the body's weight (or the largest static load,
+        if larger) ``residual_ratio``, per-body residual force (N) and
         torque (N*m) and COM displacement from the assembly position (m)."""
         st = self.design.settle
         w = self.world
@@ -328,8 +329,12 @@ class Simulation:
         self.sc[2] = 0.0
         self.sc[7] = math.inf  # no window accumulation
         decay = math.exp(-st.damping_rate_per_s * self.dt_s)
-        weights = np.array([max(i.mass_kg, 1e-12) for i in sorted(w.bodies, key=lambda i: i.slot)])
-        g = float(np.linalg.norm(self.design.gravity.vector_m_s2)) or 1.0
+        # a body's residual is measured against its weight, or the largest static load where that
+        # is larger (a design without gravity)
+        g = float(np.linalg.norm(self.design.gravity.vector_m_s2))
+        f_static = max([abs(ld.static_si()) * (ld.area_m2 if ld.kind == "pressure" else 1.0)
+                        for ld in self.design.loads.values() if ld.kind != "torque"] + [1e-3])
+        scale = np.array([max(i.mass_kg * g, f_static) for i in sorted(w.bodies, key=lambda i: i.slot)])
         n_max = int(math.ceil(st.max_duration_s / self.dt_s))
         wall0 = time.perf_counter()
         free = [(i.mb, i.slot) for i in w.bodies if i.mb in self._free]
@@ -349,11 +354,11 @@ class Simulation:
                     _rjs(mb, j, q, qd * decay, physicsClientId=cid)
                 if n % 100 == 0:
                     f, tq = self._residuals()
-                    ratio = float(np.max(f[1:] / (weights * g)))
+                    ratio = float(np.max(f[1:] / scale))
                     if ratio < st.tolerance:
                         break
             f, tq = self._residuals()
-            ratio = float(np.max(f[1:] / (weights * g)))
+            ratio = float(np.max(f[1:] / scale))
         finally:
             cp[off, K.CP_MUS], cp[off, K.CP_MUK] = mu
         self.read_states()
@@ -370,7 +375,7 @@ class Simulation:
         disp = self.bs[:, :3] - com0
         return {
             "steps": n, "wall_s": time.perf_counter() - wall0,
-            "converged": ratio < st.tolerance, "residual_over_weight": ratio,
+            "converged": ratio < st.tolerance, "residual_ratio": ratio,
             "residual_force_n": {i.name: float(f[i.slot]) for i in w.bodies},
             "residual_torque_n_m": {i.name: float(tq[i.slot]) for i in w.bodies},
             "com_displacement_m": {i.name: disp[i.slot].tolist() for i in w.bodies},

@@ -738,7 +738,8 @@ class Settle(Strict):
     """Start the run from the installed state: the static equilibrium under gravity and the
     static loads, found before the dynamics by damped relaxation with the design's own laws
     (dynamic loads off, every velocity decaying at ``damping_rate_per_s``) until the largest
-    residual force on a body is below ``tolerance`` x its weight (checked every 100 steps).
+    residual force on a body is below ``tolerance`` x its weight (or x the largest static load,
+    if larger; checked every 100 steps).
     Contacts of ``frictionless_groups`` carry no friction while settling: in service the
     rubbing at those junctions relieves friction of the static loads; the others (e.g. seals
     pressed on by static pressure) keep theirs.  The run then starts at rest from the settled

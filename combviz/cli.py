@@ -4,7 +4,7 @@
     combviz check SESSION               validate a session/design, print what it holds
     combviz designs                     list the built-in designs
     combviz compare SESSION_A SESSION_B [--out DIR]      run both, compare like the study's table
-    combviz calibrate SESSION --targets FILE --out FILE   fit free parameters to targets
+    combviz calibrate SESSION --targets FILE --out FILE [--ensemble N]   fit to targets
     combviz bench [--json]              speed of the per-step loop against bare PyBullet
     combviz cans SESSION | sweep STUDY | optimize STUDY | uq STUDY   studies on Dask
     combviz replay FILE.rrd [--web]     open a run's recording in the rerun viewer
@@ -240,7 +240,11 @@ def cmd_calibrate(args) -> int:
         if not args.quiet:
             print(f"calibrate: {msg}", file=sys.stderr, flush=True)
 
-    rep = calibrate(args.session, args.targets, args.out, workers=args.workers, progress=say)
+    rep = calibrate(args.session, args.targets, args.out, workers=args.workers,
+                    ensemble=args.ensemble, progress=say)
+    print(rep["identifiability_table"], file=sys.stderr)
+    for w in rep["warnings"]:
+        print(f"calibrate: warning: {w}", file=sys.stderr)
     print(f"wrote {args.out} ({rep['evaluations']} runs, {rep['wall_s']:.0f} s; {rep['optimizer']})")
     print(f"  {'group':<16} {'quantity':<26} {'target':>11} {'model':>11} {'residual':>9}")
     for r in rep["residuals"]:
@@ -251,10 +255,21 @@ def cmd_calibrate(args) -> int:
     for r in rep.get("robust") or []:
         what = ", ".join(f"{k} = {v}" for k, v in r["overrides"].items())
         print(f"  robustness: with {what}: max |residual| {100 * r['max_abs_residual']:.2f}%")
-    print("  fitted parameters:")
+    print(f"  target residuals within {100 * rep['tolerance']:.0f} % at every point: "
+          f"{'yes' if rep['within_tolerance'] else 'no'}; prior terms (regularization "
+          f"{rep['regularization']:g}) add {rep['prior_sum_of_squares']:.4g} to the target sum "
+          f"of squares {rep['target_sum_of_squares']:.4g}")
+    print("  fitted parameters (prior sigmas from the prior; posterior/prior sigma ratio):")
     for k, p in rep["parameters"].items():
-        flag = "  (at a bound)" if p["at_bound"] else ""
-        print(f"    {k} = {p['value']:.6g}{flag}")
+        flag = ("  (at a bound)" if p["at_bound"] else "") + (
+            "  (outside its prior range)" if p["outside_prior"] else "")
+        print(f"    {k} = {p['value']:.6g}  [{p['prior_sigmas_from_prior']:+.2f} sigma; "
+              f"ratio {p['ratio']:.2f}]{flag}")
+    if rep.get("ensemble_search"):
+        e = rep["ensemble_search"]
+        print(f"  ensemble: {e['found']} of {e['requested']} members within "
+              f"{100 * rep['tolerance']:.0f} % ({e['runs']} parameter sets tried), written as "
+              "[[calibration.ensemble]]")
     return 0
 
 
@@ -287,6 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--targets", required=True, help="targets TOML (e.g. assets/targets/ms9e.toml)")
     k.add_argument("--out", required=True, help="calibrated session file to write")
     k.add_argument("--workers", type=int, default=None, help="parallel runs (default: 2)")
+    k.add_argument("--ensemble", type=int, default=0, metavar="N",
+                   help="also keep N more parameter sets that fit within settings.tolerance")
     k.add_argument("--quiet", action="store_true")
     k.set_defaults(func=cmd_calibrate)
     b = sub.add_parser("bench", help="per-step speed against a bare PyBullet loop")

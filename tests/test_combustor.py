@@ -173,6 +173,10 @@ def test_compare_two_designs(tmp_path, capsys):
     assert "Inspection interval" in md and "MS9E-U" in md
 
 
+# the prior every calibration parameter needs (combviz/studies/calibrate.py)
+PRIOR = {"prior": 30.0, "prior_min": 0.0, "prior_max": 80.0, "reason": "test"}
+
+
 def test_calibrate_recovers_a_known_parameter(tmp_path):
     """Fit lost hula preload to the side-finger load the model itself gives at 25 N lost:
     the fit must find 25 N again (within the steady-window noise)."""
@@ -185,8 +189,8 @@ def test_calibrate_recovers_a_known_parameter(tmp_path):
     t = tmp_path / "targets.toml"
     t.write_text(tomli_w.dumps({
         "targets": {"hula_side": {"mean_load_n": target}},
-        "parameters": {"hula.lost_preload_n": {"min": 0.0, "max": 80.0, "initial": 5.0}},
-        "settings": {"max_evaluations": 30, "run": {"duration_s": 0.2, "ramp_s": 0.06, "steady_window_s": 0.06}},
+        "parameters": {"hula.lost_preload_n": {"min": 0.0, "max": 80.0, "initial": 5.0, **PRIOR}},
+        "settings": {"max_evaluations": 30, "regularization": 0.0, "run": {"duration_s": 0.2, "ramp_s": 0.06, "steady_window_s": 0.06}},
     }))
     start = _short_session(tmp_path, "start", "ms9e")
     out = tmp_path / "calibrated.toml"
@@ -207,7 +211,7 @@ def test_calibrate_robust_points_count_in_the_fit(tmp_path):
     freq = "operating_point.dynamic_pressure.harmonics.0.frequency_hz"
     t.write_text(tomli_w.dumps({
         "targets": {"hula_side": {"mean_load_n": 140.0}},
-        "parameters": {"hula.lost_preload_n": {"min": 0.0, "max": 80.0, "initial": 5.0}},
+        "parameters": {"hula.lost_preload_n": {"min": 0.0, "max": 80.0, "initial": 5.0, **PRIOR}},
         "settings": {"max_evaluations": 12, "robust": [{freq: 175.0}],
                      "run": {"duration_s": 0.2, "ramp_s": 0.06, "steady_window_s": 0.06}},
     }))
@@ -230,7 +234,7 @@ def test_calibrate_rejects_bad_robust_points(tmp_path, robust, key):
     t = tmp_path / "targets.toml"
     t.write_text(tomli_w.dumps({
         "targets": {"hula_side": {"mean_load_n": 140.0}},
-        "parameters": {"hula.lost_preload_n": {"min": 0.0, "max": 80.0}},
+        "parameters": {"hula.lost_preload_n": {"min": 0.0, "max": 80.0, **PRIOR}},
         "settings": {"robust": robust},
     }))
     with pytest.raises(InputError) as e:  # before any run

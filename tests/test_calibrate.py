@@ -234,3 +234,41 @@ def test_a_fit_pinned_at_a_bound_is_refused_or_warned(tmp_path, capsys, allow):
         assert idt["at_bound"] == [PRELOAD]
         assert idt["outside_prior"] == [PRELOAD]  # 1.0 > prior_max 0.9: warned and recorded
         assert "outside its prior range" in err
+
+
+def test_ensemble_search_keeps_only_members_within_tolerance():
+    """The ensemble search on a closed-form model (no simulation): residuals
+    r = (4 (u0 - 0.5), 0.4 z1^2) with z1 = (u1 - 0.5) / 0.25 in prior sigmas, best fit
+    (0.5, 0.5), prior sigmas 0.25: u0 is determined (s = 1), u1 is not, but steps along it beyond
+    half a prior sigma break the 10 % tolerance (most candidates do).  Every kept member must
+    meet it and lie >= 0.2 prior sigma (ensemble_min_distance) from the best fit and the others."""
+    from combviz.studies.calibrate import Targets, _ensemble
+
+    def model(u):
+        return np.array([4 * (u[0] - 0.5), 0.4 * ((u[1] - 0.5) / 0.25) ** 2])
+
+    tried = []
+
+    def run_many(us):
+        tried.extend(us)
+        return [model(u) for u in us]
+
+    sig = np.array([0.25, 0.25])
+    best = np.array([0.5, 0.5])
+    ident = identifiability(np.array([[4.0, 0.0], [0.0, 0.0]]), sig, ["a", "b"], tolerance=0.1)
+    assert ident["direction_determined"] == [True, False]
+    tg = Targets(values={}, parameters=[], max_evaluations=1, run={}, path=None, tolerance=0.1,
+                 ensemble_min_distance=0.2, ensemble_budget=60)
+    members, search = _ensemble(3, tg, best, sig, ident, run_many,
+                                lambda u: {"a": float(u[0]), "b": float(u[1])}, 1, lambda _m: None)
+    assert search["found"] == len(members) == 3 and search["runs"] <= 60
+    assert any(np.max(np.abs(model(u))) > 0.1 for u in tried)  # the search did meet failures
+    zs = [np.array([0.0, 0.0])]
+    for m in members:
+        u = np.array([m["overrides"]["a"], m["overrides"]["b"]])
+        assert np.max(np.abs(model(u))) <= 0.1
+        assert m["max_abs_residual"] == pytest.approx(np.max(np.abs(model(u))))
+        assert u[0] == pytest.approx(0.5)  # only the undetermined direction is sampled
+        z = (u - best) / sig
+        assert all(np.linalg.norm(z - o) >= 0.2 for o in zs)
+        zs.append(z)

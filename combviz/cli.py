@@ -268,8 +268,8 @@ def cmd_calibrate(args) -> int:
     if rep.get("ensemble_search"):
         e = rep["ensemble_search"]
         print(f"  ensemble: {e['found']} of {e['requested']} members within "
-              f"{100 * rep['tolerance']:.0f} % ({e['runs']} parameter sets tried), written as "
-              "[[calibration.ensemble]]")
+              f"{100 * rep['tolerance']:.0f} % ({e['runs']} parameter sets tried)"
+              + (", written as [[calibration.ensemble]]" if e["found"] else ""))
     return 0
 
 

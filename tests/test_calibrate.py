@@ -72,7 +72,8 @@ def test_identifiability_of_a_constructed_jacobian():
 
 def test_identifiability_of_two_parameters_acting_through_one_combination():
     """One residual with J_n = [alpha, beta] per prior sigma: by Sherman-Morrison
-    C = I - v v^T / (t^2 + alpha^2 + beta^2), so r = -alpha beta / sqrt((t^2 + beta^2)(t^2 + alpha^2))."""
+    C = I - v v^T / (t^2 + alpha^2 + beta^2), so
+    r = -alpha beta / sqrt((t^2 + beta^2)(t^2 + alpha^2))."""
     t, alpha, beta = 0.1, 0.6, 0.9
     sig = np.array([0.2, 0.3])
     rep = identifiability(np.array([[alpha / sig[0], beta / sig[1]]]), sig, ["p", "q"], tolerance=t)
@@ -83,7 +84,8 @@ def test_identifiability_of_two_parameters_acting_through_one_combination():
     (pair,) = rep["correlated"]
     assert (pair["a"], pair["b"]) == ("p", "q") and pair["r"] == pytest.approx(r)
     np.testing.assert_allclose(rep["singular_values"], [math.hypot(alpha, beta), 0.0], atol=1e-12)
-    assert abs(rep["directions"][0] @ np.array([alpha, beta])) == pytest.approx(math.hypot(alpha, beta))
+    v0 = rep["directions"][0]
+    assert abs(v0 @ np.array([alpha, beta])) == pytest.approx(math.hypot(alpha, beta))
 
 
 # --- priors in the targets file ----------------------------------------------------------------

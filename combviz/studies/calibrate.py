@@ -206,7 +206,8 @@ def _read_parameter(key: str, spec, path: Path, session_raw: dict | None) -> Par
         try:
             vals[what] = to_si(spec[what], unit)
         except ValueError as exc:
-            raise InputError(str(exc), file=str(path), key=f"{k}.{what}", value=spec[what]) from None
+            raise InputError(str(exc), file=str(path), key=f"{k}.{what}",
+                             value=spec[what]) from None
     lo, hi = vals["min"], vals["max"]
     try:
         init = spec.get("initial")
@@ -245,27 +246,33 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
     weights = {}
     for group, qs in (raw.get("targets") or {}).items():
         if not isinstance(qs, dict):
-            raise InputError("expected a table of quantities", file=str(path), key=f"targets.{group}")
+            raise InputError("expected a table of quantities", file=str(path),
+                             key=f"targets.{group}")
         qs = dict(qs)
         for q, w in (qs.pop("weights", None) or {}).items():
             if q not in QUANTITIES or not isinstance(w, int | float) or w <= 0:
-                raise InputError("a weight is a positive number per target quantity", file=str(path),
+                raise InputError("a weight is a positive number per target quantity",
+                                 file=str(path),
                                  key=f"targets.{group}.weights.{q}", value=w)
             weights[(group, q)] = float(w)
         for q, v in qs.items():
             if q not in QUANTITIES:
-                raise InputError("unknown target quantity", file=str(path), key=f"targets.{group}.{q}",
+                raise InputError("unknown target quantity", file=str(path),
+                                 key=f"targets.{group}.{q}",
                                  expected=f"one of {sorted(QUANTITIES)}")
             try:
                 val = to_si(v, QUANTITIES[q])
             except ValueError as exc:
-                raise InputError(str(exc), file=str(path), key=f"targets.{group}.{q}", value=v) from None
+                raise InputError(str(exc), file=str(path), key=f"targets.{group}.{q}",
+                                 value=v) from None
             if val <= 0:
-                raise InputError("a target must be positive", file=str(path), key=f"targets.{group}.{q}",
+                raise InputError("a target must be positive", file=str(path),
+                                 key=f"targets.{group}.{q}",
                                  value=v)
             values[(group, q)] = val
     if not values:
-        raise InputError("no targets", file=str(path), key="targets", expected="[targets.GROUP] tables")
+        raise InputError("no targets", file=str(path), key="targets",
+                         expected="[targets.GROUP] tables")
     params = [_read_parameter(key, spec, path, session_raw)
               for key, spec in (raw.get("parameters") or {}).items()]
     if not params:
@@ -281,7 +288,8 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
     if not isinstance(robust, list) or not all(isinstance(r, dict) and r for r in robust):
         raise InputError("robust is a list of override tables (design key path = value)",
                          file=str(path), key="settings.robust", value=robust,
-                         expected='[{ "operating_point.dynamic_pressure.harmonics.0.frequency_hz" = 174.0 }]')
+                         expected='[{ "operating_point.dynamic_pressure.harmonics.0.'
+                                  'frequency_hz" = 174.0 }]')
     select = st.get("select", "sum_of_squares")
     if select not in ("sum_of_squares", "max"):
         raise InputError("unknown selection", file=str(path), key="settings.select", value=select,
@@ -339,14 +347,16 @@ def identifiability(j_targets: np.ndarray, sigma_unit: np.ndarray, names: list[s
     corr = cov / np.outer(ratio, ratio)
     s_max = float(s_full.max()) if n else 0.0
     post_dir = 1.0 / np.sqrt(1.0 + (s_full / tolerance) ** 2)
-    determined_dir = (post_dir < DETERMINED_RATIO) & (s_full >= singular_threshold * s_max) & (s_full > 0)
+    determined_dir = ((post_dir < DETERMINED_RATIO) & (s_full >= singular_threshold * s_max)
+                      & (s_full > 0))
     pairs = [{"a": names[a], "b": names[b], "r": float(corr[a, b])}
              for a in range(n) for b in range(a + 1, n) if abs(corr[a, b]) > STRONG_CORRELATION]
     pairs.sort(key=lambda d: -abs(d["r"]))
     return {
         "tolerance": tolerance, "singular_threshold": singular_threshold,
         "singular_values": s_full.tolist(), "directions": vt, "direction_sigma": post_dir.tolist(),
-        "determined_directions": int(determined_dir.sum()), "direction_determined": determined_dir.tolist(),
+        "determined_directions": int(determined_dir.sum()),
+        "direction_determined": determined_dir.tolist(),
         "ratio": {nm: float(r) for nm, r in zip(names, ratio, strict=True)},
         "determined": {nm: bool(r < DETERMINED_RATIO) for nm, r in zip(names, ratio, strict=True)},
         "covariance": cov, "correlation": corr, "correlated": pairs,
@@ -360,7 +370,8 @@ def identifiability_table(ident: dict, names: list[str]) -> str:
     w = max(len(n) for n in names)
     for nm in names:
         r = ident["ratio"][nm]
-        lines.append(f"  {nm:<{w}}  ratio {r:5.2f}  {'determined' if r < DETERMINED_RATIO else '-'}")
+        what = "determined" if r < DETERMINED_RATIO else "-"
+        lines.append(f"  {nm:<{w}}  ratio {r:5.2f}  {what}")
     s = ident["singular_values"]
     lines.append(f"  singular values (per prior sigma): {', '.join(f'{x:.3g}' for x in s)}")
     lines.append(f"  the targets determine {ident['determined_directions']} of {len(names)} "
@@ -479,8 +490,9 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
             out.append(res)
         if progress:
             best = min(history, key=score)
-            progress(f"evaluation {evals['n']}: max |residual| now {np.max(np.abs(out[-1])) * 100:.1f} %, "
-                     f"best {np.max(np.abs(best[1])) * 100:.1f} % ({time.perf_counter() - t0:.0f} s)")
+            progress(f"evaluation {evals['n']}: max |residual| now "
+                     f"{np.max(np.abs(out[-1])) * 100:.1f} %, best "
+                     f"{np.max(np.abs(best[1])) * 100:.1f} % ({time.perf_counter() - t0:.0f} s)")
         return out
 
     cache: dict[bytes, np.ndarray] = {}
@@ -542,11 +554,13 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
         fun(sol.x)
         u_best, res_all, results_best = min(history, key=score)
         message = sol.message
-        fitted_by_param = {p.key: p.from_unit(ui) for p, ui in zip(tg.parameters, u_best, strict=True)}
+        fitted_by_param = {p.key: p.from_unit(ui)
+                           for p, ui in zip(tg.parameters, u_best, strict=True)}
         at_bound, outside_prior = [], []
         for p, ui in zip(tg.parameters, u_best, strict=True):
             x = fitted_by_param[p.key]
-            side = "min" if ui < AT_BOUND_FRACTION else "max" if ui > 1 - AT_BOUND_FRACTION else None
+            side = ("min" if ui < AT_BOUND_FRACTION else
+                    "max" if ui > 1 - AT_BOUND_FRACTION else None)
             if side:
                 bound = p.lo if side == "min" else p.hi
                 if not tg.allow_at_bound:
@@ -561,7 +575,8 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
                      "(allowed by settings.allow_at_bound)")
             if not p.prior_lo <= x <= p.prior_hi:
                 outside_prior.append(p.key)
-                warn(f"{p.key} = {x:.6g} is outside its prior range {p.prior_lo:.6g}..{p.prior_hi:.6g} "
+                warn(f"{p.key} = {x:.6g} is outside its prior range "
+                     f"{p.prior_lo:.6g}..{p.prior_hi:.6g} "
                      f"({p.reason})")
         say("identifiability: the Jacobian at the solution"
             + (" (from the fit)" if key_of(u_best) in jac_cache else
@@ -573,8 +588,11 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
             ens, ens_search = _ensemble(ensemble, tg, u_best, sig_u, ident, run_many, free_of,
                                         workers, say)
             if len(ens) < ensemble:
+                worst = float(np.max(np.abs(res_all)))
                 warn(f"--ensemble {ensemble}: found {len(ens)} members within "
-                     f"{100 * tg.tolerance:.0f} % in {ens_search['runs']} parameter sets")
+                     f"{100 * tg.tolerance:.0f} % in {ens_search['runs']} parameter sets"
+                     + (f" (the best fit itself is not: max |residual| {100 * worst:.1f} % over "
+                        "all points)" if worst > tg.tolerance else ""))
     finally:
         if pool:
             pool.shutdown()
@@ -593,7 +611,8 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
     report = {
         "session": str(session_path), "targets": str(targets_path), "evaluations": evals["n"],
         "wall_s": time.perf_counter() - t0, "optimizer": f"scipy least_squares (trf): {message}",
-        "max_abs_residual": float(np.max(np.abs(res))), "rms_residual": float(np.sqrt(np.mean(res**2))),
+        "max_abs_residual": float(np.max(np.abs(res))),
+        "rms_residual": float(np.sqrt(np.mean(res**2))),
         "max_abs_residual_all_points": float(np.max(np.abs(res_all))),
         "within_tolerance": bool(np.max(np.abs(res_all)) <= tg.tolerance),
         "tolerance": tg.tolerance, "regularization": reg,
@@ -605,7 +624,8 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
                                "prior_sigmas_from_prior": float(zi),
                                "prior_term": float(pti) if reg > 0 else 0.0,
                                "ratio": ident["ratio"][p.key],
-                               "at_bound": p.key in at_bound, "outside_prior": p.key in outside_prior,
+                               "at_bound": p.key in at_bound,
+                               "outside_prior": p.key in outside_prior,
                                "reason": p.reason}
                        for p, zi, pti in zip(tg.parameters, z, pt, strict=True)},
         "residuals": table, "steady": final.get("steady"), "error": final.get("error"),
@@ -628,7 +648,8 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
     targets do not determine (right singular vectors v_k, or all of them if every direction is
     determined), each by a normal draw times the posterior sigma along it, 1/sqrt(1 + s_k^2/tol^2)
     prior sigmas, times a scale that halves after a batch with no success; clipped to the hard
-    bounds.  A candidate closer than ensemble_min_distance (Euclidean, in prior sigmas) to the best fit or to any kept or queued candidate is not run, so members differ.
+    bounds.  A candidate closer than ensemble_min_distance (Euclidean, in prior sigmas) to the
+    best fit or to any kept or queued candidate is not run, so members differ.
     Batches run in parallel; the search stops at N members or after the budget of parameter sets
     (settings.ensemble_budget, default 6 N)."""
     budget = tg.ensemble_budget or 6 * n
@@ -672,7 +693,8 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
                 members.append({"max_abs_residual": worst, "overrides": free_of(u)})
                 kept_z.append(zc)
                 ok += 1
-        say(f"ensemble: {len(members)} of {n} members after {runs} parameter sets (scale {scale:.2g})")
+        say(f"ensemble: {len(members)} of {n} members after {runs} parameter sets "
+            f"(scale {scale:.2g})")
         if not ok:
             scale = max(floor, 0.5 * scale)
     dists = [dist(a - b) for i, a in enumerate(kept_z) for b in kept_z[i + 1:]]
@@ -690,7 +712,8 @@ def _session_identifiability(report: dict) -> dict:
     dirs = []
     for k, (s, v) in enumerate(zip(ident["singular_values"], ident["directions"], strict=True)):
         comps = {nm: float(c) for nm, c in zip(names, v, strict=True) if abs(c) >= 0.1}
-        dirs.append({"singular_value": float(s), "determined": bool(ident["direction_determined"][k]),
+        dirs.append({"singular_value": float(s),
+                     "determined": bool(ident["direction_determined"][k]),
                      "posterior_sigma": float(ident["direction_sigma"][k]), "components": comps})
     out = {
         "tolerance": ident["tolerance"], "free_parameters": len(names),
@@ -711,7 +734,8 @@ def write_calibrated_session(raw_session: dict, session_path: Path, out_path: Pa
     out = copy.deepcopy(raw_session)
     design = out.get("design", "")
     dpath = session_path.parent / design
-    if dpath.suffix == ".toml" and dpath.exists():  # keep a relative design path valid from out_path
+    # keep a relative design path valid from out_path
+    if dpath.suffix == ".toml" and dpath.exists():
         out["design"] = os.path.relpath(dpath.resolve(), out_path.resolve().parent)
     out.setdefault("overrides", {}).update({k: float(v) for k, v in fitted.items()})
     out["name"] = out_path.stem
@@ -725,7 +749,8 @@ def write_calibrated_session(raw_session: dict, session_path: Path, out_path: Pa
         "target_sum_of_squares": report["target_sum_of_squares"],
         "prior_sum_of_squares": report["prior_sum_of_squares"],
         "warnings": list(report.get("warnings") or []),
-        "residuals": [{k: (v if v is not None else "none") for k, v in r.items()} for r in report["residuals"]],
+        "residuals": [{k: (v if v is not None else "none") for k, v in r.items()}
+                      for r in report["residuals"]],
         # regularization * (x - prior) / sigma_prior per parameter: not target residuals
         "prior_terms": {k: p["prior_term"] for k, p in report["parameters"].items()},
     }
@@ -741,7 +766,8 @@ def write_calibrated_session(raw_session: dict, session_path: Path, out_path: Pa
             {"max_abs_residual": float(m["max_abs_residual"]),
              "overrides": {k: float(v) for k, v in m["overrides"].items()}}
             for m in report["ensemble"]]
-    header = (f"# Calibrated by `combviz calibrate` from {session_path} against {report['targets']}\n"
+    header = (f"# Calibrated by `combviz calibrate` from {session_path} against "
+              f"{report['targets']}\n"
               f"# max |residual| {100 * report['max_abs_residual']:.2f} %, rms "
               f"{100 * report['rms_residual']:.2f} % after {report['evaluations']} runs\n")
     atomic_write_text(out_path, header + tomli_w.dumps(out))

@@ -274,3 +274,18 @@ def test_ensemble_search_keeps_only_members_within_tolerance():
         z = (u - best) / sig
         assert all(np.linalg.norm(z - o) >= 0.2 for o in zs)
         zs.append(z)
+
+
+def test_the_shipped_ms9e_targets_give_every_parameter_a_prior_and_a_reason():
+    from pathlib import Path
+
+    from combviz.spec.load import load_session as _load
+
+    repo = Path(__file__).resolve().parents[1]
+    sess = _load(repo / "sessions" / "ms9e_uncalibrated.toml")
+    tg = read_targets(repo / "assets" / "targets" / "ms9e.toml", sess.raw_design)
+    assert len(tg.parameters) == 25
+    for p in tg.parameters:
+        assert p.lo <= p.prior <= p.hi and p.prior_lo < p.prior_hi and len(p.reason) > 20, p.key
+    a3 = next(p for p in tg.parameters if p.key == "operating_point.a3_ratio")
+    assert not a3.prior_lo <= 0.15 <= a3.prior_hi  # the TP exit is not 15 % of the liner section

@@ -20,6 +20,7 @@ PERIOD = 2 * math.pi / W_DRIVE
 PRELOAD = "contacts.pad.preload_n"
 INERTIA = "bodies.block.inertia_kg_m2.xx"  # a slider: the block cannot turn, so it acts on nothing
 MU_KEYS = ["contacts.pad.friction.mu_static", "contacts.pad.friction.mu_kinetic"]
+ROBUST_KEY = "loads.drive.harmonics.0.amplitude"
 
 
 def _session(tmp_path, **overrides):
@@ -175,7 +176,9 @@ def product_fit(tmp_path_factory):
         "mu": {"keys": MU_KEYS, "min": 0.1, "max": 1.5, "log": True, "prior": 0.4,
                "prior_min": 0.4 / 3, "prior_max": 1.2, "reason": "test"},
     }
-    t = _targets(tmp, {"pad": {"mean_rubbing_velocity_m_s": v}}, params)
+    # a robust point: a 3 % stronger drive (about +6 % velocity), checked for every member too
+    t = _targets(tmp, {"pad": {"mean_rubbing_velocity_m_s": v}}, params,
+                 {"robust": [{ROBUST_KEY: 1.03}]})
     out = tmp / "cal.toml"
     rep = calibrate(session, t, out, workers=1, ensemble=3)
     return rep, session, out, v
@@ -191,12 +194,15 @@ def test_two_parameters_acting_through_their_product_are_strongly_correlated(pro
     assert abs(v[0]) == pytest.approx(abs(v[1]), rel=0.1) and v[0] * v[1] > 0
     assert ident["ratio"][PRELOAD] > 0.5 and ident["ratio"]["mu"] > 0.5
     n, mu = (rep["parameters"][k]["value"] for k in (PRELOAD, "mu"))
-    assert n * mu == pytest.approx(0.5, rel=0.02)  # the product is what the target fixes
+    # the product is what the target fixes: 0.5 N at the nominal point, a little more as the
+    # fit splits the difference with the robust point's stronger drive
+    assert 0.5 <= n * mu <= 0.53
 
 
 def test_ensemble_members_fit_within_tolerance_and_differ(product_fit):
     """--ensemble 3: three members besides the best fit, each re-run on its own meets the 10 %
-    tolerance; they lie along the undetermined ratio N / mu, at least half a prior sigma apart."""
+    tolerance at the nominal and the robust point; they lie along the undetermined ratio N / mu,
+    at least half a prior sigma apart."""
     rep, session, out, v = product_fit
     ens = load_session(out).session.calibration["ensemble"]
     assert len(ens) == 3 and rep["ensemble_search"]["found"] == 3
@@ -205,10 +211,13 @@ def test_ensemble_members_fit_within_tolerance_and_differ(product_fit):
     for m in ens:
         assert set(m["overrides"]) == {PRELOAD, *MU_KEYS}  # the group parameter expanded
         assert m["overrides"][MU_KEYS[0]] == m["overrides"][MU_KEYS[1]]
-        res = _evaluate((session, m["overrides"], None))
-        got = res["groups"]["pad"]["mean_rubbing_velocity_m_s"]
-        assert abs(got / v - 1) <= 0.10
-        assert abs(got / v - 1) == pytest.approx(m["max_abs_residual"], abs=1e-9)
+        worst = 0.0
+        for extra in ({}, {ROBUST_KEY: 1.03}):  # the nominal and the robust point
+            res = _evaluate((session, {**m["overrides"], **extra}, None))
+            got = res["groups"]["pad"]["mean_rubbing_velocity_m_s"]
+            assert abs(got / v - 1) <= 0.10
+            worst = max(worst, abs(got / v - 1))
+        assert worst == pytest.approx(m["max_abs_residual"], abs=1e-9)
         pts.append((math.log(m["overrides"][PRELOAD]), math.log(m["overrides"][MU_KEYS[0]])))
     pts.append((math.log(best[PRELOAD]["value"]), math.log(best["mu"]["value"])))
     sig = math.log(9.0) / 4  # the prior sigma of ln N and of ln mu

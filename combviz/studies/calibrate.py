@@ -497,6 +497,7 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
 
     cache: dict[bytes, np.ndarray] = {}
     jac_cache: dict[bytes, np.ndarray] = {}
+    jac_failures: dict[bytes, list[str]] = {}
 
     def key_of(u) -> bytes:
         return np.round(np.asarray(u, float), 12).tobytes()
@@ -526,6 +527,10 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
             up[i] = up[i] + step if up[i] + step <= 1.0 else up[i] - step
             pts.append(up)
         cols = run_many(pts)
+        failed = [names[i] for i, h in enumerate(history[-len(pts):])
+                  if any("error" in r for r in h[2])]
+        if failed:  # a failed run's residuals are a placeholder: its column means nothing
+            jac_failures[k] = failed
         j = np.zeros((len(f0), len(u)))
         for i, (p, f) in enumerate(zip(pts, cols, strict=True)):
             j[:, i] = (f * weight - f0) / (p[i] - u[i])
@@ -581,12 +586,19 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
         say("identifiability: the Jacobian at the solution"
             + (" (from the fit)" if key_of(u_best) in jac_cache else
                f" ({len(u_best)} finite-difference runs, fd_step {step})"))
-        ident = identifiability(jac_targets(u_best), sig_u, names, tolerance=tg.tolerance,
+        j_best = jac_targets(u_best)
+        ident = identifiability(j_best, sig_u, names, tolerance=tg.tolerance,
                                 singular_threshold=tg.singular_threshold)
+        if jac_failures.get(key_of(u_best)):
+            warn("the identifiability report is unreliable: the finite-difference run of "
+                 f"{', '.join(jac_failures[key_of(u_best)])} failed")
         ens, ens_search = [], None
         if ensemble:
+            def predict(u):  # the linearized residuals (unweighted) at u
+                return res_all + (j_best @ (np.asarray(u) - u_best)) / weight
+
             ens, ens_search = _ensemble(ensemble, tg, u_best, sig_u, ident, run_many, free_of,
-                                        workers, say)
+                                        workers, say, predict=predict)
             if len(ens) < ensemble:
                 worst = float(np.max(np.abs(res_all)))
                 warn(f"--ensemble {ensemble}: found {len(ens)} members within "
@@ -642,14 +654,16 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
 
 
 def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident: dict,
-              run_many, free_of, workers: int, say) -> tuple[list[dict], dict]:
+              run_many, free_of, workers: int, say, *,
+              predict: Callable[[np.ndarray], np.ndarray] | None = None) -> tuple[list[dict], dict]:
     """N parameter sets besides the best fit whose every target residual (nominal and robust
     points) is within the tolerance.  Candidates step from the best fit along the directions the
     targets do not determine (right singular vectors v_k, or all of them if every direction is
     determined), each by a normal draw times the posterior sigma along it, 1/sqrt(1 + s_k^2/tol^2)
     prior sigmas, times a scale that halves after a batch with no success; clipped to the hard
     bounds.  A candidate closer than ensemble_min_distance (Euclidean, in prior sigmas) to the
-    best fit or to any kept or queued candidate is not run, so members differ.
+    best fit or to any kept or queued candidate is not run, so members differ; nor is one whose
+    linearized residuals (``predict``: the best fit's plus J du) already exceed the tolerance.
     Batches run in parallel; the search stops at N members or after the budget of parameter sets
     (settings.ensemble_budget, default 6 N)."""
     budget = tg.ensemble_budget or 6 * n
@@ -665,7 +679,7 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
     scale = 1.0
     kept_z: list[np.ndarray] = []
     members: list[dict] = []
-    runs = 0
+    runs = screened = 0
     say(f"ensemble: sampling {len(weak)} weakly determined directions for {n} members "
         f"(budget {budget} parameter sets, members >= {dmin} prior sigma apart)")
 
@@ -679,10 +693,17 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
             attempts += 1
             u = np.clip(u_best + scale * (basis @ rng.standard_normal(len(weak))) * sig_u, 0.0, 1.0)
             zc = (u - u_best) / sig_u
-            if all(dist(zc - o) >= dmin for o in [np.zeros(n_par), *kept_z, *batch_z]):
-                batch.append(u)
-                batch_z.append(zc)
+            if not all(dist(zc - o) >= dmin for o in [np.zeros(n_par), *kept_z, *batch_z]):
+                continue
+            if predict is not None and float(np.max(np.abs(predict(u)))) > tg.tolerance:
+                screened += 1
+                continue
+            batch.append(u)
+            batch_z.append(zc)
         if not batch:
+            if scale > floor:  # nothing distinct and predicted to fit at this scale: smaller steps
+                scale = max(floor, 0.5 * scale)
+                continue
             break
         results = run_many(batch)
         runs += len(batch)
@@ -699,6 +720,7 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
             scale = max(floor, 0.5 * scale)
     dists = [dist(a - b) for i, a in enumerate(kept_z) for b in kept_z[i + 1:]]
     search = {"requested": n, "found": len(members), "runs": runs, "budget": budget,
+              "screened_by_linear_prediction": screened,
               "weak_directions": len(weak), "min_distance_prior_sigma": dmin,
               "closest_pair_prior_sigma": min(dists) if dists else None,
               "closest_to_best_prior_sigma": min((dist(z) for z in kept_z), default=None)}

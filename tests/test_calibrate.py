@@ -298,3 +298,17 @@ def test_the_shipped_ms9e_targets_give_every_parameter_a_prior_and_a_reason():
         assert p.lo <= p.prior <= p.hi and p.prior_lo < p.prior_hi and len(p.reason) > 20, p.key
     a3 = next(p for p in tg.parameters if p.key == "operating_point.a3_ratio")
     assert not a3.prior_lo <= 0.15 <= a3.prior_hi  # the TP exit is not 15 % of the liner section
+
+
+def test_max_evaluations_0_reports_at_the_start_values(tmp_path):
+    """No fit: the parameters stay at their start values and the report is made there (the
+    load's singular value is sigma / N_t = 0.5 / 1.2 at any N, the residual (N - N_t) / N_t being
+    linear), from 1 + 2 finite-difference runs."""
+    t = _targets(tmp_path, {"pad": {"mean_load_n": 1.2}}, {**_preload(), **INERTIA_PARAM},
+                 {"max_evaluations": 0})
+    rep = calibrate(_session(tmp_path), t, tmp_path / "cal.toml", workers=1)
+    assert rep["parameters"][PRELOAD]["value"] == pytest.approx(0.6)
+    assert rep["parameters"][INERTIA]["value"] == pytest.approx(1.5e-3)
+    assert rep["evaluations"] == 3 and rep["optimizer"].startswith("none")
+    assert rep["residuals"][0]["residual"] == pytest.approx(0.6 / 1.2 - 1, abs=1e-9)
+    assert rep["identifiability"]["singular_values"][0] == pytest.approx(0.5 / 1.2, rel=1e-3)

@@ -22,7 +22,8 @@ Targets file (TOML)::
     unit = ""                           # optional unit of min, max, initial, prior*
 
     [settings]
-    max_evaluations = 200               # local least-squares runs
+    max_evaluations = 200               # local least-squares runs (0: no fit, only the report
+                                        # at the start values, e.g. of a calibrated session)
     regularization = 0.1                # weight of the prior terms (x - prior) / sigma_prior in
                                         # the residual vector; 0 disables them
     tolerance = 0.10                    # the fit criterion: every |target residual| <= 10 %;
@@ -304,7 +305,7 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
             if key in free:
                 raise InputError("a robust point may not set a free parameter", file=str(path),
                                  key=f"settings.robust.{j}.{key}")
-    return Targets(values, params, _number(st, "max_evaluations", 200, path, kind=int, lo=1),
+    return Targets(values, params, _number(st, "max_evaluations", 200, path, kind=int, lo=0),
                    dict(st.get("run") or {}), path,
                    weights={k: weights.get(k, 1.0) for k in values},
                    global_samples=_number(st, "global_samples", 0, path, kind=int, lo=0),
@@ -552,13 +553,19 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
             pts = [np.clip(u0 + tg.global_radius * (2 * x - 1), 0.0, 1.0) for x in lhs]
             run_many([u0, *pts])
             u0 = min(history, key=score)[0]
-        sol = least_squares(fun, u0, jac=jac, bounds=(0.0, 1.0), x_scale=1.0,
-                            max_nfev=max(2, tg.max_evaluations // ((len(u0) + 1) * len(members))),
-                            xtol=1e-3, ftol=1e-4)
-        # the best parameter set seen (the optimizer's end point is one of them)
-        fun(sol.x)
-        u_best, res_all, results_best = min(history, key=score)
-        message = sol.message
+        if tg.max_evaluations > 0:
+            sol = least_squares(fun, u0, jac=jac, bounds=(0.0, 1.0), x_scale=1.0,
+                                max_nfev=max(2, tg.max_evaluations
+                                             // ((len(u0) + 1) * len(members))),
+                                xtol=1e-3, ftol=1e-4)
+            # the best parameter set seen (the optimizer's end point is one of them)
+            fun(sol.x)
+            u_best, res_all, results_best = min(history, key=score)
+            message = f"scipy least_squares (trf): {sol.message}"
+        else:  # no fit: the report (identifiability, bounds, ensemble) at the start values
+            fun(u0)
+            u_best, res_all, results_best = history[-1]
+            message = "none (settings.max_evaluations = 0): the start values as given"
         fitted_by_param = {p.key: p.from_unit(ui)
                            for p, ui in zip(tg.parameters, u_best, strict=True)}
         at_bound, outside_prior = [], []
@@ -622,7 +629,7 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
     z = (u_best - u_prior) / sig_u  # in prior sigmas
     report = {
         "session": str(session_path), "targets": str(targets_path), "evaluations": evals["n"],
-        "wall_s": time.perf_counter() - t0, "optimizer": f"scipy least_squares (trf): {message}",
+        "wall_s": time.perf_counter() - t0, "optimizer": message,
         "max_abs_residual": float(np.max(np.abs(res))),
         "rms_residual": float(np.sqrt(np.mean(res**2))),
         "max_abs_residual_all_points": float(np.max(np.abs(res_all))),

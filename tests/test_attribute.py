@@ -70,6 +70,8 @@ def test_ms9e_vs_ms9eu_differences_are_the_references_changes():
         "transition_piece.inertia_kg_m2.xz": (-2375 * LB_IN2, 2067 * LB_IN2),
         "transition_piece.length_m": (0.80, 0.80 + 15 * 0.0254),
         "transition_piece.forward_support.position": ("outer", "inner"),
+        # the gas in the TP is at the firing temperature: 1085 C (MS9E), 1124 C (MS9E-U)
+        "operating_point.tp_gas_temperature_k": (1085 + 273.15, 1124 + 273.15),
     }
     got = {k: (c.a[k], c.b[k]) for c in prep["changes"] for k in c.keys}
     thickness = got.pop("liner.wall_thickness_m")  # not given by the reference: only thicker
@@ -89,10 +91,11 @@ def test_ms9e_vs_ms9eu_differences_are_the_references_changes():
             ("transition_piece.mass", "transition_piece.inertia"))},
         "transition_piece.length_m": {"transition_piece.length_m"},
         "transition_piece.forward_support.position": {"transition_piece.forward_support.position"},
+        "operating_point.tp_gas_temperature_k": {"operating_point.tp_gas_temperature_k"},
     }
-    assert prep["run"] == {"duration_s": 1.6, "steady_window_s": 0.6}
-    assert any("run.duration_s" in n and "1.6 s" in n for n in prep["run_notes"])
-    assert len(prep["points"]) == 2 + 2 * 5
+    assert prep["run"] == {"duration_s": 0.8, "ramp_s": 0.08, "steady_window_s": 0.4}
+    assert any("run.duration_s" in n and "0.8 s" in n for n in prep["run_notes"])
+    assert len(prep["points"]) == 2 + 2 * 6
     add = next(p for p in prep["points"] if p.label == "A + transition_piece.length_m")
     assert add.overrides == {"transition_piece.length_m": pytest.approx(1.181)}
     rem = next(p for p in prep["points"] if p.label == "B - transition_piece.length_m")
@@ -106,7 +109,7 @@ def test_user_groups_and_their_errors():
     prep = prepare(BASELINE, MS9EU, ["TP geometry=transition_piece.length_m,"
                                      "transition_piece.forward_support"])
     names = [c.name for c in prep["changes"]]
-    assert names[0] == "TP geometry" and len(names) == 4
+    assert names[0] == "TP geometry" and len(names) == 5
     assert set(prep["changes"][0].keys) == {"transition_piece.length_m",
                                             "transition_piece.forward_support.position"}
     with pytest.raises(InputError, match="not one of the differences"):
@@ -137,7 +140,8 @@ def test_a_table_the_design_leaves_to_defaults_is_written_whole(tmp_path):
     assert change.keys == ("wear.k_default",)
     assert change.a == {"wear.k_default": pytest.approx(default_k)}  # the template's default
     add = next(p for p in prep["points"] if p.direction == "add")
-    assert add.overrides == {"wear": {"k_default": 6e-4}}  # hardness_default_pa: None, left out
+    # hardness_default_pa: None, left out; depth_basis: A's resolved default
+    assert add.overrides == {"wear": {"depth_basis": "component", "k_default": 6e-4}}
     rem = next(p for p in prep["points"] if p.direction == "remove")
     assert rem.overrides == {"wear": {"k_default": pytest.approx(default_k)}}
 
@@ -212,9 +216,11 @@ def test_one_change_add_equals_total_equals_minus_remove(tmp_path, scheduler):
     from combviz.studies.attribute import run_attribute
 
     a = _session(tmp_path, "one_a")
-    b = _session(tmp_path, "one_b", {"transition_piece.aft_mount.cy_n_s_per_m": 5000.0})
+    # (a stop-bracket stiffness: the lateral damper used before acts on nothing in the laterally
+    # symmetric, physically loaded model)
+    b = _session(tmp_path, "one_b", {"stops.bracket_stiffness_n_per_m": 5.0e7})
     rep = run_attribute(a, b, tmp_path / "out", scheduler=scheduler, quiet=True)
-    assert [c["name"] for c in rep["changes"]] == ["transition_piece.aft_mount.cy_n_s_per_m"]
+    assert [c["name"] for c in rep["changes"]] == ["stops.bracket_stiffness_n_per_m"]
     assert rep["points"] == 4 and rep["failed"] == 0
     rows = rep["rows"]
     moved = 0

@@ -293,11 +293,15 @@ def test_the_shipped_ms9e_targets_give_every_parameter_a_prior_and_a_reason():
     repo = Path(__file__).resolve().parents[1]
     sess = _load(repo / "sessions" / "ms9e_uncalibrated.toml")
     tg = read_targets(repo / "assets" / "targets" / "ms9e.toml", sess.raw_design)
-    assert len(tg.parameters) == 25
+    # fewer free parameters than the 10 targets; the pressure areas, directions and phases follow
+    # from the geometry and are no longer fitted
+    assert len(tg.parameters) == 9 < len(tg.values)
+    keys = {k for p in tg.parameters for k in p.keys}
+    assert not keys & {"operating_point.a2_ratio", "operating_point.a3_ratio", "operating_point.psi_rad",
+                       "operating_point.xi_rad", "operating_point.f2_yaw_rad"}
     for p in tg.parameters:
         assert p.lo <= p.prior <= p.hi and p.prior_lo < p.prior_hi and len(p.reason) > 20, p.key
-    a3 = next(p for p in tg.parameters if p.key == "operating_point.a3_ratio")
-    assert not a3.prior_lo <= 0.15 <= a3.prior_hi  # the TP exit is not 15 % of the liner section
+        assert p.prior_lo <= p.initial <= p.prior_hi, p.key  # the fit lies inside its prior range
 
 
 def test_max_evaluations_0_reports_at_the_start_values(tmp_path):

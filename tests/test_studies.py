@@ -11,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -322,7 +323,9 @@ def test_uq_gives_probabilities_of_exceeding_each_limit(tmp_path, cluster):
         assert d["ci95"][0] <= d["p_exceed"] <= d["ci95"][1]
     offs = [json.loads(line)["params"]["misalignment.fuel_nozzle_offset_m.1"]
             for line in (tmp_path / "out" / "results.jsonl").read_text().splitlines()]
-    assert all(abs(o - 1.86e-4) < 1.5e-4 for o in offs)  # drawn about the calibrated value
+    calibrated = tomllib.loads((REPO / "sessions" / "ms9e_baseline.toml").read_text())[
+        "overrides"]["misalignment.fuel_nozzle_offset_m.1"]
+    assert all(abs(o - calibrated) < 1.5e-4 for o in offs)  # drawn about the calibrated value
     assert (tmp_path / "out" / "uq_hist.png").stat().st_size > 0
 
 

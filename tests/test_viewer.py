@@ -65,7 +65,8 @@ def test_controls_cover_the_design_variables(ms9e):
               "transition_piece.aft_mount.breakaway_torque_n_m",
               "operating_point.dynamic_pressure.harmonics[0].peak_to_peak",
               "operating_point.dynamic_pressure.harmonics[0].frequency_hz",
-              "operating_point.psi_rad", "operating_point.xi_rad", "operating_point.f1_static_n",
+              "operating_point.liner_gas_temperature_k", "operating_point.tp_gas_temperature_k",
+              "operating_point.f1_static_n",
               "installation.can_position", "hula.temperature_k",
               "materials.hula_coating.hardness_table"):
         assert k in keys, k
@@ -83,8 +84,8 @@ def test_initial_values_are_the_sessions_in_display_units(ms9e):
     assert kz == pytest.approx(11.5058, rel=1e-4)  # 65700 lbf/in in N/µm
     p2p = v["operating_point.dynamic_pressure.harmonics[0].peak_to_peak"]
     assert p2p == pytest.approx(12.411, rel=1e-3)  # 1.8 psi in kPa
-    psi_deg = math.degrees(_calibrated("operating_point.psi_rad"))
-    assert v["operating_point.psi_rad"] == pytest.approx(psi_deg, rel=1e-6)  # in deg
+    t_gas = _calibrated("operating_point.liner_gas_temperature_k") - 273.15
+    assert v["operating_point.liner_gas_temperature_k"] == pytest.approx(t_gas, rel=1e-9)  # °C
     assert v["hula.temperature_k"] == pytest.approx(550.0)  # °C
     assert v["installation.can_position"] == 1 and isinstance(v["installation.can_position"], int)
     assert v["materials.hula_coating.hardness_table"] == "stellite_6"
@@ -582,7 +583,9 @@ def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
             assert page.locator("text=Share").count() == 0  # no relay share link
             before = page.inner_text(ROW)
             interval_before = page.inner_text("#combviz-interval-h")
-            box = page.get_by_label("lateral clearance, stop 1 (µm)")
+            # the rebound (fore-aft) face: closed to 0 the liner's axial vibration touches it (a
+            # lateral face at 0 changes nothing: nothing moves the top can's liner sideways)
+            box = page.get_by_label("fore-aft clearance, stop 1 (µm)")
             assert box.input_value() == "250"
             box.fill("0")
             box.press("Tab")
@@ -591,7 +594,7 @@ def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
             other.wait_for_function(
                 "() => { const e = [...document.querySelectorAll('input')].find(i => "
                 "i.id && document.querySelector(`label[for='${i.id}']`)?.innerText"
-                ".startsWith('lateral clearance, stop 1')); return e && e.value === '0'; }",
+                ".startsWith('fore-aft clearance, stop 1')); return e && e.value === '0'; }",
                 timeout=60_000)
             other.close()
             page.wait_for_selector("#combviz-kind[data-kind='steady']", timeout=120_000)

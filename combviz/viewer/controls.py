@@ -93,7 +93,7 @@ def controls_for(spec, *, hardness_tables: tuple[str, ...] = ()) -> list[Control
         for i in range(spec.stops.count):
             add(Control(f"stops.{name}[{i}]", f"{what} clearance, stop {i + 1} (µm)", f,
                         f"stops.{name}", "µm", um, min=0.0, max=10000.0, step=1.0, index=i,
-                        hint=f"stop {i + 1}: gap behind its {what} face at assembly"))
+                        hint=f"stop {i + 1}: gap behind its {what} face as installed"))
     add(Control("stops.x_m", "stop location x (mm)", f, "stops.x_m", "mm", mm, min=0.0,
                 max=round(1000 * spec.liner.length_m), step=1.0,
                 hint="axial position of the stops from the liner head"))
@@ -120,9 +120,15 @@ def controls_for(spec, *, hardness_tables: tuple[str, ...] = ()) -> list[Control
                 hint="radial spring rate of one finger"))
     add(Control("hula.friction.mu", "friction coefficient", f, "hula.friction.mu", "", min=0.0,
                 max=2.0, step=0.01))
-    add(Control("hula.friction.stiffness_n_per_m", "finger stick stiffness (N/µm)", f,
-                "hula.friction.stiffness_n_per_m", "N/µm", 1e6, min=0.01, max=1000.0, step=0.01,
-                hint="tangential stiffness of a finger while it sticks"))
+    if spec.hula.friction.mindlin and spec.hula.friction.series_stiffness_n_per_m:
+        add(Control("hula.friction.series_stiffness_n_per_m", "finger tangential rate (N/µm)", f,
+                    "hula.friction.series_stiffness_n_per_m", "N/µm", 1e6, min=0.01, max=1000.0,
+                    step=0.01, hint="the finger's own tangential spring, in series with its "
+                                    "Mindlin contact stiffness"))
+    else:
+        add(Control("hula.friction.stiffness_n_per_m", "finger stick stiffness (N/µm)", f,
+                    "hula.friction.stiffness_n_per_m", "N/µm", 1e6, min=0.01, max=1000.0,
+                    step=0.01, hint="tangential stiffness of a finger while it sticks"))
     f = "Aft mount"
     add(Control("transition_piece.aft_mount.kz_n_per_m", "Kz, longitudinal (N/µm)", f,
                 "transition_piece.aft_mount.kz_n_per_m", "N/µm", 1e6, min=0.01, max=1000.0,
@@ -145,10 +151,15 @@ def controls_for(spec, *, hardness_tables: tuple[str, ...] = ()) -> list[Control
                     "operating_point.dynamic_pressure.harmonics", "Hz", min=1.0, max=2000.0,
                     step=0.1, index=0, field="frequency_hz", hint="first harmonic"))
     deg = math.pi / 180.0
-    add(Control("operating_point.psi_rad", "phase lag ψ of F2 (deg)", f, "operating_point.psi_rad",
-                "deg", deg, min=-360.0, max=360.0, step=0.1))
-    add(Control("operating_point.xi_rad", "phase lag ξ of F3 (deg)", f, "operating_point.xi_rad",
-                "deg", deg, min=-360.0, max=360.0, step=0.1))
+    op = spec.operating_point
+    for name, sym in (("psi_rad", "ψ of F2"), ("xi_rad", "ξ of F3")):
+        if getattr(op, name) is not None:  # a design that states its phases
+            add(Control(f"operating_point.{name}", f"phase lag {sym} (deg)", f,
+                        f"operating_point.{name}", "deg", deg, min=-360.0, max=360.0, step=0.1))
+    for name, what in (("liner_gas_temperature_k", "liner"), ("tp_gas_temperature_k", "TP")):
+        add(Control(f"operating_point.{name}", f"gas temperature, {what} (°C)", f,
+                    f"operating_point.{name}", "°C", 1.0, 273.15, min=100.0, max=2500.0, step=1.0,
+                    hint="its speed of sound sets the acoustic delays of F2 and F3"))
     for k in (1, 2, 3):
         add(Control(f"operating_point.f{k}_static_n", f"static load F{k} (N)", f,
                     f"operating_point.f{k}_static_n", "N", min=-50000.0, max=50000.0, step=1.0))

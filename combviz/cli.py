@@ -1,9 +1,10 @@
 """The ``combviz`` command.
 
-    combviz run SESSION [--out DIR] [--no-record]   simulate, write results and recording.rrd
+    combviz run SESSION [--out DIR] [--no-record] [--ensemble]   simulate, write results, recording.rrd
     combviz check SESSION               validate a session/design, print what it holds
     combviz designs                     list the built-in designs
-    combviz compare SESSION_A SESSION_B [--out DIR]      run both, compare like the study's table
+    combviz compare SESSION_A SESSION_B [--out DIR] [--ensemble]   run both, compare like the study
+    combviz attribute SESSION_A SESSION_B [--out DIR]   why the wear changes from design A to B
     combviz calibrate SESSION --targets FILE --out FILE [--ensemble N]   fit to targets
     combviz bench [--json]              speed of the per-step loop against bare PyBullet
     combviz cans SESSION | sweep STUDY | optimize STUDY | uq STUDY   studies on Dask
@@ -330,8 +331,8 @@ def cmd_calibrate(args) -> int:
               f"ratio {p['ratio']:.2f}]{flag}")
     if rep.get("ensemble_search"):
         e = rep["ensemble_search"]
-        print(f"  ensemble: {e['found']} of {e['requested']} members within "
-              f"{100 * rep['tolerance']:.0f} % ({e['runs']} parameter sets tried)"
+        print(f"  ensemble: {e['found']} of {e['requested']} members with {e['acceptance']} "
+              f"({e['runs']} parameter sets tried)"
               + (", written as [[calibration.ensemble]]" if e["found"] else ""))
     return 0
 

@@ -52,7 +52,7 @@ def test_ms9e_vs_ms9eu_differences_are_the_references_changes():
     """The MS9E-U changes exactly what the reference says the uprate changes (liner mass and
     inertia, thicker liner wall, TP mass and inertia, TP 15 in longer, forward support at the
     inner radius), with the reference's numbers (combustor-data.md, "Moving bodies": reference
-    y = our radial z, reference Ixy = our xz).  The run settings differ too (0.8 s vs 1.6 s),
+    y = our radial z, reference Ixy = our xz).  The run settings differ too (0.5 s vs 0.8 s),
     are not design changes, and every point runs B's longer settings."""
     from combviz.studies.attribute import prepare
 
@@ -93,7 +93,7 @@ def test_ms9e_vs_ms9eu_differences_are_the_references_changes():
         "transition_piece.forward_support.position": {"transition_piece.forward_support.position"},
         "operating_point.tp_gas_temperature_k": {"operating_point.tp_gas_temperature_k"},
     }
-    assert prep["run"] == {"duration_s": 0.8, "ramp_s": 0.08, "steady_window_s": 0.4}
+    assert prep["run"] == {"duration_s": 0.8, "steady_window_s": 0.4}
     assert any("run.duration_s" in n and "0.8 s" in n for n in prep["run_notes"])
     assert len(prep["points"]) == 2 + 2 * 6
     add = next(p for p in prep["points"] if p.label == "A + transition_piece.length_m")

@@ -285,6 +285,35 @@ def test_ensemble_search_keeps_only_members_within_tolerance():
         zs.append(z)
 
 
+def test_ensemble_margin_keeps_members_as_good_as_a_best_fit_that_misses_the_tolerance():
+    """A model whose best fit misses the 10 % tolerance (a residual of 0.3 that no parameter
+    moves): without a margin no member qualifies; with ensemble_margin 0.05 a member is kept
+    when each residual is within max(0.1, |best's| + 0.05), i.e. 0.35 for the first and 0.1 for
+    the second, and none beyond."""
+    from combviz.studies.calibrate import Targets, _ensemble
+
+    def model(u):
+        return np.array([0.3 + 0.2 * ((u[1] - 0.5) / 0.25) ** 2, 0.4 * ((u[1] - 0.5) / 0.25) ** 2])
+
+    sig, best = np.array([0.25, 0.25]), np.array([0.5, 0.5])
+    ident = identifiability(np.array([[0.0, 0.0], [0.0, 0.0]]), sig, ["a", "b"], tolerance=0.1)
+    free = lambda u: {"a": float(u[0]), "b": float(u[1])}  # noqa: E731
+    kw = dict(values={}, parameters=[], max_evaluations=1, run={}, path=None, tolerance=0.1,
+              ensemble_min_distance=0.2, ensemble_budget=40)
+    res_best = model(best)
+    none, _ = _ensemble(3, Targets(**kw), best, sig, ident, lambda us: [model(u) for u in us],
+                        free, 1, lambda _m: None)
+    assert none == []
+    limit = np.maximum(0.1, np.abs(res_best) + 0.05)
+    members, search = _ensemble(3, Targets(**kw, ensemble_margin=0.05), best, sig, ident,
+                                lambda us: [model(u) for u in us], free, 1, lambda _m: None,
+                                limit=limit)
+    assert len(members) == 3 and "best fit" in search["acceptance"]
+    for m in members:
+        r = model(np.array([m["overrides"]["a"], m["overrides"]["b"]]))
+        assert abs(r[0]) <= 0.35 + 1e-12 and abs(r[1]) <= 0.1 + 1e-12
+
+
 def test_the_shipped_ms9e_targets_give_every_parameter_a_prior_and_a_reason():
     from pathlib import Path
 

@@ -33,6 +33,9 @@ Targets file (TOML)::
     singular_threshold = 0.01           # singular values below this x the largest: numerically 0
     ensemble_budget = 0                 # --ensemble N: parameter sets tried (0: 6 N)
     ensemble_min_distance = 0.5         # members differ by at least this (Euclidean, prior sigmas)
+    ensemble_margin = 0.05              # optional: a model that cannot meet the tolerance keeps
+                                        # members as good as the best fit target by target:
+                                        # |r_i| <= max(tolerance, |r_i of the best fit| + margin)
     global_samples = 0                  # optional Latin-hypercube runs first (seeded, reproducible)
     global_radius = 0.25                # their half-width in the unit box of the bounds
     robust = [{ "operating_point.dynamic_pressure.harmonics.0.frequency_hz" = 174.0 }]
@@ -91,7 +94,8 @@ QUANTITIES = {"mean_load_n": "N", "mean_rubbing_velocity_m_s": "m/s"}
 PARAMETER_KEYS = ("min", "max", "initial", "log", "unit", "keys", "prior", "prior_min",
                   "prior_max", "reason", "note")
 SETTINGS = ("max_evaluations", "regularization", "tolerance", "allow_at_bound",
-            "singular_threshold", "ensemble_budget", "ensemble_min_distance", "global_samples",
+            "singular_threshold", "ensemble_budget", "ensemble_min_distance", "ensemble_margin",
+            "global_samples",
             "global_radius", "seed", "robust", "select", "fd_step", "run")
 AT_BOUND_FRACTION = 0.01  # within 1 % of the range of a hard bound: "at the bound"
 DETERMINED_RATIO = 0.5  # posterior sigma / prior sigma below this: the targets determine it
@@ -157,6 +161,7 @@ class Targets:
     singular_threshold: float = 0.01
     ensemble_budget: int = 0  # parameter sets tried for --ensemble N (0: 6 N)
     ensemble_min_distance: float = 0.5  # Euclidean distance between members, in prior sigmas
+    ensemble_margin: float | None = None  # members within the best fit's residuals + this
 
 
 def _number(st: dict, key: str, default, path: Path, *, kind=float, lo=None, hi=None,
@@ -318,7 +323,9 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
                    allow_at_bound=allow,
                    singular_threshold=_number(st, "singular_threshold", 0.01, path, lo=0.0, hi=1.0),
                    ensemble_budget=_number(st, "ensemble_budget", 0, path, kind=int, lo=0),
-                   ensemble_min_distance=_number(st, "ensemble_min_distance", 0.5, path, lo=0.0))
+                   ensemble_min_distance=_number(st, "ensemble_min_distance", 0.5, path, lo=0.0),
+                   ensemble_margin=(None if st.get("ensemble_margin") is None else
+                                    _number(st, "ensemble_margin", 0.05, path, lo=0.0)))
 
 
 def identifiability(j_targets: np.ndarray, sigma_unit: np.ndarray, names: list[str], *,
@@ -604,12 +611,19 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
             def predict(u):  # the linearized residuals (unweighted) at u
                 return res_all + (j_best @ (np.asarray(u) - u_best)) / weight
 
+            # what a member must meet, per residual: the tolerance, or (ensemble_margin) the
+            # best fit's own residual plus the margin where that is larger
+            limit = np.full(len(res_all), tg.tolerance)
+            if tg.ensemble_margin is not None:
+                limit = np.maximum(limit, np.abs(res_all) + tg.ensemble_margin)
             ens, ens_search = _ensemble(ensemble, tg, u_best, sig_u, ident, run_many, free_of,
-                                        workers, say, predict=predict)
+                                        workers, say, predict=predict, limit=limit)
             if len(ens) < ensemble:
                 worst = float(np.max(np.abs(res_all)))
+                what = (f"{100 * tg.tolerance:.0f} %" if tg.ensemble_margin is None else
+                        f"the best fit's residuals + {100 * tg.ensemble_margin:.0f} points")
                 warn(f"--ensemble {ensemble}: found {len(ens)} members within "
-                     f"{100 * tg.tolerance:.0f} % in {ens_search['runs']} parameter sets"
+                     f"{what} in {ens_search['runs']} parameter sets"
                      + (f" (the best fit itself is not: max |residual| {100 * worst:.1f} % over "
                         "all points)" if worst > tg.tolerance else ""))
     finally:
@@ -662,9 +676,10 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
 
 def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident: dict,
               run_many, free_of, workers: int, say, *,
-              predict: Callable[[np.ndarray], np.ndarray] | None = None) -> tuple[list[dict], dict]:
+              predict: Callable[[np.ndarray], np.ndarray] | None = None,
+              limit: np.ndarray | None = None) -> tuple[list[dict], dict]:
     """N parameter sets besides the best fit whose every target residual (nominal and robust
-    points) is within the tolerance.  Candidates step from the best fit along the directions the
+    points) is within the tolerance (or within ``limit``, per residual).  Candidates step from the best fit along the directions the
     targets do not determine (right singular vectors v_k, or all of them if every direction is
     determined), each by a normal draw times the posterior sigma along it, 1/sqrt(1 + s_k^2/tol^2)
     prior sigmas, times a scale that halves after a batch with no success; clipped to the hard
@@ -674,6 +689,7 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
     Batches run in parallel; the search stops at N members or after the budget of parameter sets
     (settings.ensemble_budget, default 6 N)."""
     budget = tg.ensemble_budget or 6 * n
+    lim = tg.tolerance if limit is None else np.asarray(limit)
     n_par = len(u_best)
     vt = np.asarray(ident["directions"])
     sig_dir = np.asarray(ident["direction_sigma"])
@@ -702,7 +718,7 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
             zc = (u - u_best) / sig_u
             if not all(dist(zc - o) >= dmin for o in [np.zeros(n_par), *kept_z, *batch_z]):
                 continue
-            if predict is not None and float(np.max(np.abs(predict(u)))) > tg.tolerance:
+            if predict is not None and np.any(np.abs(predict(u)) > lim):
                 screened += 1
                 continue
             batch.append(u)
@@ -717,7 +733,7 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
         ok = 0
         for u, zc, res in zip(batch, batch_z, results, strict=True):
             worst = float(np.max(np.abs(res)))
-            if worst <= tg.tolerance and len(members) < n:
+            if bool(np.all(np.abs(res) <= lim)) and len(members) < n:
                 members.append({"max_abs_residual": worst, "overrides": free_of(u)})
                 kept_z.append(zc)
                 ok += 1
@@ -728,6 +744,9 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
     dists = [dist(a - b) for i, a in enumerate(kept_z) for b in kept_z[i + 1:]]
     search = {"requested": n, "found": len(members), "runs": runs, "budget": budget,
               "screened_by_linear_prediction": screened,
+              "acceptance": ("every residual within the tolerance" if tg.ensemble_margin is None
+                             else f"every residual within max(tolerance, the best fit's + "
+                                  f"{tg.ensemble_margin:g})"),
               "weak_directions": len(weak), "min_distance_prior_sigma": dmin,
               "closest_pair_prior_sigma": min(dists) if dists else None,
               "closest_to_best_prior_sigma": min((dist(z) for z in kept_z), default=None)}

@@ -81,3 +81,22 @@ def test_archard_study_form():
     assert rate == pytest.approx(5e-4 * 162.6 * 2.3e-3 / (3 * 0.78e9))
     assert wear.archard(162.6, 2.3e-3, 1e-3, {"k": 5e-4, "hardness_pa": 0.78e9,
                                                "velocity": "slip"}) == pytest.approx(rate / 2.3)
+
+
+def test_the_kernel_cache_is_keyed_by_every_compiled_source(tmp_path, monkeypatch):
+    """numba's cache checks only the timestamp of a function's own file; the kernel inlines the
+    laws of other files, so combviz keys its cache directory by all of them: a changed law is a
+    new key (a planted bug in an inlined law once ran from a stale cache)."""
+    from combviz.laws import _jit
+
+    law = tmp_path / "law.py"
+    kernel = tmp_path / "kernel.py"
+    law.write_text("def f(x):\n    return 2 * x\n")
+    kernel.write_text("from law import f\n")
+    monkeypatch.setattr(_jit, "_SOURCES", (law, kernel))
+    before = _jit.sources_key()
+    law.write_text("def f(x):\n    return 3 * x\n")  # the inlined law changes, the kernel does not
+    assert _jit.sources_key() != before
+    monkeypatch.undo()
+    names = {p.name for p in _jit._SOURCES}
+    assert {"kernel.py", "normal.py", "friction.py", "_jit.py"} <= names  # the real sources

@@ -1,5 +1,42 @@
 """Options of every compiled (numba) kernel: cached on disk so a second process starts fast;
 numpy's error model (no Python zero-division checks: every division is guarded) and fast math
-without nnan/ninf, so the NaN and runaway checks of the engine stay honest (~8 % faster)."""
+without nnan/ninf, so the NaN and runaway checks of the engine stay honest (~8 % faster).
+
+The disk cache is keyed by the sources of every compiled function. numba's own cache checks only
+the timestamp of the file a function is defined in, so the engine's kernel, which inlines the
+laws of ``combviz/laws/``, kept running a stale copy of a law that had changed (found when a
+deliberately broken Hertz-in-series law did not change a single result). Unless the user sets
+``NUMBA_CACHE_DIR``, the cache lives in ``$XDG_CACHE_HOME/combviz/numba/<hash of the sources>``
+(default ``~/.cache``): a changed law is a new directory, compiled afresh."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import numba
 
 JIT = dict(cache=True, error_model="numpy", fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
+
+_PKG = Path(__file__).resolve().parents[1]
+# every file defining or inlining a compiled function
+_SOURCES = (*sorted((_PKG / "laws").glob("*.py")), _PKG / "engine" / "kernel.py")
+
+
+def sources_key() -> str:
+    """Hash of the compiled functions' sources (and of numba's version)."""
+    h = hashlib.sha256(numba.__version__.encode())
+    for f in _SOURCES:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    _root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "combviz" / "numba"
+    try:
+        (_root / sources_key()).mkdir(parents=True, exist_ok=True)
+        numba.config.CACHE_DIR = str(_root / sources_key())
+    except OSError:  # no writable home: numba's default (beside the sources, or its own)
+        pass

@@ -169,6 +169,10 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
         "accelerometers": accel,
         "rubbing_motion": group_rubbing_motion(res),
     }
+    if res.design.meta.get("installed"):  # the static equilibrium the run started from
+        out["installed_state"] = res.design.meta["installed"]
+    if res.design.meta.get("pressure_loads"):  # areas and phases derived from the geometry
+        out["pressure_loads"] = res.design.meta["pressure_loads"]
     if wear is not None and not wear.empty:
         out["contact_groups"] = out["groups"]
         extra = wear.summary()

@@ -180,8 +180,8 @@ PRIOR = {"prior": 30.0, "prior_min": 0.0, "prior_max": 80.0, "reason": "test"}
 def test_calibrate_recovers_a_known_parameter(tmp_path):
     """Fit lost hula preload to the side-finger load the model itself gives at 25 N lost:
     the fit must find 25 N again (within the steady-window noise)."""
-    from combviz.studies.calibrate import calibrate, group_values
     from combviz.engine.sim import simulate
+    from combviz.studies.calibrate import calibrate, group_values
 
     s_true = _short_session(tmp_path, "truth", "ms9e", overrides={"hula.lost_preload_n": 25.0})
     sess = load_session(s_true)

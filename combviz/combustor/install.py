@@ -47,16 +47,11 @@ def _fingers(raw: dict) -> list[str]:
     return [n for n, c in raw["contacts"].items() if c.get("group") in HULA_GROUPS]
 
 
-def apply_shims(raw: dict, bore_shim_m: np.ndarray, face_shim_m: dict[str, float]) -> dict:
-    """A copy of the design dict with the TP bore moved by ``bore_shim_m`` (assembly frame, on
-    the TP) and each stop face's ground sphere moved away from the liner's by its shim (the gap
-    grows by the shim)."""
+def apply_shims(raw: dict, face_shim_m: dict[str, float]) -> dict:
+    """A copy of the design dict with each stop face's ground sphere moved away from the liner's
+    by its shim (the gap grows by the shim)."""
     out = dict(raw)
     contacts = {n: dict(c) for n, c in raw["contacts"].items()}
-    for n in _fingers(raw):
-        b = dict(contacts[n]["b"])
-        b["point_m"] = [float(p + s) for p, s in zip(b["point_m"], bore_shim_m, strict=True)]
-        contacts[n]["b"] = b
     for n, s in face_shim_m.items():
         a = np.asarray(contacts[n]["a"]["center_m"], float)
         b = dict(contacts[n]["b"])
@@ -83,37 +78,42 @@ def hula_offset_m(sim, raw: dict) -> np.ndarray:
     return rel[1:]
 
 
-def face_gaps_m(sim, raw: dict) -> dict[str, float]:
-    """Installed gap of every stop face with a clearance (negative: closed)."""
+def installed_contacts(sim, raw: dict) -> tuple[dict[str, float], dict[str, float]]:
+    """The installed gap of every stop face with a clearance (negative: closed), and each contact
+    group's total normal load (N)."""
     from combviz.engine import kernel as K
 
     sim.read_states()
     sim.compute()
     names = list(raw["contacts"])
-    return {n: -float(sim.co[names.index(n), K.CO_DELTA]) for n in _faces(raw)}
+    gaps = {n: -float(sim.co[names.index(n), K.CO_DELTA]) for n in _faces(raw)}
+    loads: dict[str, float] = {}
+    for i, n in enumerate(names):
+        g = raw["contacts"][n].get("group") or n
+        loads[g] = loads.get(g, 0.0) + float(sim.co[i, K.CO_FN])
+    return gaps, loads
 
 
 def install(raw: dict) -> dict:
     """The design dict (raw, from ``build_design``) with its stop faces shimmed so that the
     installed gaps are the declared clearances, and ``settle`` set to start from that state.
-    ``meta.installed`` records the shims, the residual, each body's sag and the installed hula
-    offset and collar loads."""
+    ``meta.installed`` records the shims, the residual, each body's sag, the installed hula
+    offset and each contact group's installed load (e.g. the fuel nozzle's)."""
     from combviz.engine.sim import Simulation
     from combviz.spec.model import Design
 
     clearances_m = {n: float(raw["contacts"][n]["clearance_m"]) for n in _faces(raw)}
-    bore = np.zeros(3)  # the bore is never shimmed (its offset is geometric; see above)
     faces = {n: 0.0 for n in _faces(raw)}
     settle = {**raw.get("settle", {}), "enabled": True, "frictionless_groups": list(FRICTIONLESS_GROUPS)}
     history = []
     state = None
-    for it in range(1, MAX_ITER + 1):
-        cur = apply_shims(raw, bore, faces)
+    for _ in range(MAX_ITER):
+        cur = apply_shims(raw, faces)
         cur["settle"] = {**settle, **(state or {})}
         sim = Simulation(Design.model_validate(cur))
         try:
             off = hula_offset_m(sim, cur)
-            gaps = face_gaps_m(sim, cur)
+            gaps, loads = installed_contacts(sim, cur)
             info = sim.installed
             bodies, joints = sim.state_of_bodies()
         finally:
@@ -130,10 +130,10 @@ def install(raw: dict) -> dict:
     disp = info["com_displacement_m"]
     cur["meta"] = {**cur["meta"], "installed": {
         "iterations": len(history), "worst_error_m": history[-1], "converged": history[-1] < TOL_M,
-        "hula_offset_m": off.tolist(),
+        "hula_offset_m": off.tolist(), "group_loads_n": loads,
         "face_shims_m": faces, "residual_ratio": info["residual_ratio"],
         "settle_steps": info["steps"],
         "com_displacement_m": disp,
-        "sag_m": {b: float(math.hypot(*v[1:])) for b, v in disp.items()},
+        "transverse_displacement_m": {b: float(math.hypot(*v[1:])) for b, v in disp.items()},
     }}
     return cur

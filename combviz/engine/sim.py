@@ -345,8 +345,7 @@ class Simulation:
             while n < n_max:
                 self.step()
                 n += 1
-                for mb, slot in free:  # every velocity decays: damped relaxation
-                    b = self.bs[slot]
+                for mb, _slot in free:  # every velocity decays: damped relaxation
                     v, om = _gbv(mb, cid)
                     _rbv(mb, [x * decay for x in v], [x * decay for x in om], physicsClientId=cid)
                 for mb, j in dofs:

@@ -149,6 +149,32 @@ def _design_section(summary: dict) -> list[str]:
     return out
 
 
+def _installed_section(summary: dict) -> list[str]:
+    """The static equilibrium the run started from (combviz/combustor/install.py)."""
+    inst = summary.get("installed_state")
+    if not inst:
+        return []
+    out = ["## Installed state", "",
+           "The run starts at rest from the static equilibrium under gravity and the static loads "
+           f"(damped relaxation, {inst.get('settle_steps', DASH)} steps; largest residual force "
+           f"{inst.get('residual_ratio', 0):.1e} of a body's weight"
+           + ("" if inst.get("converged") else "; **the stop-gap shims did not converge**") + ").",
+           "", "| body | transverse displacement | COM displacement x, y, z |", "|---|---|---|"]
+    for b, d in inst.get("com_displacement_m", {}).items():
+        sag = inst.get("transverse_displacement_m", {}).get(b)
+        out.append(f"| {b} | {DASH if sag is None else f'{1e6 * sag:.1f} µm'} | "
+                   + ", ".join(f"{1e6 * v:+.1f}" for v in d) + " µm |")
+    off = inst.get("hula_offset_m")
+    if off:
+        out += ["", f"Installed hula offset (TP bore axis from the liner's finger ring, y, z): "
+                    f"{1e6 * off[0]:+.1f}, {1e6 * off[1]:+.1f} µm."]
+    loads = inst.get("group_loads_n") or {}
+    if loads:
+        out += ["", "Installed loads (total per group): " + ", ".join(
+            f"{g} {v:,.1f} N" for g, v in loads.items() if v > 0) + "."]
+    return out + [""]
+
+
 def _steady_section(summary: dict) -> list[str]:
     s = summary.get("steady")
     out = ["## Steady-window check", ""]
@@ -441,6 +467,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     lines = [f"# {title}", ""]
     lines += _headline(summary)
     lines += _design_section(summary)
+    lines += _installed_section(summary)
     lines += _steady_section(summary)
     lines += _group_sections(summary)
     lines += _components_section(summary)

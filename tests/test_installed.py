@@ -250,3 +250,15 @@ def test_ms9e_installed_state_balances_the_liner_by_hand(ms9e):
         assert np.linalg.norm(total) < 1e-3 * ms9e.bodies["liner"].mass_kg * G
     finally:
         sim.close()
+
+
+def test_an_interference_at_assembly_is_an_input_error_not_a_time_step(tmp_path, capsys):
+    """A TP bore 50 mm off its liner overlaps the fingers before anything moves: one message naming
+    the contact and the overlap, exit 2 (it used to blame the time step, exit 3)."""
+    from combviz.cli import main
+
+    s = tmp_path / "off.toml"
+    s.write_text('design = "ms9e"\n[overrides]\n"misalignment.tp_bore_offset_m.1" = 0.05\n')
+    assert main(["check", str(s)]) == 2
+    err = capsys.readouterr().err
+    assert "interferes by" in err and "finger_" in err and "time step" not in err

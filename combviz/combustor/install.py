@@ -94,7 +94,7 @@ def installed_contacts(sim, raw: dict) -> tuple[dict[str, float], dict[str, floa
     return gaps, loads
 
 
-def install(raw: dict) -> dict:
+def install(raw: dict, *, design_file: str = "<design>") -> dict:
     """The design dict (raw, from ``build_design``) with its stop faces shimmed so that the
     installed gaps are the declared clearances, and ``settle`` set to start from that state.
     ``meta.installed`` records the shims, the residual, each body's sag, the installed hula
@@ -110,7 +110,7 @@ def install(raw: dict) -> dict:
     for _ in range(MAX_ITER):
         cur = apply_shims(raw, faces)
         cur["settle"] = {**settle, **(state or {})}
-        sim = Simulation(Design.model_validate(cur))
+        sim = Simulation(Design.model_validate(cur), design_file=design_file)
         try:
             off = hula_offset_m(sim, cur)
             gaps, loads = installed_contacts(sim, cur)

@@ -12,7 +12,7 @@ import numpy as np
 
 from combviz.engine import kernel as K
 from combviz.engine.world import World, build_world, matrix_to_quat, pb
-from combviz.errors import SimulationError
+from combviz.errors import InputError, SimulationError
 from combviz.laws import registry
 from combviz.spec.model import Design, Run
 
@@ -181,6 +181,7 @@ class Simulation:
     def __init__(self, design: Design, *, dt_s: float | None = None, design_file: str = "<design>"):
         self.design = design
         self.dt_s = float(dt_s if dt_s is not None else design.run.dt_s)
+        self.design_file = design_file
         self.world: World = build_world(design, dt_s=self.dt_s, design_file=design_file)
         w = self.world
         a = w.arrays
@@ -536,6 +537,15 @@ class Simulation:
         hint = f"try a smaller time step (dt_s = {self.dt_s / 4:.3g} s)"
         if worst is not None:
             hint += f"; the stiffest element is {worst[0]} with dt*omega = {worst[1]:.2f} (stable below 2)"
+        if code == K.ST_PENETRATION and self.step_index == 0 and self.installed is None:
+            # before anything has moved: the geometry as declared interferes, not a time step
+            raise InputError(
+                f"contact '{w.contact_names[idx]}' interferes by "
+                f"{1e3 * self.co[idx, K.CO_DELTA]:.3g} mm in the assembly as declared (more than "
+                f"max_penetration_m {1e3 * self.sc[3]:.3g} mm before anything moves)",
+                file=self.design_file, key=f"contacts.{w.contact_names[idx]}",
+                expected="clearances, offsets and preloads that leave the parts touching, "
+                         "not overlapping, at assembly")
         if code == K.ST_PENETRATION:
             what = (f"contact '{w.contact_names[idx]}': penetration "
                     f"{self.co[idx, K.CO_DELTA]:.3g} m exceeds max_penetration_m "

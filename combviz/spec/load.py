@@ -161,7 +161,7 @@ def load_design_dict(raw: dict[str, Any], *, file: Path, overrides: dict | None 
         if generated and raw.get("meta", {}).get("start") == "installed":
             from combviz.combustor.install import install
 
-            design = Design.model_validate(install(raw))
+            design = Design.model_validate(install(raw, design_file=str(file)))
         return design
     except ValidationError as exc:
         err = validation_to_input_error(

@@ -508,3 +508,31 @@ def test_a_killed_replay_takes_its_web_viewer_with_it(recorded, tmp_path):
                     os.kill(v, signal.SIGKILL)
                 except ProcessLookupError:
                     pass
+
+
+def test_poses_magnify_the_motion_from_the_installed_state_not_the_sag():
+    """A run settled to its installed state (sag of ~0.1 mm) shows the parts there at true size:
+    at the start state the magnified pose is the true pose (a 1000x sag would put the TP 10 cm
+    off); motion since the start is magnified."""
+    import dataclasses
+
+    rng = np.random.default_rng(5)
+    lay = _layout(rng)
+    start = _state(rng, lay)  # the installed state: a small static displacement from assembly
+    start[1:, 0:3] += 1e-4
+    lay_s = dataclasses.replace(lay, start_com_m=start[:, 0:3], start_quat=start[:, 3:7])
+    pts = rng.normal(size=(lay.nb, 3))
+    r, t = cv.body_poses(start, lay)
+    true_start = np.einsum("nij,nj->ni", r, pts) + t
+    q, tr = cv.magnified_poses(start, lay_s, 1000.0)
+    shown = np.einsum("nij,nj->ni", cv.quat_to_matrix(q), pts) + tr
+    assert np.allclose(shown, true_start, atol=1e-12)
+    moved = start.copy()
+    moved[1:, 0:3] += 2e-6
+    q, tr = cv.magnified_poses(moved, lay_s, 1000.0)
+    shown = np.einsum("nij,nj->ni", cv.quat_to_matrix(q), pts) + tr
+    assert np.allclose((shown - true_start)[1:], 1000 * 2e-6, atol=1e-9)  # slot 0: ground
+    # without the start state the same picture magnifies the sag as well
+    q, tr = cv.magnified_poses(start, lay, 1000.0)
+    shown = np.einsum("nij,nj->ni", cv.quat_to_matrix(q), pts) + tr
+    assert np.abs(shown - true_start).max() > 0.05

@@ -626,3 +626,27 @@ def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
     h, w, _ = img.shape
     middle = img[h // 4: 3 * h // 4, int(0.4 * w): int(0.7 * w)]  # the 3D view between panels
     assert middle.std() > 10 and (np.abs(middle - middle[0, 0]).sum(axis=2) > 60).mean() > 0.02
+
+
+def test_magnified_pose_starts_from_the_installed_state():
+    """With the run's installed start in the layout, a body at its start pose is shown there at
+    true size, and its motion since then is magnified."""
+    import dataclasses
+
+    rot0 = sc.matrix_from_rotvec(np.array([0.3, -0.2, 0.5]))
+    lay = _layout([0.5, 0.0, 0.0], rot0)
+    r_s = sc.matrix_from_rotvec(np.array([2e-5, 0.0, 1e-5]))  # installed rotation
+    p_s = np.array([0.5 + 1e-4, 0.0, -5e-5])  # installed (sagged) COM
+    q_s = _quat_xyzw(*_axis_angle(r_s @ rot0))
+    lay_s = dataclasses.replace(lay, start_com_m=np.array([np.zeros(3), p_s]),
+                                start_quat=np.array([[0.0, 0.0, 0.0, 1.0], q_s]))
+    bodies = np.zeros((2, 13))
+    bodies[1, :3], bodies[1, 3:7] = p_s, q_s
+    pos, _, rots = sc.magnified_poses(lay_s, bodies, 1000.0)
+    assert pos[1] == pytest.approx(p_s, abs=1e-12) and rots[1] == pytest.approx(r_s, abs=1e-9)
+    r_v = sc.matrix_from_rotvec(np.array([0.0, 1e-6, 0.0]))  # vibration since the start
+    bodies[1, :3] = p_s + 1e-6
+    bodies[1, 3:7] = _quat_xyzw(*_axis_angle(r_v @ r_s @ rot0))
+    pos, _, rots = sc.magnified_poses(lay_s, bodies, 1000.0)
+    assert pos[1] - p_s == pytest.approx(np.full(3, 1e-3), rel=1e-9)
+    assert sc.rotvec_from_matrix(rots[1] @ r_s.T) == pytest.approx([0.0, 1e-3, 0.0], abs=1e-9)

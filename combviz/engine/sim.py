@@ -366,6 +366,7 @@ class Simulation:
         bodies[:, 7:] = 0.0
         self._set_state(bodies, self._joint_q(), 0.0)
         self.read_states()
+        w.start_state = self.bs.copy()
         self.step_index = 0
         self.t = 0.0
         self.sc[6] = 1.0

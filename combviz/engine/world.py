@@ -139,6 +139,9 @@ class World:
     custom_contacts: np.ndarray  # indices of contacts using a Python law
     custom_params: dict = field(default_factory=dict)
     stability: list[tuple[str, float]] = field(default_factory=list)
+    # body states (nb+1, 13) the run starts from when it was settled to its installed state
+    # (None: the assembly); pictures magnify the motion from here, not the static sag
+    start_state: np.ndarray | None = None
 
     @property
     def cid(self) -> int:
@@ -155,6 +158,13 @@ class World:
             rot0[i.slot] = i.rot0
         names = tuple(i.name for i in infos)
         return names, com0, rot0, {n: k + 1 for k, n in enumerate(names)} | {"ground": 0}
+
+    def start_poses(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The run's start COM (nb+1, 3) and principal quaternions x, y, z, w (nb+1, 4) when it
+        was settled to its installed state, else (None, None)."""
+        if self.start_state is None:
+            return None, None
+        return self.start_state[:, 0:3].copy(), self.start_state[:, 3:7].copy()
 
     def close(self) -> None:
         if self.client._client < 0:

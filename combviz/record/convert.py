@@ -44,6 +44,10 @@ class Layout:
     contact_body_b: np.ndarray  # (nc,) slots
     accel_names: tuple[str, ...]
     accel_bodies: tuple[str, ...]
+    # the run's start (installed) COM and principal quaternions x y z w: poses magnify the
+    # motion from here, the static sag at true size (None: from the assembly, com0 / rot0)
+    start_com_m: np.ndarray | None = None
+    start_quat: np.ndarray | None = None
 
     @property
     def nb(self) -> int:
@@ -59,9 +63,10 @@ class Layout:
     def from_world(cls, world, design) -> Layout:
         """From an engine World (its BodyInfo list is in slot order) and its Design."""
         names, com0, rot0, slot = world.initial_frames()
+        start_com, start_quat = world.start_poses()
         cts = [design.contacts[n] for n in world.contact_names]
         return cls(
-            body_names=names, com0_m=com0, rot0=rot0,
+            body_names=names, com0_m=com0, rot0=rot0, start_com_m=start_com, start_quat=start_quat,
             contact_names=tuple(world.contact_names),
             contact_groups=tuple(c.group for c in cts),
             contact_body_a=np.array([slot[c.body_a] for c in cts], dtype=np.int64),
@@ -265,17 +270,24 @@ def to_body_vectors(vec_world: np.ndarray, slots: np.ndarray, bodies: np.ndarray
 
 def magnified_poses(bodies: np.ndarray, layout: Layout, magnification: float
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Body poses with the motion since t = 0 magnified: the COM displacement times
-    ``magnification`` and the rotation angle times ``magnification`` (same axis).  Returns
+    """Body poses with the motion since the run's start (the installed state, when the layout
+    has one, else the assembly) magnified: the COM displacement times ``magnification`` and the
+    rotation angle times ``magnification`` (same axis).  Returns
     (quaternions (..., nb, 4), translations (..., nb, 3)) of ``world_from_body`` for the
     assembly-frame geometry: x' = c0 + m (p - c0) + D_m (x - c0)."""
-    q0 = matrix_to_quat(layout.rot0)  # principal frame at t = 0
-    q0_inv = q0 * np.array([-1.0, -1.0, -1.0, 1.0])
-    qd = quat_mul(bodies[..., 3:7], np.broadcast_to(q0_inv, bodies[..., 3:7].shape))
-    qm = scale_rotation(qd, magnification)
-    qm[..., 0, :] = (0.0, 0.0, 0.0, 1.0)
+    inv = np.array([-1.0, -1.0, -1.0, 1.0])
+    q0 = matrix_to_quat(layout.rot0)  # principal frame at assembly
     c0 = layout.com0_m
-    c = c0 + magnification * (bodies[..., 0:3] - c0)
+    if layout.start_com_m is None:
+        qs, cs = q0, c0
+    else:  # magnify the motion from the installed state; the static sag at true size
+        qs, cs = np.asarray(layout.start_quat, float), np.asarray(layout.start_com_m, float)
+    # world_from_body = (magnified motion since the start) x (start from assembly)
+    qd = quat_mul(bodies[..., 3:7], np.broadcast_to(qs * inv, bodies[..., 3:7].shape))
+    qm = quat_mul(scale_rotation(qd, magnification),
+                  np.broadcast_to(quat_mul(qs, q0 * inv), bodies[..., 3:7].shape))
+    qm[..., 0, :] = (0.0, 0.0, 0.0, 1.0)
+    c = cs + magnification * (bodies[..., 0:3] - cs)
     dm = quat_to_matrix(qm)
     t = c - np.einsum("...ij,...j->...i", dm, np.broadcast_to(c0, c.shape))
     t[..., 0, :] = 0.0

@@ -46,6 +46,10 @@ class Layout:
     contact_groups: tuple[str, ...]
     contact_slot_a: np.ndarray  # (nc,)
     junctions: tuple[str, ...] = field(default=())
+    # the run's start (installed) COM and principal quaternions x y z w: motion is magnified
+    # from here, the static sag shown at true size (None: from the assembly, com0 / rot0)
+    start_com_m: np.ndarray | None = None
+    start_quat: np.ndarray | None = None
 
     def slot(self, body: str) -> int:
         return 0 if body == "ground" else self.body_names.index(body) + 1
@@ -113,13 +117,17 @@ def magnified_poses(layout: Layout, bodies: np.ndarray, magnification: float
     for s in range(1, nb):
         p = bodies[s, :3]
         r_b = quat_xyzw_to_matrix(bodies[s, 3:7]) @ layout.rot0[s].T
-        pos[s] = layout.com0_m[s] + m * (p - layout.com0_m[s])
-        v = m * rotvec_from_matrix(r_b)
+        p0, r_s = layout.com0_m[s], np.eye(3)
+        if layout.start_com_m is not None:  # magnify the motion from the installed state
+            p0 = layout.start_com_m[s]
+            r_s = quat_xyzw_to_matrix(layout.start_quat[s]) @ layout.rot0[s].T
+        pos[s] = p0 + m * (p - p0)
+        v = m * rotvec_from_matrix(r_b @ r_s.T)
         ang = float(np.linalg.norm(v))
         if ang > MAX_MAGNIFIED_ANGLE_RAD:
             v = v * (MAX_MAGNIFIED_ANGLE_RAD / ang)
-        wxyz[s] = wxyz_from_rotvec(v)
-        rots[s] = matrix_from_rotvec(v)
+        rots[s] = matrix_from_rotvec(v) @ r_s
+        wxyz[s] = wxyz_from_rotvec(rotvec_from_matrix(rots[s]))
     return pos, wxyz, rots
 
 

@@ -139,8 +139,10 @@ def _physics_key(design) -> dict:
 
 def layout_of(world, design) -> sc.Layout:
     names, com0, rot0, slot = world.initial_frames()
+    start_com, start_quat = world.start_poses()
     cts = [design.contacts[n] for n in world.contact_names]
     return sc.Layout(body_names=names, com0_m=com0, rot0=rot0,
+                     start_com_m=start_com, start_quat=start_quat,
                      contact_names=tuple(world.contact_names),
                      contact_groups=tuple(c.group or n for c, n in zip(cts, world.contact_names,
                                                                          strict=True)),

@@ -262,3 +262,16 @@ def test_an_interference_at_assembly_is_an_input_error_not_a_time_step(tmp_path,
     assert main(["check", str(s)]) == 2
     err = capsys.readouterr().err
     assert "interferes by" in err and "finger_" in err and "time step" not in err
+
+
+def test_settle_names_only_existing_groups_and_bodies():
+    from pydantic import ValidationError
+
+    raw = _tripod()
+    raw["settle"]["frictionless_groups"] = ["feet", "fingers"]
+    with pytest.raises(ValidationError, match="'fingers', not a contact group"):
+        Design.model_validate(raw)
+    raw = _tripod()
+    raw["settle"]["initial"] = {"lid": {"com_m": [0.0, 0.0, 0.0]}}
+    with pytest.raises(ValidationError, match="'lid' is not a body"):
+        Design.model_validate(raw)

@@ -916,4 +916,11 @@ class Design(Strict):
                 if b in seen:
                     raise ValueError(f"joints form a closed loop through body '{b}'")
                 seen.add(b)
+        groups = {c.group for c in self.contacts.values() if c.group}
+        for g in self.settle.frictionless_groups:
+            if g not in groups:
+                raise ValueError(f"settle.frictionless_groups names '{g}', not a contact group "
+                                 f"(groups: {sorted(groups)})")
+        for b in self.settle.initial:
+            ref("settle", "initial", b, b)
         return self

@@ -104,7 +104,9 @@ def install(raw: dict, *, design_file: str = "<design>") -> dict:
 
     clearances_m = {n: float(raw["contacts"][n]["clearance_m"]) for n in _faces(raw)}
     faces = {n: 0.0 for n in _faces(raw)}
-    settle = {**raw.get("settle", {}), "enabled": True, "frictionless_groups": list(FRICTIONLESS_GROUPS)}
+    present = {c.get("group") for c in raw["contacts"].values()}
+    settle = {**raw.get("settle", {}), "enabled": True,
+              "frictionless_groups": [g for g in FRICTIONLESS_GROUPS if g in present]}
     history = []
     state = None
     for _ in range(MAX_ITER):

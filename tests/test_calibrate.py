@@ -324,7 +324,7 @@ def test_the_shipped_ms9e_targets_give_every_parameter_a_prior_and_a_reason():
     tg = read_targets(repo / "assets" / "targets" / "ms9e.toml", sess.raw_design)
     # fewer free parameters than the 10 targets; the pressure areas, directions and phases follow
     # from the geometry and are no longer fitted
-    assert len(tg.parameters) == 9 < len(tg.values)
+    assert len(tg.parameters) == 7 < len(tg.values)
     keys = {k for p in tg.parameters for k in p.keys}
     assert not keys & {"operating_point.a2_ratio", "operating_point.a3_ratio", "operating_point.psi_rad",
                        "operating_point.xi_rad", "operating_point.f2_yaw_rad"}

@@ -259,7 +259,7 @@ def _targets_si():
 
 
 # Targets the physically grounded model (issue 10: installed state, loads from geometry, Mindlin
-# contacts, no lateral pressure resultant) does not reach with its nine physical parameters: the
+# contacts, no lateral pressure resultant) does not reach with its seven physical parameters: the
 # study's side fingers rub 3.4x faster than the top and bottom ones, but in this rigid, laterally
 # symmetric model no load excites relative yaw or lateral motion of liner and TP, so all fingers
 # rub alike (~1 mm/s); and the liner, pivoting on its three stops, follows the TP bore, so the
@@ -271,7 +271,6 @@ _STRUCTURAL_MISSES = {
     ("hula_bottom", "velocity"): "all fingers rub alike (axial relative motion)",
     ("hula_top", "load"): "the liner pivots on its stops and follows the TP bore: no 49 N top/bottom split",
     ("hula_bottom", "load"): "the liner pivots on its stops and follows the TP bore: no 49 N top/bottom split",
-    ("floating_seal", "velocity"): "-15 %: the seals' rubbing follows the TP's exit motion, which the fit cannot raise",
 }
 
 

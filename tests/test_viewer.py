@@ -84,8 +84,7 @@ def test_initial_values_are_the_sessions_in_display_units(ms9e):
     assert kz == pytest.approx(11.5058, rel=1e-4)  # 65700 lbf/in in N/µm
     p2p = v["operating_point.dynamic_pressure.harmonics[0].peak_to_peak"]
     assert p2p == pytest.approx(12.411, rel=1e-3)  # 1.8 psi in kPa
-    t_gas = _calibrated("operating_point.liner_gas_temperature_k") - 273.15
-    assert v["operating_point.liner_gas_temperature_k"] == pytest.approx(t_gas, rel=1e-9)  # °C
+    assert v["operating_point.liner_gas_temperature_k"] == pytest.approx(1650.0)  # °C
     assert v["hula.temperature_k"] == pytest.approx(550.0)  # °C
     assert v["installation.can_position"] == 1 and isinstance(v["installation.can_position"], int)
     assert v["materials.hula_coating.hardness_table"] == "stellite_6"

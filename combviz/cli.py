@@ -108,6 +108,12 @@ def cmd_run(args) -> int:
     ]
     if res.interrupted:
         lines.insert(0, "interrupted: results cover the run up to the interruption")
+    inst = summ.get("installed_state") or {}
+    if inst and not (inst.get("settle_converged", True) and inst.get("converged", True)):
+        lines.append(f"  warning: the installed state is not settled (residual "
+                     f"{inst.get('residual_ratio', float('nan')):.1e} of a body's weight; stop "
+                     f"shims {'converged' if inst.get('converged') else 'not converged'}): the "
+                     "run does not start at rest")
     groups = summ["groups"]
     wear = summ.get("inspection_interval_h", "absent") != "absent"
     if wear:

@@ -275,3 +275,16 @@ def test_settle_names_only_existing_groups_and_bodies():
     raw["settle"]["initial"] = {"lid": {"com_m": [0.0, 0.0, 0.0]}}
     with pytest.raises(ValidationError, match="'lid' is not a body"):
         Design.model_validate(raw)
+
+
+def test_report_says_when_the_installed_state_is_not_settled():
+    from combviz.report.report import _installed_section
+
+    base = {"settle_steps": 20000, "residual_ratio": 3e-3, "converged": True,
+            "com_displacement_m": {"liner": [1e-5, 0.0, -2e-5]},
+            "transverse_displacement_m": {"liner": 2e-5}}
+    ok = "\n".join(_installed_section({"installed_state": {**base, "settle_converged": True}}))
+    bad = "\n".join(_installed_section({"installed_state": {**base, "settle_converged": False}}))
+    assert "did not reach its tolerance" in bad and "did not reach" not in ok
+    assert "| liner | 20.0 µm | +10.0, +0.0, -20.0 µm |" in ok
+    assert _installed_section({}) == []

@@ -134,6 +134,7 @@ def install(raw: dict, *, design_file: str = "<design>") -> dict:
         "iterations": len(history), "worst_error_m": history[-1], "converged": history[-1] < TOL_M,
         "hula_offset_m": off.tolist(), "group_loads_n": loads,
         "face_shims_m": faces, "residual_ratio": info["residual_ratio"],
+        "settle_converged": info["converged"],
         "settle_steps": info["steps"],
         "com_displacement_m": disp,
         "transverse_displacement_m": {b: float(math.hypot(*v[1:])) for b, v in disp.items()},

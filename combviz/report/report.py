@@ -158,7 +158,9 @@ def _installed_section(summary: dict) -> list[str]:
            "The run starts at rest from the static equilibrium under gravity and the static loads "
            f"(damped relaxation, {inst.get('settle_steps', DASH)} steps; largest residual force "
            f"{inst.get('residual_ratio', 0):.1e} of a body's weight"
-           + ("" if inst.get("converged") else "; **the stop-gap shims did not converge**") + ").",
+           + ("" if inst.get("converged") else "; **the stop-gap shims did not converge**")
+           + ("" if inst.get("settle_converged", True) else
+              "; **the relaxation did not reach its tolerance: the start is not at rest**") + ").",
            "", "| body | transverse displacement | COM displacement x, y, z |", "|---|---|---|"]
     for b, d in inst.get("com_displacement_m", {}).items():
         sag = inst.get("transverse_displacement_m", {}).get(b)

@@ -288,3 +288,29 @@ def test_report_says_when_the_installed_state_is_not_settled():
     assert "did not reach its tolerance" in bad and "did not reach" not in ok
     assert "| liner | 20.0 µm | +10.0, +0.0, -20.0 µm |" in ok
     assert _installed_section({}) == []
+
+
+def test_settle_damps_a_multibody_whose_base_moves():
+    """The tripod plate carrying a box on a vertical slider spring: the plate is the base of a
+    multibody (it moves), the box a link. Both settle: the slider sits at m_box g / k and the feet
+    carry plate + box in the barycentric shares of their common COM."""
+    raw = _tripod()
+    raw["loads"] = {}
+    raw["bodies"]["box"] = {"mass_kg": 3.0, "com_m": [0.0, 0.0, 0.1],
+                            "inertia_kg_m2": {"xx": 0.01, "yy": 0.01, "zz": 0.01}}
+    raw["joints"] = {"post": {"type": "slider", "parent": "plate", "child": "box",
+                              "origin_m": [0.0, 0.0, 0.1], "axis": [0.0, 0.0, 1.0],
+                              "stiffness": 4e4}}
+    raw["settle"]["max_duration_s"] = 2.0
+    sim = Simulation(Design.model_validate(raw))
+    try:
+        assert sim.installed["converged"], sim.installed
+        _, joints = sim.state_of_bodies()
+        fn = _loads(sim)
+    finally:
+        sim.close()
+    assert joints["post"][0] == pytest.approx(-3.0 * G / 4e4, rel=1e-3)
+    feet = np.array([(0.2, 0.0), (-0.1, 0.15), (-0.1, -0.15)])
+    com = (12.0 * np.array([0.03, 0.01]) + 3.0 * np.zeros(2)) / 15.0
+    w = np.linalg.solve(np.vstack([feet.T, np.ones(3)]), np.array([*com, 1.0]))
+    np.testing.assert_allclose(fn, w * 15.0 * G, rtol=1e-3)

@@ -267,7 +267,7 @@ class Simulation:
         with velocities scaled by ``scale_v`` (0: at rest)."""
         cid = self._cid
         for info in self.world.bodies:
-            if info.mb in self._free:
+            if info.link == -1:  # a free body or the base of a multibody
                 b = bodies[info.slot]
                 _rbpo(info.mb, b[:3].tolist(), b[3:7].tolist(), physicsClientId=cid)
                 _rbv(info.mb, (b[7:10] * scale_v).tolist(), (b[10:13] * scale_v).tolist(),
@@ -338,7 +338,7 @@ class Simulation:
         scale = np.array([max(i.mass_kg * g, f_static) for i in sorted(w.bodies, key=lambda i: i.slot)])
         n_max = int(math.ceil(st.max_duration_s / self.dt_s))
         wall0 = time.perf_counter()
-        free = [(i.mb, i.slot) for i in w.bodies if i.mb in self._free]
+        bases = [i.mb for i in w.bodies if i.link == -1]  # free bodies and multibody bases
         dofs = [(d.mb, d.pb_index) for d in w.joint_dofs]
         ratio = math.inf
         n = 0
@@ -346,7 +346,7 @@ class Simulation:
             while n < n_max:
                 self.step()
                 n += 1
-                for mb, _slot in free:  # every velocity decays: damped relaxation
+                for mb in bases:  # every velocity decays: damped relaxation
                     v, om = _gbv(mb, cid)
                     _rbv(mb, [x * decay for x in v], [x * decay for x in om], physicsClientId=cid)
                 for mb, j in dofs:
@@ -387,7 +387,7 @@ class Simulation:
         bodies = self.bs.copy()
         for info in w.bodies:
             ib = st.initial.get(info.name)
-            if ib is not None and info.mb in self._free:
+            if ib is not None and info.link == -1:
                 r_body = _quat_matrix(ib.quaternion_xyzw)
                 bodies[info.slot, :3] = ib.com_m
                 bodies[info.slot, 3:7] = matrix_to_quat(r_body @ info.rot0)
@@ -404,7 +404,7 @@ class Simulation:
         self.read_states()
         out = {}
         for info in self.world.bodies:
-            if info.mb in self._free:
+            if info.link == -1:  # bodies on joints are placed by their joint positions
                 r_body = self.rot_of(info.slot) @ info.rot0.T
                 out[info.name] = {"com_m": self.bs[info.slot, :3].tolist(),
                                   "quaternion_xyzw": list(matrix_to_quat(r_body))}

@@ -12,7 +12,8 @@ its physics, and the run starts from rest in that state. What the declared geome
   so one number is one physical misalignment in every design. The *installed* hula offset (TP
   bore axis from the liner's finger-ring centre, the concentricity a field check sees) is an
   outcome: it carries the liner's aft weight on the fingers and cannot be chosen. It is
-  reported (``meta.installed.hula_offset_m``), as is the installed collar gap.
+  reported (``meta.installed.hula_offset_m``), as are the installed loads of every contact
+  group (``group_loads_n``: the fuel nozzle's, the stops'...).
 * **stop clearances are installed gaps**: the fore-aft (rebound) and lateral clearances are set
   and checked with the liner in place, so each stop face is shimmed until its installed gap is
   the declared clearance (to 0.05 µm); a face the sag would close is opened to its clearance.

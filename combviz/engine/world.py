@@ -436,9 +436,11 @@ def _pack(design: Design, infos: dict[str, BodyInfo], dt_s: float, dfile: str):
         cp[i, K.CP_MUK] = fr.mu_k
         cp[i, K.CP_KT] = fr.stiffness_n_per_m
         if fr.tangential_stiffness == "mindlin":
-            if flaw != "bristle" or not ct.materials or ct.type not in _RADII:
-                raise InputError("Mindlin tangential stiffness needs the bristle law, materials "
-                                 "and a contact with radii", file=dfile,
+            if (flaw != "bristle" or not ct.materials or ct.type not in _RADII
+                    or registry.NORMAL_LAWS[nlaw].code < 0):
+                raise InputError("Mindlin tangential stiffness needs the built-in bristle law, a "
+                                 "built-in normal law, materials and a contact with radii",
+                                 file=dfile,
                                  key=f"{key}.friction.tangential_stiffness", value="mindlin",
                                  expected="'fixed' for this contact")
             ma, mb_ = (design.materials[m] for m in ct.materials)

@@ -40,12 +40,14 @@ def hertz_series_scalar(delta, delta_rate, kh, ks, c):
         return 0.0
     f = min(kh * delta * math.sqrt(delta), ks * delta)
     k23 = kh ** (-2.0 / 3.0)
-    for _ in range(12):
+    for _ in range(12):  # quadratic convergence: 4-6 steps to 1e-12 of the approach
         if f <= 0.0:
             f = 1e-12 * ks * delta
-        g = k23 * f ** (2.0 / 3.0) + f / ks - delta
-        dg = (2.0 / 3.0) * k23 * f ** (-1.0 / 3.0) + 1.0 / ks
-        f -= g / dg
+        f13 = f ** (1.0 / 3.0)
+        g = k23 * f13 * f13 + f / ks - delta
+        if abs(g) < 1e-12 * delta:
+            break
+        f -= g / ((2.0 / 3.0) * k23 / f13 + 1.0 / ks)
     f += c * delta_rate
     return f if f > 0.0 else 0.0
 

@@ -153,12 +153,14 @@ def expand_template(raw: dict[str, Any], *, file: Path, overrides: dict | None =
 
 
 def load_design_dict(raw: dict[str, Any], *, file: Path, overrides: dict | None = None,
-                     session_file: Path | None = None) -> Design:
+                     session_file: Path | None = None, install: bool = True) -> Design:
+    """The validated design.  A combustor that starts installed is settled here (a second or
+    so); ``install=False`` only validates, for callers that check values and run nothing."""
     generated = raw.get("template") is not None
     raw = expand_template(raw, file=file, overrides=overrides, session_file=session_file)
     try:
         design = Design.model_validate(raw)
-        if generated and raw.get("meta", {}).get("start") == "installed":
+        if install and generated and raw.get("meta", {}).get("start") == "installed":
             from combviz.combustor.install import install
 
             design = Design.model_validate(install(raw, design_file=str(file)))
@@ -219,7 +221,8 @@ def read_design_raw(path: Path, _seen: tuple = ()) -> dict[str, Any]:
     return deep_merge(base, top)
 
 
-def load_design(path_or_name: str | Path) -> tuple[Design, dict[str, Any], Path]:
+def load_design(path_or_name: str | Path, *, install: bool = True
+                ) -> tuple[Design, dict[str, Any], Path]:
     """Load a design file (or a built-in design by name); returns (design, raw dict, path)."""
     path = resolve_design_path(str(path_or_name))
     if not path.exists():
@@ -229,7 +232,7 @@ def load_design(path_or_name: str | Path) -> tuple[Design, dict[str, Any], Path]
             expected=f"a path to a design TOML or one of {sorted(builtin_designs())}",
         )
     raw = read_design_raw(path)
-    return load_design_dict(raw, file=path), raw, path
+    return load_design_dict(raw, file=path, install=install), raw, path
 
 
 def _resolve_csv_paths(raw: dict, base: Path) -> None:
@@ -320,12 +323,13 @@ def overrides_from_sessions(path: Path, sess: Session) -> list[tuple[Path, Sessi
     return out
 
 
-def load_session(path: str | Path) -> LoadedSession:
-    """Load a session (or, if the file is a design, a session of that design with defaults)."""
+def load_session(path: str | Path, *, install: bool = True) -> LoadedSession:
+    """Load a session (or, if the file is a design, a session of that design with defaults).
+    ``install=False``: validate only, without settling a combustor to its installed state."""
     path = Path(path)
     raw = read_toml(path)
     if "bodies" in raw or "template" in raw:  # a design file given directly
-        design, rawd, dpath = load_design(path)
+        design, rawd, dpath = load_design(path, install=install)
         return LoadedSession(path=None, design_path=dpath, design=design, raw_design=rawd,
                              session=Session(design=str(dpath)))
     try:
@@ -350,5 +354,5 @@ def load_session(path: str | Path) -> LoadedSession:
         run.update(sess.run)
         rawd["run"] = run
     ov = {**overrides, **{f"run.{k}": v for k, v in sess.run.items()}}
-    design = load_design_dict(rawd, file=dpath, overrides=ov, session_file=path)
+    design = load_design_dict(rawd, file=dpath, overrides=ov, session_file=path, install=install)
     return LoadedSession(path=path, design_path=dpath, design=design, raw_design=rawd, session=sess)

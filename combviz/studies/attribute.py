@@ -741,7 +741,8 @@ def prepare(session_a: str | Path, session_b: str | Path,
     from combviz.spec.load import load_session, read_toml
 
     pa, pb = Path(session_a), Path(session_b)
-    sa, sb = load_session(pa), load_session(pb)
+    # validation and the resolved specs only: the points settle when they run
+    sa, sb = load_session(pa, install=False), load_session(pb, install=False)
     ta, tb = sa.raw_design.get("template"), sb.raw_design.get("template")
     if ta != tb:
         raise InputError("the two sessions use different design templates", file=str(pb),
@@ -767,7 +768,7 @@ def prepare(session_a: str | Path, session_b: str | Path,
         label = f"{files[pt.session]} ({pt.label})"
         try:
             sess = session_from_raw(raws[pt.session], o, {**run, **pt.run},
-                                    name=files[pt.session].stem, label=label)
+                                    name=files[pt.session].stem, label=label, install=False)
         except InputError as exc:
             if pt.change is None:
                 raise

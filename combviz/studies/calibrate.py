@@ -414,7 +414,7 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
     from scipy.optimize import least_squares
 
     session_path = Path(session_path)
-    sess = load_session(session_path)
+    sess = load_session(session_path, install=False)  # its design's key paths; the runs settle
     raw_session = read_toml(session_path)
     tg = read_targets(targets_path, sess.raw_design)
     if not isinstance(ensemble, int) or ensemble < 0:
@@ -424,7 +424,7 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
             set_by_path(copy.deepcopy(sess.raw_design), key, p.initial, file=Path(targets_path))
     for j, mb in enumerate(tg.robust):  # a bad robust point is an input error now, not a failed run
         try:
-            _session_with(session_path, mb, tg.run)
+            _session_with(session_path, mb, tg.run, install=False)
         except InputError as exc:
             raise InputError(f"this override does not apply to {session_path}: {exc}",
                              file=str(targets_path), key=f"settings.robust.{j}", value=mb) from None

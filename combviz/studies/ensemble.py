@@ -165,7 +165,7 @@ def _check_member(session_path: Path, ens: Ensemble, member: Member, raw_design:
                              ) from None
     try:
         session_from_raw(member_session_raw(session_path, ens, member),
-                         label=str(ens.source))
+                         label=str(ens.source), install=False)  # checked; settled when run
     except InputError as exc:
         key = exc.key or ""
         bad = next((k for k in member.overrides
@@ -191,7 +191,7 @@ def session_ensemble(session_path: str | Path) -> Ensemble:
                                   "taking its overrides_from such a session")
     from combviz.spec.load import load_session
 
-    raw_design = load_session(session_path).raw_design
+    raw_design = load_session(session_path, install=False).raw_design
     for m in ens.members:
         _check_member(session_path, ens, m, raw_design)
     return ens

@@ -46,10 +46,10 @@ def absolute_session(raw: dict, base_dir: Path) -> dict:
 
 
 def session_from_raw(raw: dict, overrides: dict | None = None, run: dict | None = None, *,
-                     name: str = "", label: str = ""):
+                     name: str = "", label: str = "", install: bool = True):
     """Load (validate) a session given as a raw dict with absolute paths, plus extra overrides
     and run settings.  Errors name ``label`` (e.g. the session file and point) instead of the
-    temporary file used to validate it."""
+    temporary file used to validate it.  ``install=False``: validate only (no settle)."""
     from combviz.errors import InputError
 
     raw = copy.deepcopy(raw)
@@ -63,7 +63,7 @@ def session_from_raw(raw: dict, overrides: dict | None = None, run: dict | None 
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(tomli_w.dumps(raw).encode())
-        return load_session(tmp)
+        return load_session(tmp, install=install)
     except InputError as exc:
         if label and exc.file == tmp:
             raise InputError(exc.detail, file=label, key=exc.key, value=exc.value,
@@ -73,12 +73,14 @@ def session_from_raw(raw: dict, overrides: dict | None = None, run: dict | None 
         Path(tmp).unlink(missing_ok=True)
 
 
-def session_with(session_path: str | Path, overrides: dict, run: dict | None = None):
-    """The session with extra overrides and run settings, validated."""
+def session_with(session_path: str | Path, overrides: dict, run: dict | None = None, *,
+                 install: bool = True):
+    """The session with extra overrides and run settings, validated (``install=False``: without
+    settling a combustor, for a check that runs nothing)."""
     session_path = Path(session_path)
     raw = absolute_session(read_toml(session_path), session_path.parent)
     return session_from_raw(raw, overrides, run, name=session_path.stem,
-                            label=f"{session_path} (with overrides {overrides})")
+                            label=f"{session_path} (with overrides {overrides})", install=install)
 
 
 def group_values(res) -> dict[str, dict[str, float]]:

@@ -391,7 +391,7 @@ def _parameter(name: str, spec: ParameterSpec, *, file: Path, design_raw: dict,
                                  key=k)
             try:
                 set_by_path(copy.deepcopy(design_raw), key, trial, file=file)
-                session_from_raw(task_base, {key: trial}, None, label=str(file))
+                session_from_raw(task_base, {key: trial}, None, label=str(file), install=False)
             except InputError as exc:
                 raise InputError(f"not a usable key path of the session's design ({exc.detail})",
                                  file=str(file), key=k, value=key,
@@ -420,7 +420,7 @@ def load_study(path: str | Path) -> Study:
     if not spath.exists():
         raise InputError("session not found", file=str(path), key="session", value=spec.session,
                          expected="a session file (relative to the study file)")
-    sess = load_session(spath)
+    sess = load_session(spath, install=False)  # validation only: the points settle when they run
     sraw = absolute_session(read_toml(spath), spath.parent)
     if not spec.parameters:
         raise InputError("no parameters", file=str(path), key="parameters",
@@ -429,7 +429,7 @@ def load_study(path: str | Path) -> Study:
     if spec.run:
         task_base.setdefault("run", {}).update(spec.run)
     try:  # the study's run settings and fixed overrides must give a valid session
-        session_from_raw(task_base, spec.overrides, None, label=str(path))
+        session_from_raw(task_base, spec.overrides, None, label=str(path), install=False)
     except InputError as exc:
         raise InputError(exc.detail, file=str(path), key=exc.key, value=exc.value,
                          expected=exc.expected) from None

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from combviz.engine import kernel as K
-from combviz.engine.world import World, build_world, matrix_to_quat, pb
+from combviz.engine.world import World, build_world, matrix_to_quat, pb, quat_to_matrix
 from combviz.errors import InputError, SimulationError
 from combviz.laws import registry
 from combviz.spec.model import Design, Run
@@ -388,7 +388,7 @@ class Simulation:
         for info in w.bodies:
             ib = st.initial.get(info.name)
             if ib is not None and info.link == -1:
-                r_body = _quat_matrix(ib.quaternion_xyzw)
+                r_body = quat_to_matrix(ib.quaternion_xyzw)
                 bodies[info.slot, :3] = ib.com_m
                 bodies[info.slot, 3:7] = matrix_to_quat(r_body @ info.rot0)
         q = self._joint_q()
@@ -416,7 +416,7 @@ class Simulation:
 
     def rot_of(self, slot: int) -> np.ndarray:
         """Principal-frame rotation matrix of the body in ``slot`` (current state)."""
-        return _quat_matrix(self.bs[slot, 3:7])
+        return quat_to_matrix(self.bs[slot, 3:7])
 
     def body_frame(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(R, p0): the body frame's rotation from the assembly frame and the world position of
@@ -646,15 +646,6 @@ class Simulation:
             window_start_s=t_win, t_end_s=self.t, cycle_s=cycle, steps=self.step_index,
             wall_s=wall, interrupted=interrupted, stability=list(self.world.stability),
         )
-
-
-def _quat_matrix(q) -> np.ndarray:
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def _stack(dicts: list[dict]) -> dict[str, np.ndarray]:

@@ -71,6 +71,16 @@ _DUMMY_MASS = 1e-9
 _DUMMY_INERTIA = 1e-12
 
 
+def quat_to_matrix(q) -> np.ndarray:
+    """Quaternion (x, y, z, w) -> rotation matrix (the inverse of ``matrix_to_quat``)."""
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
 def matrix_to_quat(r: np.ndarray) -> tuple[float, float, float, float]:
     """Rotation matrix -> quaternion (x, y, z, w)."""
     m = r

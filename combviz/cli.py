@@ -144,7 +144,11 @@ def cmd_run(args) -> int:
 
         ih = summ.get("inspection_interval_h")
         basis = summ.get("depth_basis") or "component"
-        lines.append(f"  inspection interval ({basis} depth): {ih:,.0f} h, set by "
+        sh = (summ.get("settings") or {}).get("service_hours")
+        if sh is not None:
+            lines.append(f"  service hours (the assumed period the wear is extrapolated to): "
+                         f"{sh:,.0f} h")
+        lines.append(f"  inspection interval, computed ({basis} depth): {ih:,.0f} h, set by "
                      f"{interval_text(summ.get('interval_set_by'))}"
                      if ih is not None else "  inspection interval: no component reaches a wear limit")
         for b, iv in (summ.get("inspection_intervals") or {}).items():
@@ -158,14 +162,21 @@ def cmd_run(args) -> int:
         if wear:
             head += f" {'depth mm':>9} {'worst mm':>9} {'limit mm':>9} {'to limit h':>11} {'driver':>8}"
         lines.append(head)
+        from combviz.report._util import fmt as sig
+
         for g, v in groups.items():
-            row = (f"  {g:<16} {v['mean_load_n']:>9.2f} {1e3 * v['mean_rubbing_velocity_m_s']:>8.3f} "
+            vel = v.get("mean_rubbing_velocity_m_s")  # None: the group never closes
+            row = (f"  {g:<16} {v['mean_load_n']:>9.2f} "
+                   f"{'open' if vel is None else f'{1e3 * vel:.3f}':>8} "
                    f"{v['mean_lv_w']:>9.4g}")
             if wear:
                 def f(x, fmt):
                     width = int(fmt.split(".")[0].rstrip(","))
                     return format(x, fmt) if isinstance(x, int | float) else "-".rjust(width)
-                row += (f" {f(v.get('wear_depth_mm'), '9.4f')} {f(v.get('max_wear_depth_mm'), '9.4f')}"
+
+                def d3(x):  # a depth to 3 significant figures
+                    return f"{sig(x, 3) if isinstance(x, int | float) else '-':>9}"
+                row += (f" {d3(v.get('wear_depth_mm'))} {d3(v.get('max_wear_depth_mm'))}"
                         f" {f(v.get('limit_mm'), '9.3f')}"
                         f" {f(v.get('hours_to_limit'), '11,.0f')} {v.get('driver') or '-':>8}")
             lines.append(row)
@@ -268,7 +279,7 @@ def cmd_compare(args) -> int:
     print(f"wrote {md} and {csv_path} (runs in {out}/{fa}/, {out}/{fb}/)")
     for name, s in ((sa.design.name, a), (sb.design.name, b)):
         ih = s.get("inspection_interval_h")
-        print(f"  {name}: inspection interval "
+        print(f"  {name}: inspection interval (computed) "
               f"{'-' if ih is None else f'{ih:,.0f} h'}, set by {s.get('interval_set_by')}")
     if block is not None:
         from combviz.studies.ensemble import compare_lines

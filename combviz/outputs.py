@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from combviz import figures as fg
 from combviz.engine.sim import Results
 from combviz.fileio import atomic_write, atomic_write_text, json_safe
 from combviz.motion import group_rubbing_motion
@@ -59,15 +60,18 @@ def contact_rows(res: Results, wear=None) -> list[dict]:
         ld = res.load_n[mask]
     for i, name in enumerate(res.contact_names):
         ct = res.design.contacts[name]
+        state = fg.contact_state(float(m["mean_load_n"][i]))
+        closed = state != fg.OPEN  # an open contact (never touched) has no rubbing velocity
         row = {
             "contact": name,
             "group": ct.group,
+            "state": state,
             "type": ct.type,
             "body_a": ct.body_a,
             "body_b": ct.body_b,
             "mean_load_n": float(m["mean_load_n"][i]),
-            "mean_rubbing_velocity_m_s": float(m["mean_rubbing_velocity_m_s"][i]),
-            "mean_slip_velocity_m_s": float(m["mean_slip_velocity_m_s"][i]),
+            "mean_rubbing_velocity_m_s": float(m["mean_rubbing_velocity_m_s"][i]) if closed else None,
+            "mean_slip_velocity_m_s": float(m["mean_slip_velocity_m_s"][i]) if closed else None,
             "mean_lv_w": float(m["mean_lv_w"][i]),
             "mean_l_slip_w": float(m["mean_ls_w"][i]),
             "mean_friction_power_w": float(m["mean_friction_power_w"][i]),
@@ -93,32 +97,47 @@ def contact_rows(res: Results, wear=None) -> list[dict]:
 
 
 def group_means(rows: list[dict]) -> dict[str, dict]:
+    """Plain per-contact means of each group ("contact_groups"): load and L·V over all its
+    contacts, the velocities over its closed contacts only (an open contact has none)."""
     groups: dict[str, list[dict]] = {}
     for r in rows:
         groups.setdefault(r["group"] or r["contact"], []).append(r)
-    keys = ["mean_load_n", "mean_rubbing_velocity_m_s", "mean_slip_velocity_m_s", "mean_lv_w"]
-    return {g: {"contacts": len(rs), **{k: float(np.mean([r[k] for r in rs])) for k in keys}}
+
+    def mean(rs, k):
+        vals = [r[k] for r in rs if r[k] is not None]
+        return float(np.mean(vals)) if vals else None
+
+    return {g: {"contacts": len(rs), "averaged_over": "contacts",
+                "open_contacts": sum(r.get("state") == fg.OPEN for r in rs),
+                **{k: mean(rs, k) for k in ("mean_load_n", "mean_rubbing_velocity_m_s",
+                                            "mean_slip_velocity_m_s", "mean_lv_w")}}
             for g, rs in groups.items()}
 
 
-def wear_groups(rows: list[dict], wear) -> dict[str, dict]:
-    """All groups: the wear entries of wearing groups (means over their junctions) and, for
-    groups without wear, their contact means with the wear keys set to None."""
-    plain = group_means(rows)
-    out = dict(wear.groups)
+# the keys of a group that combviz.figures computes (per junction), the same in every output
+FIGURE_KEYS = ("mean_load_n", "mean_rubbing_velocity_m_s", "mean_lv_w", "mean_slip_velocity_m_s",
+               "junctions", "open_junctions", "contacts", "open_contacts", "state",
+               "averaged_over")
+
+
+def table_groups(res: Results, wear=None) -> dict[str, dict]:
+    """The groups of every output (summary "groups", the report, the CLI table, the viewer's
+    table, the studies): L, V, L·V per junction from ``combviz.figures.group_values``, and, for
+    wearing groups, the wear entries of the wear analysis beside them (None for the others)."""
+    plain = fg.group_values(res)
+    if wear is None or wear.empty:
+        return plain
+    out: dict[str, dict] = {}
     for g, v in plain.items():
-        if g in out:
-            continue
-        out[g] = {
-            "mean_load_n": v["mean_load_n"],
-            "mean_rubbing_velocity_m_s": v["mean_rubbing_velocity_m_s"],
-            "mean_lv_w": v["mean_lv_w"],
-            "wear_rate_mm3_per_h": None, "wear_depth_mm": None,
-            "service_hours": wear.service_hours, "limit_mm": None, "hours_to_limit": None,
-            "driver": None,
-            "wear": False, "averaged_over": "contacts", "contacts": v["contacts"],
-            "mean_slip_velocity_m_s": v["mean_slip_velocity_m_s"],
-        }
+        w = wear.groups.get(g)
+        if w is None:
+            out[g] = {**v, "wear_rate_mm3_per_h": None, "wear_depth_mm": None,
+                      "service_hours": wear.service_hours, "limit_mm": None,
+                      "hours_to_limit": None, "driver": None, "wear": False}
+        else:
+            out[g] = {**w, **{k: v[k] for k in FIGURE_KEYS}}
+    for g, w in wear.groups.items():  # (every wearing group has contacts: kept for safety)
+        out.setdefault(g, dict(w))
     return out
 
 
@@ -163,7 +182,7 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
         "stability": {"worst_element": worst[0] if worst else None,
                       "dt_omega": worst[1] if worst else None,
                       "note": "explicit springs are stable while dt*omega < 2; aim for < 0.2"},
-        "groups": group_means(rows),
+        "groups": table_groups(res, None),
         "contacts": {r["contact"]: {k: v for k, v in r.items() if k != "contact"} for r in rows},
         "bodies": bodies,
         "accelerometers": accel,
@@ -176,9 +195,9 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
     if res.design.meta.get("pressure_loads"):  # areas and phases derived from the geometry
         out["pressure_loads"] = res.design.meta["pressure_loads"]
     if wear is not None and not wear.empty:
-        out["contact_groups"] = out["groups"]
+        out["contact_groups"] = group_means(rows)
         extra = wear.summary()
-        extra["groups"] = wear_groups(rows, wear)
+        extra["groups"] = table_groups(res, wear)
         out.update(extra)
     return json_safe(out)
 

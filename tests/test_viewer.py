@@ -244,14 +244,15 @@ def _summary(lv=2.0, hours=4000.0):
 def test_group_table_interval_and_changes_against_a_baseline():
     base = rs.group_rows(_summary())
     rows = rs.group_rows(_summary(lv=2.2, hours=3000.0))
-    assert rows[0] == {"group": "liner_stops", "load_n": 1000.0, "v_mm_s": pytest.approx(2.2),
+    assert rows[0] == {"group": "liner_stops", "label": "Liner stops", "state": "closed",
+                       "load_n": 1000.0, "v_mm_s": pytest.approx(2.2),
                        "lv_w": 2.2, "depth_mm": 1.5, "hours_to_limit": None, "driver": "load"}
     ch = rs.changes(rows, base)
     assert ch["liner_stops"]["lv_w"] == pytest.approx(10.0)
     assert ch["floating_seal"]["hours_to_limit"] == pytest.approx(-25.0)
     assert ch["liner_stops"]["hours_to_limit"] is None
     html = rs.table_html(rows, baseline=base, service_hours=8000)
-    assert "depth at 8,000 h (mm)" in html and "+10.0 %" in html and "-25.0 %" in html
+    assert "depth at 8,000 service hours (mm)" in html and "+10.0 %" in html and "-25.0 %" in html
     assert "data-group='floating_seal'" in html and "3,000" in html
     assert rs.change_pct(1.0, 0.0) is None and rs.change_pct(None, 1.0) is None
     iv = rs.interval_html(_summary(hours=3000.0), baseline=_summary())

@@ -22,10 +22,26 @@ GROUP_LABELS = {
     "hula_top": "Hula seal, top fingers",
     "hula_side": "Hula seal, side fingers",
     "hula_bottom": "Hula seal, bottom fingers",
+    "hula_oblique": "Hula seal, oblique fingers (between top, side and bottom)",
     "floating_seal": "Floating seal",
     "liner_stops": "Liner stops",
 }
 
+# readable names of the MS9E template's contacts and junctions, by pattern (first match wins)
+_CONTACT_PATTERNS = (
+    (r"stop_(\d+)_aft_face", "liner stop {0}, loaded fore-aft face"),
+    (r"stop_(\d+)_fwd_face", "liner stop {0}, rebound fore-aft face"),
+    (r"stop_(\d+)_lateral_cw", "liner stop {0}, lateral face (clockwise side)"),
+    (r"stop_(\d+)_lateral_ccw", "liner stop {0}, lateral face (counter-clockwise side)"),
+    (r"stop_(\d+)", "liner stop {0}"),
+    (r"finger_(\d+)", "hula finger {0}"),
+    (r"collar_fwd", "fuel-nozzle collar, forward sphere"),
+    (r"collar_aft", "fuel-nozzle collar, aft sphere"),
+    (r"(outer|inner)_seal_nozzle_(\d+)", "{0} floating seal on the first-stage nozzle, edge {1}"),
+    (r"(outer|inner)_seal_tp_(\d+)", "{0} floating seal on the TP aft frame, edge {1}"),
+    (r"(outer|inner)_seal_nozzle", "{0} floating seal on the first-stage nozzle"),
+    (r"(outer|inner)_seal_tp", "{0} floating seal on the TP aft frame"),
+)
 DRIVER_MEANING = {
     "load": ("small, slow rubbing under a high load; reduce the wear by changing where the "
              "load goes (move the liner stops, change the load distribution)"),
@@ -94,8 +110,32 @@ def mass_dual(kg) -> str:
     return dual(kg, lambda v: v / KG_PER_LB, "kg", "lb")
 
 
+def key_name(key: str) -> str | None:
+    """The descriptive name of a group, junction or contact key ('hula_oblique' -> 'Hula seal,
+    oblique fingers ...', 'stop_1_fwd_face' -> 'liner stop 1, rebound fore-aft face'); None for a
+    key combviz has no name for."""
+    import re
+
+    if key in GROUP_LABELS:
+        return GROUP_LABELS[key]
+    for pat, text in _CONTACT_PATTERNS:
+        m = re.fullmatch(pat, key)
+        if m:
+            parts = [str(int(g)) if g.isdigit() else g for g in m.groups()]
+            out = text.format(*parts)
+            return out[0].upper() + out[1:]
+    return None
+
+
+def plain_label(key: str) -> str:
+    """'Liner stops (liner_stops)' for a known key, else the key (plain text, no markdown)."""
+    pretty = key_name(key)
+    return f"{pretty} ({key})" if pretty else key
+
+
 def group_label(key: str) -> str:
-    pretty = GROUP_LABELS.get(key)
+    """'Liner stops (`liner_stops`)' for a known group, junction or contact key (markdown)."""
+    pretty = key_name(key)
     return f"{pretty} (`{key}`)" if pretty else f"`{key}`"
 
 

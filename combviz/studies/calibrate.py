@@ -485,7 +485,7 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
         if "error" in result:
             return np.full(len(keys), 10.0)
         g = result["groups"]
-        model = np.array([g.get(grp, {}).get(q, 0.0) for grp, q in keys])
+        model = np.array([g.get(grp, {}).get(q) or 0.0 for grp, q in keys])  # open: no V
         return (model - target) / target
 
     def prior_terms(u) -> np.ndarray:

@@ -83,22 +83,13 @@ def session_with(session_path: str | Path, overrides: dict, run: dict | None = N
                             label=f"{session_path} (with overrides {overrides})", install=install)
 
 
-def group_values(res) -> dict[str, dict[str, float]]:
+def group_values(res) -> dict[str, dict]:
     """Per group: mean over junctions of junction load (sum over sub-contacts), L*V (sum) and
-    rubbing velocity (L*V / L)."""
-    m = res.means()
-    junctions: dict[tuple[str, str], list[int]] = {}
-    for i, name in enumerate(res.contact_names):
-        c = res.design.contacts[name]
-        junctions.setdefault((c.group or name, c.junction or name), []).append(i)
-    out: dict[str, list] = {}
-    for (group, _), idx in junctions.items():
-        load = float(sum(m["mean_load_n"][i] for i in idx))
-        lv = float(sum(m["mean_lv_w"][i] for i in idx))
-        out.setdefault(group, []).append((load, lv / load if load > 0 else 0.0, lv))
-    return {g: {"mean_load_n": float(np.mean([v[0] for v in vals])),
-                "mean_rubbing_velocity_m_s": float(np.mean([v[1] for v in vals])),
-                "mean_lv_w": float(np.mean([v[2] for v in vals]))} for g, vals in out.items()}
+    rubbing velocity (L*V / L, None for an open group): ``combviz.figures.group_values``, the
+    figures every output shows."""
+    from combviz.figures import group_values as figures_group_values
+
+    return figures_group_values(res)
 
 
 def _finite(x) -> float | None:

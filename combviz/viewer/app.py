@@ -37,6 +37,9 @@ TYPING_PAUSE_S = 0.8
 # before typing, or pausing mid-way, is not told off)
 REFUSE_PAUSE_S = 2.0
 CHART_HZ = 2.0
+# the velocity chart of a group: per junction L(t)·V(t) / mean L, so its mean is the table's V
+SPEED_TITLE = "rubbing velocity, load-weighted per junction (mm/s)"
+SPEED_TITLE_OPEN = "rubbing velocity: open (never closes), no velocity"
 FORCE_SCALE_M_PER_N = 2e-4  # arrow length per newton at scale 1
 MAGNIFICATION_LOG10 = 3.0  # 1000x: microns show as millimetres
 CAMERA_DIRECTION = np.array([-0.12, -0.9, 0.4])  # from the assembly's centre: side, above
@@ -77,6 +80,9 @@ class ViewerApp:
         self._arrow_key: tuple = ()
         self._camera_set = False
         self._last_chart = 0.0
+        self._chart_picks: dict[str, tuple[str, str]] = {}
+        self._control_notes: dict[str, object] = {}  # control key -> its "no effect" note
+        self._gap_contacts: dict[str, list[str]] = {}  # gap control key -> contacts it governs
         self._notices_seen = 0
         self._build_gui()
         self._thread = threading.Thread(target=self._loop, name="combviz-gui", daemon=True)
@@ -121,7 +127,7 @@ class ViewerApp:
             self.h_legend = gui.add_html("")
             self.h_chart_pick = gui.add_dropdown("chart of", ("(waiting)",))
             self.h_load_chart = self._chart("load (N)", "#c0392b")
-            self.h_speed_chart = self._chart("rubbing velocity (mm/s)", "#2471a3")
+            self.h_speed_chart = self._chart(SPEED_TITLE, "#2471a3")
             self.h_message = gui.add_html("")
         self.b_unpin = b_unpin
         panel.dock_left()
@@ -191,6 +197,13 @@ class ViewerApp:
         self._control_folders = []
         self._inputs = {}
         self._controls = {}
+        self._control_notes = {}
+        base = getattr(self.sim, "base", None)
+        try:  # which contacts each gap control governs, from the design
+            self._gap_contacts = ctl.gap_contacts(controls, getattr(base, "spec", None))
+        except Exception:
+            traceback.print_exc()
+            self._gap_contacts = {}
         by_folder: dict[str, list] = {}
         for c in controls:
             by_folder.setdefault(c.folder, []).append(c)
@@ -218,6 +231,8 @@ class ViewerApp:
                     inp.on_update(self._on_control(c))
                     self._inputs[c.key] = inp
                     self._controls[c.key] = c
+                    if c.key in self._gap_contacts:  # shown after a run when its gap stays open
+                        self._control_notes[c.key] = gui.add_html("", visible=False)
 
     # ------------------------------------------------------------------ callbacks (no physics)
     def _on_control(self, control: ctl.Control):
@@ -392,6 +407,9 @@ class ViewerApp:
             if (fig_changed or base_changed or view_dirty) and snap["figures"] is not None:
                 self._show_figures(snap["figures"], snap["baseline"], snap["layout"],
                                    fig_changed or view_dirty)
+            if snap["figures"] is not None and (fig_changed or self._changed(
+                    "notes", id(self._control_notes))):
+                self._show_control_notes(snap["figures"])
             if snap["layout"] is not None and snap["frame"] is not None and (
                     self._changed("frame", snap["frame_v"]) or view_dirty):
                 self._show_frame(snap["layout"], snap["frame"])
@@ -568,9 +586,8 @@ class ViewerApp:
     def _chart_options(self, layout) -> None:
         if layout is None:
             return
-        groups = list(dict.fromkeys(layout.contact_groups))
-        opts = tuple([f"group {g}" for g in groups]
-                     + [f"contact {c}" for c in layout.contact_names])
+        self._chart_picks = chart_picks(layout)
+        opts = tuple(self._chart_picks)
         self.h_chart_pick.options = opts
         if self.view.chart not in opts:
             self.view.chart = opts[0]
@@ -579,22 +596,80 @@ class ViewerApp:
     def _show_charts(self, layout, history) -> None:
         if layout is None:
             return
-        t, load, speed = history
-        if len(t) < 2:
+        data = chart_data(layout, history, self.view.chart or "")
+        if data is None:
             return
-        pick = self.view.chart or ""
-        kind, _, name = pick.partition(" ")
-        if kind == "contact" and name in layout.contact_names:
-            idx = [layout.contact_names.index(name)]
-        else:
-            idx = [i for i, g in enumerate(layout.contact_groups) if g == name] or [0]
-        lv = load[:, idx].mean(axis=1)
-        sv = 1e3 * speed[:, idx].mean(axis=1)
-        # x: ms before the newest sample, so the axis never jumps when a run restarts (the
-        # client keeps the x bounds relative to the data's span)
-        x = 1e3 * (t - t[-1])
+        x, lv, sv = data
+        is_open = not np.isfinite(sv).any()
+        title = SPEED_TITLE_OPEN if is_open else SPEED_TITLE
+        if self.h_speed_chart.title != title:
+            self.h_speed_chart.title = title
         self.h_load_chart.data = (x, lv)
-        self.h_speed_chart.data = (x, sv)
+        self.h_speed_chart.data = (x, np.zeros_like(x) * np.nan if is_open else sv)
+
+    # ------------------------------------------------------------------ control hints
+    def _show_control_notes(self, fig) -> None:
+        """After a run's steady figures: "gap never closes at this design: no effect" under
+        each control whose gap governs only contacts that stayed open (hidden otherwise)."""
+        if not self._control_notes:
+            return
+        notes = ctl.no_effect_controls(self._gap_contacts, fig.summary) \
+            if fig.kind == "steady" else {}
+        for key, h in self._control_notes.items():
+            text = notes.get(key)
+            visible = text is not None
+            if visible:
+                html = (f"<div class='combviz-no-effect' data-control='{_esc(key)}' "
+                        f"style='font-size:11px;color:#b9770e;margin:-4px 0 4px 8px'>"
+                        f"⚠ {_esc(text)}</div>")
+                if h.content != html:
+                    h.content = html
+            if h.visible != visible:
+                h.visible = visible
+
+
+def chart_picks(layout) -> dict[str, tuple[str, str]]:
+    """The chart's choices: option text -> ("group" | "contact", key); groups as the table has
+    them (a contact's group, else its junction), with their descriptive names."""
+    from combviz.report._util import plain_label
+
+    out: dict[str, tuple[str, str]] = {}
+    for g in dict.fromkeys(chart_groups(layout)):
+        out[f"group: {plain_label(g)}"] = ("group", g)
+    for c in layout.contact_names:
+        out[f"contact: {plain_label(c)}"] = ("contact", c)
+    return out
+
+
+def chart_groups(layout) -> list[str]:
+    """Each contact's group as combviz.figures takes it (the group, else the junction)."""
+    js = layout.junctions or layout.contact_names
+    return [j if g == n else g
+            for g, n, j in zip(layout.contact_groups, layout.contact_names, js, strict=True)]
+
+
+def chart_data(layout, history, pick: str):
+    """(x ms before the newest sample, load N, rubbing velocity mm/s) of the chart's pick, from
+    the published history (t, load (n, nc), rubbing speed (n, nc)); None with < 2 samples.
+
+    A group: ``combviz.figures.group_series`` (per junction, as the table: its mean over the
+    samples is the table's L and V over them); a contact: its own load and speed, the speed
+    NaN (no line) while it carries no load.  The velocity of an open group is all NaN."""
+    from combviz import figures as fg
+
+    t, load, speed = history
+    if len(t) < 2:
+        return None
+    kind, key = chart_picks(layout).get(pick) or ("group", chart_groups(layout)[0])
+    if kind == "contact" and key in layout.contact_names:
+        lv, sv = fg.contact_series(load, speed, layout.contact_names.index(key))
+    else:
+        lv, sv = fg.group_series(load, speed, chart_groups(layout),
+                                 layout.junctions or layout.contact_names, key)
+    # x: ms before the newest sample, so the axis never jumps when a run restarts (the
+    # client keeps the x bounds relative to the data's span)
+    x = 1e3 * (np.asarray(t, float) - t[-1])
+    return x, lv, 1e3 * sv
 
 
 def _esc(s) -> str:

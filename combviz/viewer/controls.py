@@ -373,3 +373,71 @@ def apply_overrides(raw: dict, overrides: dict[str, Any]) -> dict:
             node = node.setdefault(part, {})
         node[parts[-1]] = copy.deepcopy(value)
     return raw
+
+
+# --------------------------------------------------------------------------- gaps that never close
+
+NO_EFFECT = "gap never closes at this design: no effect"
+
+
+def is_gap_control(control: Control) -> bool:
+    """A control that sets a clearance (a gap behind a contact face)."""
+    last = control.path.rsplit(".", 1)[-1]
+    return control.kind == "number" and ("clearance" in last or last.startswith("gap"))
+
+
+def gap_contacts(controls: list[Control], spec) -> dict[str, list[str]]:
+    """For each gap control, the contacts of the design whose definition its value changes
+    (found from the design itself: the template is built with the control's value and with
+    it moved, and the contacts that differ are the ones its gap governs).  Controls that
+    govern no contact are left out."""
+    import json
+
+    from combviz.combustor.build import build_design
+    from combviz.combustor.spec import CombustorSpec
+
+    if spec is None:
+        return {}
+    gaps = [c for c in controls if is_gap_control(c)]
+    if not gaps:
+        return {}
+
+    def contacts_of(s) -> dict[str, str]:
+        d = build_design(s)
+        return {k: json.dumps(v, sort_keys=True, default=str) for k, v in d["contacts"].items()}
+
+    base = contacts_of(spec)
+    values = initial_values(controls, spec)
+    raw = spec.model_dump()
+    out: dict[str, list[str]] = {}
+    for c in gaps:
+        v = float(values[c.key])
+        lo, hi = c.min if c.min is not None else -math.inf, c.max if c.max is not None else math.inf
+        moved = v + (abs(v) * 0.1 or 1.0) * (1 if v + 1.0 <= hi else -1)
+        moved = min(max(moved, lo), hi)
+        ov = design_overrides(controls, {**values, c.key: moved}, spec)
+        try:
+            other = contacts_of(CombustorSpec.model_validate(apply_overrides(raw, ov)))
+        except Exception:  # a value the template refuses: nothing is known of its contacts
+            continue
+        changed = [k for k in base if other.get(k) != base[k]]
+        if changed:
+            out[c.key] = changed
+    return out
+
+
+def no_effect_controls(governed: dict[str, list[str]], summary: dict) -> dict[str, str]:
+    """control key -> NO_EFFECT for each control whose governed contacts all stayed open over
+    the run's steady window (a run summary: ``contacts[name]["state"]``, or a zero mean load)."""
+    from combviz.figures import OPEN, is_open
+
+    contacts = summary.get("contacts") or {}
+    out: dict[str, str] = {}
+    for key, names in governed.items():
+        rows = [contacts.get(n) for n in names]
+        if not rows or any(r is None for r in rows):
+            continue
+        if all((r.get("state") == OPEN) if r.get("state") else is_open(r.get("mean_load_n"))
+               for r in rows):
+            out[key] = NO_EFFECT
+    return out

@@ -20,17 +20,31 @@ COLUMNS = (
 )
 
 
+OPEN = "open"  # what a velocity cell of a group that never closes reads
+
+
 def group_rows(summary: dict) -> list[dict[str, Any]]:
-    """One row per group: L, V, L·V, wear depth at the service hours, hours to the limit, driver."""
+    """One row per group: L, V, L·V, wear depth at the service hours, hours to the limit, driver
+    (the summary's groups: combviz.figures, per junction); ``state`` "open" for a group none of
+    whose junctions ever closes (its V is None and reads "open")."""
+    from combviz.report._util import key_name
+
     rows = []
     for g, v in (summary.get("groups") or {}).items():
-        row: dict[str, Any] = {"group": g}
+        row: dict[str, Any] = {"group": g, "label": key_name(g) or g,
+                               "state": v.get("state") or "closed"}
         for key, _, skey, factor, _ in COLUMNS:
             x = v.get(skey)
             row[key] = None if x is None else float(x) * factor
         row["driver"] = v.get("driver")
         rows.append(row)
     return rows
+
+
+def _cell(r: dict, key: str) -> str:
+    if key == "v_mm_s" and r[key] is None and r.get("state") == OPEN:
+        return OPEN
+    return fmt(r[key], key)
 
 
 def interval(summary: dict) -> dict[str, Any]:
@@ -69,8 +83,10 @@ def fmt(x: float | None, key: str) -> str:
         return f"{x:.1f}"
     if key == "v_mm_s":
         return f"{x:.3f}"
-    if key == "depth_mm":
-        return f"{x:.4f}"
+    if key == "depth_mm":  # 3 significant figures (a depth is not known to a micron)
+        from combviz.report._util import fmt as sig
+
+        return sig(x, 3)
     return f"{x:.4g}"
 
 
@@ -94,17 +110,20 @@ def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
                service_hours: float | None = None) -> str:
     """The group table as HTML (a change line under each figure when a baseline is pinned)."""
     ch = changes(rows, baseline) if baseline else {}
-    depth_title = f"depth at {service_hours:,.0f} h (mm)" if service_hours else "wear depth (mm)"
+    depth_title = (f"depth at {service_hours:,.0f} service hours (mm)" if service_hours
+                   else "wear depth (mm)")
     heads = ["group", *(depth_title if k == "depth_mm" else t for k, t, *_ in COLUMNS), "driver"]
     th = "".join(f"<th style='padding:2px 4px;text-align:{'left' if i == 0 else 'right'}'>"
                  f"{html.escape(h)}</th>" for i, h in enumerate(heads))
     body = []
     for r in rows:
-        cells = [f"<td style='padding:2px 4px'>{html.escape(r['group'])}</td>"]
+        label = r.get("label") or r["group"]
+        cells = [f"<td style='padding:2px 4px' title='{html.escape(r['group'])}'>"
+                 f"{html.escape(label)}</td>"]
         for key, _, _, _, lower in COLUMNS:
             p = ch.get(r["group"], {}).get(key) if ch else None
             cells.append(f"<td style='padding:2px 4px;text-align:right' data-col='{key}'>"
-                         f"{fmt(r[key], key)}{_pct_html(p, lower)}</td>")
+                         f"{_cell(r, key)}{_pct_html(p, lower)}</td>")
         driver = html.escape(r["driver"] or "–")
         cells.append(f"<td style='padding:2px 4px;text-align:right'>{driver}</td>")
         body.append(f"<tr data-group='{html.escape(r['group'])}'>{''.join(cells)}</tr>")
@@ -114,20 +133,26 @@ def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
 
 
 def interval_html(summary: dict, *, baseline: dict | None = None) -> str:
-    """'Inspection interval: 3,898 h, set by junction inner_seal_tp (floating_seal, ...)'."""
+    """'Inspection interval (computed): 3,898 h, set by junction inner_seal_tp (...)', and the
+    service hours (the assumed period the wear depths are given at) beside it."""
     iv = interval(summary)
+    sh = (summary.get("settings") or {}).get("service_hours")
+    service = ("" if sh is None else
+               f"<br><span id='combviz-service-hours' style='font-size:11px'>service hours "
+               f"(assumed period, depths at): {sh:,.0f} h</span>")
     if iv["hours"] is None:
         text = "no component reaches a wear limit"
-        return f"<div id='combviz-interval'><b>Inspection interval:</b> {text}</div>"
+        return (f"<div id='combviz-interval'><b>Inspection interval (computed):</b> {text}"
+                f"{service}</div>")
     pct = ""
     if baseline is not None:
         p = change_pct(iv["hours"], interval(baseline)["hours"])
         pct = _pct_html(p, False).replace("<br>", " ")
-    return ("<div id='combviz-interval' style='font-size:13px'><b>Inspection interval: "
+    return ("<div id='combviz-interval' style='font-size:13px'><b>Inspection interval (computed): "
             f"<span id='combviz-interval-h'>{iv['hours']:,.0f} h</span></b>{pct}<br>"
             f"<span style='font-size:11px'>set by {html.escape(str(iv['component']))} at junction "
             f"<b>{html.escape(str(iv['junction']))}</b> (group {html.escape(str(iv['group']))}, "
-            f"limit {iv['limit_mm']:.3g} mm)</span></div>")
+            f"limit {iv['limit_mm']:.3g} mm)</span>{service}</div>")
 
 
 def table_csv(rows: list[dict], *, baseline: list[dict] | None = None,
@@ -143,7 +168,8 @@ def table_csv(rows: list[dict], *, baseline: list[dict] | None = None,
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(head)
     for r in rows:
-        line = [r["group"], *("" if r[k] is None else f"{r[k]:.6g}" for k in keys),
+        line = [r["group"], *(OPEN if k == "v_mm_s" and r[k] is None and r.get("state") == OPEN
+                              else "" if r[k] is None else f"{r[k]:.6g}" for k in keys),
                 r["driver"] or ""]
         if ch is not None:
             line += ["" if ch[r["group"]][k] is None else f"{ch[r['group']][k]:.3f}" for k in keys]

@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from combviz.errors import InputError
+from combviz.figures import combine_junctions as group_figures
 from combviz.laws import registry
 from combviz.laws import wear as wear_laws
 from combviz.wear import driver as drv
@@ -563,8 +564,13 @@ def analyse(res: Results) -> WearResult:
         depths = [j["wear_depth_mm"] for j in js if j["wear_depth_mm"] is not None]
         worst = _worst_junction({n: jout[n] for n in jns})
         wj = jout[worst]
-        mean_load = float(np.mean([j["mean_load_n"] for j in js]))
-        mean_lv = float(np.mean([j["mean_lv_w"] for j in js]))
+        # L, V, L*V of the group: combviz.figures, the one reduction every output shows
+        fig = group_figures([{**j, "mean_rubbing_velocity_m_s": j["mean_rubbing_velocity_m_s"]
+                              if j["mean_load_n"] > 0 else None,
+                              "mean_slip_velocity_m_s": j["mean_slip_velocity_m_s"]
+                              if j["mean_load_n"] > 0 else None} for j in js])
+        mean_load = fig["mean_load_n"]
+        mean_lv = fig["mean_lv_w"]
         feat = drv.combine([j["_feat"] for j in js], [j["mean_load_n"] for j in js])
         d = drv.classify(
             mean_load,
@@ -590,9 +596,7 @@ def analyse(res: Results) -> WearResult:
         rd = _reading(basis, comp, mean_vol_m3, mean_rate_m3_h, wj)
         gout[g] = {
             "mean_load_n": mean_load,
-            "mean_rubbing_velocity_m_s": float(
-                np.mean([j["mean_rubbing_velocity_m_s"] for j in js])
-            ),
+            "mean_rubbing_velocity_m_s": fig["mean_rubbing_velocity_m_s"],
             "mean_lv_w": mean_lv,
             "wear_rate_mm3_per_h": float(np.mean([j["wear_rate_mm3_per_h"] for j in js])),
             "wear_depth_mm": rd["depth_mm"],
@@ -608,7 +612,9 @@ def analyse(res: Results) -> WearResult:
             "mean_wear_depth_mm": float(np.mean(depths)) if depths else None,
             "mean_basis_hours_to_limit": rd["mean_hours"],
             "worst_junction_hours_to_limit": wj["hours_to_limit"],
-            "mean_slip_velocity_m_s": float(np.mean([j["mean_slip_velocity_m_s"] for j in js])),
+            "mean_slip_velocity_m_s": fig["mean_slip_velocity_m_s"],
+            "state": fig["state"],
+            "open_junctions": fig["open_junctions"],
             "max_wear_depth_mm": max(depths) if depths else None,
             "worst_junction": worst,
             "junctions": len(js),

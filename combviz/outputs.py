@@ -202,6 +202,10 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
     return json_safe(out)
 
 
+# the velocity columns of contacts.csv that read "open" for a contact that never touched
+OPEN_COLUMNS = ("mean_rubbing_velocity_m_s", "mean_slip_velocity_m_s")
+
+
 def contacts_csv(rows: list[dict]) -> str:
     buf = io.StringIO()
     if not rows:
@@ -209,7 +213,10 @@ def contacts_csv(rows: list[dict]) -> str:
     w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+        cells = {k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()}
+        if r.get("state") == fg.OPEN:  # a contact that never touched: no velocity, "open"
+            cells.update({k: fg.OPEN for k in OPEN_COLUMNS if k in cells})
+        w.writerow(cells)
     return buf.getvalue()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -30,16 +31,36 @@ def report_summary(summary: dict, design) -> dict:
         for b, iv in (summary.get("inspection_intervals") or {}).items()}
     meta = design.meta or {}
     s["masses_kg"] = meta.get("masses_kg") or {n: b.mass_kg for n, b in design.bodies.items()}
-    assumptions = list(meta.get("assumptions") or [])
-    if meta.get("template") == "combustor":
-        assumptions.insert(0, "values not given by the reference are assumed and marked so in the "
-                              "design file; see its comments")
+    s["bodies_table"] = bodies_table(design)
+    # each assumption with its reason: the design file's "assumed" values, then what combviz
+    # derived from them while building the design (the template's own notes)
+    assumptions: list = design_assumptions(summary.get("design_file"))
+    assumptions += [{"key": None, "value": None, "reason": str(a), "calibrated": False,
+                     "file": "derived by the combustor template"}
+                    for a in meta.get("assumptions") or []]
     s["assumptions"] = assumptions
     if "can_position" in meta:
         op = dict(s.get("operating_point") or {})
         op["can position"] = f"{meta['can_position']} ({meta.get('clock_angle_deg', 0):.1f} deg clockwise from 12 o'clock)"
         s["operating_point"] = op
     return s
+
+
+def bodies_table(design) -> list[dict]:
+    """Every body of the design: mass, centre of mass, the inertia tensor about the COM in
+    assembly axes (kg m^2, I_xy = -integral of x y dm) and its principal moments."""
+    import numpy as np
+
+    out = []
+    for name, b in design.bodies.items():
+        t = np.asarray(b.inertia_tensor_assembly(), float)
+        out.append({"body": name, "mass_kg": float(b.mass_kg),
+                    "com_m": [float(x) for x in b.com_m],
+                    "inertia_kg_m2": {"xx": t[0, 0], "yy": t[1, 1], "zz": t[2, 2],
+                                      "xy": t[0, 1], "xz": t[0, 2], "yz": t[1, 2]},
+                    "principal_kg_m2": [float(x) for x in np.linalg.eigvalsh(t)],
+                    "note": b.note or ""})
+    return out
 
 
 def write_run_report(out_dir: Path, res, wear, summary: dict) -> Path | None:
@@ -66,3 +87,110 @@ def write_run_report(out_dir: Path, res, wear, summary: dict) -> Path | None:
     return write_report(out_dir, summary=report_summary(summary, res.design),
                         finger_volumes_mm3=volumes, worst_finger=worst, worst_map=worst_map,
                         finger1_series=series, title=title)
+
+
+# --------------------------------------------------------------------------- assumptions
+
+_KEY_LINE = re.compile(r"^\s*([A-Za-z0-9_\"'.-]+)\s*=\s*(.*?)\s*(?:#\s*(.*))?$")
+_TABLE = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+\s*(?:#.*)?$")
+NO_REASON = "no reason stated in the design file"
+
+
+def _split_value_comment(rest: str) -> tuple[str, str | None]:
+    """'"44.8 lb"  # reference (20.3 kg)' -> ('"44.8 lb"', 'reference (20.3 kg)'), minding
+    '#' inside strings."""
+    quote = None
+    for i, ch in enumerate(rest):
+        if quote:
+            if ch == quote:
+                quote = None
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "#":
+            return rest[:i].strip(), rest[i + 1:].strip()
+    return rest.strip(), None
+
+
+def _file_assumptions(path: Path) -> tuple[dict[str, dict], str | None]:
+    """key path -> {key, value, reason, calibrated} of every line of a design file marked
+    "assumed" in its comment, and the design it extends (or None)."""
+    out: dict[str, dict] = {}
+    table = ""
+    extends = None
+    block: list[str] = []  # the comment lines just above a key (its derivation)
+    last: dict | None = None  # the entry a continuation comment belongs to
+    for raw in path.read_text(encoding="utf-8").splitlines():
+        line = raw.strip()
+        if not line:
+            block, last = [], None
+            continue
+        if line.startswith("#"):
+            text = line.lstrip("#").strip()
+            if last is not None and raw.startswith((" ", "\t")):  # a continued comment
+                last["reason"] = f"{last['reason']} {text}".strip()
+            else:
+                block.append(text)
+                last = None
+            continue
+        m = _TABLE.match(line)
+        if m and "=" not in line.split("]")[0]:
+            table, block, last = m.group(1).strip(), [], None
+            continue
+        if "=" not in line:
+            continue
+        key, rest = line.split("=", 1)
+        key = key.strip().strip("\"'")
+        value, comment = _split_value_comment(rest)
+        if not table and key == "extends":
+            extends = value.strip("\"'")
+        last = None
+        if comment and re.search(r"\bassumed\b", comment, re.I):
+            head = re.match(r"^(.*?)\bassumed\b\s*[:;,]?\s*(.*)$", comment, re.I | re.S)
+            # "assumed: why" -> why; "mu assumed; ..." keeps its subject: the whole comment
+            reason = head.group(2) if not head.group(1).strip() else comment
+            calibrated = bool(re.search(r"\bcalibrated\b", reason, re.I))
+            if re.search(r"derivation above", reason, re.I) and block:
+                reason = re.sub(r"\(?derivation above\)?[;,]?\s*", "", reason, flags=re.I).strip()
+                reason = (" ".join(block) + (f"; {reason}" if reason else "")).strip()
+            if not reason or reason.lower().startswith(("(", ";")) and len(reason) < 3:
+                reason = ""
+            if comment.lower().startswith("reference") and not reason:
+                continue
+            full = f"{table}.{key}" if table else key
+            last = out[full] = {"key": full, "value": value if len(value) <= 60 else
+                                value[:57] + "...", "reason": reason or NO_REASON,
+                                "calibrated": calibrated}
+        if not comment:
+            block = []
+        elif not re.search(r"derivation above", comment, re.I):
+            block = []
+    return out, extends
+
+
+def design_assumptions(design_file: str | Path | None) -> list[dict]:
+    """The assumptions a design file states: every value marked "assumed", with its reason
+    from the file (the comment beside it, the derivation above it, a continued comment), the
+    value as written and whether a calibration replaces it; a design that ``extends`` another
+    takes the base's assumptions it does not restate.  [] when the file cannot be read."""
+    from combviz.spec.load import builtin_designs
+
+    if not design_file:
+        return []
+    path = Path(design_file)
+    seen: set[Path] = set()
+    layers: list[dict[str, dict]] = []
+    while path is not None and path.is_file() and path.resolve() not in seen:
+        seen.add(path.resolve())
+        entries, ext = _file_assumptions(path)
+        for e in entries.values():
+            e["file"] = path.name
+        layers.append(entries)
+        if ext is None:
+            break
+        nxt = builtin_designs().get(ext)
+        path = nxt if nxt is not None else (path.parent / ext if ext.endswith(".toml")
+                                            else path.parent / f"{ext}.toml")
+    merged: dict[str, dict] = {}
+    for entries in reversed(layers):  # the base first, what extends it on top
+        merged.update(entries)
+    return list(merged.values())

@@ -171,8 +171,8 @@ def test_formatting():
 def test_change_and_conclusion_words():
     p = change_pct(0.373, 0.261)
     assert p == pytest.approx(-30.03, abs=0.01)
-    assert conclusion(p, "more wear", "less wear") == "-30 % less wear"
-    assert conclusion(change_pct(1.0, 1.12), "more wear", "less wear") == "+12 % more wear"
+    assert conclusion(p, "more wear", "less wear") == "30 % less wear"
+    assert conclusion(change_pct(1.0, 1.12), "more wear", "less wear") == "12 % more wear"
     assert conclusion(change_pct(1.0, 1.0), "more wear", "less wear") == "no change"
     assert change_pct(None, 1.0) is None and change_pct(0.0, 1.0) is None
     assert conclusion(None, "m", "l", a=None, b=2.0) == "only in B"
@@ -202,13 +202,13 @@ def test_comparison(tmp_path, ms9e):
     by = {(r["quantity"], r["group"]): r for r in rows}
     # masses first, in kg
     assert [r["quantity"] for r in rows[:3]] == ["mass"] * 3
-    assert by[("mass", "liner")]["conclusion"] == "+54 % heavier"
+    assert by[("mass", "liner")]["conclusion"] == "54 % heavier"
     assert by[("mass", "inner_seal")]["conclusion"] == "no change"
     lv = by[("lv", "nozzle_liner")]
     assert float(lv["MS9E"]) == pytest.approx(0.373) and float(lv["MS9E-U"]) == pytest.approx(0.261)
     assert float(lv["change_pct"]) == pytest.approx(-30.03, abs=0.01)
-    assert lv["conclusion"] == "-30 % less wear"
-    assert by[("lv", "hula_side")]["conclusion"] == "+12 % more wear"
+    assert lv["conclusion"] == "30 % less wear"
+    assert by[("lv", "hula_side")]["conclusion"] == "12 % more wear"
     assert by[("mean_rubbing_velocity", "nozzle_liner")]["unit"] == "mm/s"
     assert float(by[("mean_rubbing_velocity", "nozzle_liner")]["MS9E"]) == pytest.approx(2.3)
     # missing groups on either side
@@ -219,10 +219,10 @@ def test_comparison(tmp_path, ms9e):
         "conclusion"]
     # intervals last, with the component that sets each
     assert [r["quantity"] for r in rows[-2:]] == ["inspection_interval", "interval_set_by"]
-    assert by[("inspection_interval", "")]["conclusion"] == "+43 % longer interval"
+    assert by[("inspection_interval", "")]["conclusion"] == "43 % longer interval"
     assert by[("interval_set_by", "")]["MS9E-U"] == "floating_seal (component outer_seal)"
     text = md.read_text(encoding="utf-8")
-    assert "20.3 kg (44.8 lb)" in text and "-30 % less wear" in text
+    assert "20.3 kg (44.8 lb)" in text and "30 % less wear" in text
     assert "6,830 h" in text and "9,750 h" in text
     assert "nozzle_liner (component nozzle)" in text and "group only in A" in text
     assert text.index("Moving masses") < text.index("Contact groups") < text.index(

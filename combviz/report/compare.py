@@ -42,7 +42,7 @@ def change_pct(a, b) -> float | None:
 
 
 def conclusion(pct: float | None, more: str, less: str, *, a=None, b=None) -> str:
-    """'-30 % less wear' / '+12 % more wear' / 'no change'; why not, when not computable."""
+    """'30 % less wear' / '12 % more wear' / 'no change'; why not, when not computable."""
     if pct is None:
         va, vb = number(a), number(b)
         if va is None and vb is None:
@@ -54,7 +54,8 @@ def conclusion(pct: float | None, more: str, less: str, *, a=None, b=None) -> st
         return DASH if vb == 0 else "A is zero: no relative change"
     if round(pct) == 0:
         return f"{pct:+.1f} % no significant change" if abs(pct) >= 0.05 else "no change"
-    return f"{pct:+.0f} % {more if pct > 0 else less}"
+    # the word carries the sign: "30 % less wear", never "-30 % less wear" (a double negative)
+    return f"{abs(pct):.0f} % {more if pct > 0 else less}"
 
 
 def _union(*keys_lists) -> list[str]:
@@ -132,7 +133,7 @@ def _pct_md(p) -> str:
 def comparison_markdown(rows: list[dict], a: dict, b: dict, name_a: str, name_b: str) -> str:
     lines = [f"# Design comparison: {name_a} → {name_b}", ""]
     ia, ib = number(a.get("inspection_interval_h")), number(b.get("inspection_interval_h"))
-    lines += [f"**Inspection interval: {fmt_hours(ia)} ({name_a}, set by "
+    lines += [f"**Inspection interval (computed): {fmt_hours(ia)} ({name_a}, set by "
               f"{a.get('interval_set_by') or DASH}) → {fmt_hours(ib)} ({name_b}, set by "
               f"{b.get('interval_set_by') or DASH}).**", "",
               f"A = {name_a} (design {a.get('design') or DASH}, session "
@@ -294,7 +295,7 @@ def write_comparison(out_dir: Path, *, a: dict, b: dict, name_a: str, name_b: st
     """Write ``out_dir/comparison.md`` and ``out_dir/comparison.csv`` comparing run summaries
     ``a`` and ``b`` (each with an extra ``"masses_kg": {body: kg}``); return both paths.
 
-    Changes are (b - a) / a.  The L·V change is reported as the change of wear ("-30 % less
+    Changes are (b - a) / a.  The L·V change is reported as the change of wear ("30 % less
     wear"), Archard's wear rate being proportional to L·V.  Missing values and groups show
     as "—" (empty in the CSV).
 
@@ -310,4 +311,7 @@ def write_comparison(out_dir: Path, *, a: dict, b: dict, name_a: str, name_b: st
     md = atomic_write_text(out_dir / "comparison.md", text)
     cs = atomic_write_text(out_dir / "comparison.csv",
                            comparison_csv(rows, name_a, name_b, ensemble))
+    from .html import write_html
+
+    write_html(md, title=f"Design comparison: {name_a} → {name_b}")  # comparison.html
     return md, cs

@@ -6,12 +6,15 @@ from pathlib import Path
 
 import numpy as np
 
+from combviz.figures import steady_max
 from combviz.fileio import atomic_save_figure, atomic_write_text
 
 from . import plots
 from ._util import (
     DASH,
     DRIVER_MEANING,
+    KG_PER_LB,
+    M_PER_IN,
     MM_PER_IN,
     depth_dual,
     fmt,
@@ -32,6 +35,9 @@ FIGURES = {
     "series": "finger1_timeseries.png",
     "zoom": "finger1_timeseries_zoom.png",
 }
+HTML = "report.html"  # the self-contained copy of report.md (figures embedded)
+KG_M2_PER_LB_IN2 = KG_PER_LB * M_PER_IN ** 2
+OPEN = "open"  # a velocity of a group or contact that never closes
 ZOOM_CYCLES = 5  # the zoom shows the last cycles when the record holds many more
 
 
@@ -47,17 +53,20 @@ def _headline(summary: dict) -> list[str]:
     set_by = summary.get("interval_set_by")
     service = number((summary.get("settings") or {}).get("service_hours"))
     if interval is None:
-        line = ("**Inspection interval: not determined** — no component with a wear limit "
-                "reaches it in the results.")
+        line = ("**Inspection interval (computed): not determined** — no component with a wear "
+                "limit reaches it in the results.")
     else:
-        line = f"**Inspection interval: {fmt_hours(interval)}**, set by **{set_by or DASH}**."
+        line = (f"**Inspection interval (computed): {fmt_hours(interval)}**, set by "
+                f"**{set_by or DASH}**.")
         if service is not None:
             if interval < service:
-                line += (f" That is shorter than the {fmt_hours(service)} service period "
-                         "analysed: this component reaches its wear limit first.")
+                line += (f" That is less than the **service hours** ({fmt_hours(service)}, the "
+                         "assumed period the wear is extrapolated to): this component reaches its "
+                         "wear limit first.")
             else:
-                line += (f" No component reaches its wear limit within the "
-                         f"{fmt_hours(service)} service period analysed.")
+                line += (" No component reaches its wear limit within the **service hours** "
+                         f"({fmt_hours(service)}, the assumed period the wear is extrapolated "
+                         "to).")
     basis = summary.get("depth_basis")
     if basis:
         line += f" Depth basis: **{basis}** ({BASIS_MEANING.get(basis, basis)})."
@@ -128,7 +137,8 @@ def _design_section(summary: dict) -> list[str]:
         ["design", summary.get("design")],
         ["design file", summary.get("design_file")],
         ["session", summary.get("session")],
-        ["service hours (wear extrapolated to)", fmt_hours(st.get("service_hours"))],
+        ["service hours (assumed period the wear is extrapolated to)",
+         fmt_hours(st.get("service_hours"))],
         ["time step", fmt(st.get("dt_s"), unit="s")],
         ["simulated", fmt(st.get("simulated_s", st.get("duration_s")), unit="s")],
     ]
@@ -227,9 +237,8 @@ def _group_sections(summary: dict) -> list[str]:
     def name(g):
         return f"**{group_label(g)}** ◀" if g == setter else group_label(g)
 
-    loads = [[name(g), d.get("contacts"), load_dual(d.get("mean_load_n")),
-              velocity_dual(d.get("mean_rubbing_velocity_m_s")), lv_dual(d.get("mean_lv_w")),
-              d.get("driver") or DASH]
+    loads = [[name(g), _contacts_cell(d), load_dual(d.get("mean_load_n")),
+              _velocity_cell(d), lv_dual(d.get("mean_lv_w")), d.get("driver") or DASH]
              for g, d in groups.items()]
     hrs = fmt_hours(service) if service is not None else "service"
     wear = []
@@ -241,7 +250,10 @@ def _group_sections(summary: dict) -> list[str]:
                      fmt_hours(h) if h is not None else
                      (f"{DASH} (no limit given)" if number(d.get("limit_mm")) is None else DASH)])
     out = ["## Contact groups", "",
-           "Time means over the steady window. L·V is the wear driver under Archard's law "
+           "Time means over the steady window, per junction (a junction's load and L·V are the "
+           "sums over its sub-contacts, its V = L·V / L) and averaged over the group's junctions, "
+           "as in every other output of this run. A contact that never touches in the window is "
+           "*open*: it has no rubbing velocity. L·V is the wear driver under Archard's law "
            "(wear rate = K·L·V / 3H). ◀ marks the group that sets the inspection interval.", "",
            md_table(["group", "contacts", "mean load", "mean rubbing velocity", "L·V",
                      "driver"], [[c if c is not None else DASH for c in r] for r in loads]),
@@ -269,6 +281,80 @@ def _group_sections(summary: dict) -> list[str]:
             out += [f"- `{g}`: {t}" for g, t in details]
         out.append("")
     return out
+
+
+def _contacts_cell(d: dict) -> str:
+    n, k = d.get("contacts"), d.get("open_contacts")
+    if n is None:
+        return DASH
+    return f"{n} ({k} open)" if k else str(n)
+
+
+def _velocity_cell(d: dict) -> str:
+    v = d.get("mean_rubbing_velocity_m_s")
+    if v is None and d.get("state") == OPEN:
+        return f"{OPEN} (never closes)"
+    return velocity_dual(v)
+
+
+def _bodies_section(summary: dict) -> list[str]:
+    """Masses and inertias of every body of the design (SI and US customary)."""
+    bodies = summary.get("bodies_table") or []
+    if not bodies:
+        return []
+    rows = []
+    for b in bodies:
+        pm = b.get("principal_kg_m2") or []
+        tiny = 1e-12 * max([abs(x) for x in pm] or [1.0])  # rounding noise of the rotation
+        i = {k: (0.0 if abs(v) < tiny else v) for k, v in b["inertia_kg_m2"].items()}
+        rows.append([f"`{b['body']}`", fmt(b["mass_kg"], 4),
+                     fmt(b["mass_kg"] / KG_PER_LB, 4),
+                     ", ".join(fmt(x, 3) for x in b["com_m"]),
+                     *(fmt(i[k], 4) for k in ("xx", "yy", "zz", "xy", "xz", "yz")),
+                     ", ".join(fmt(x / KG_M2_PER_LB_IN2, 4) for x in pm)])
+    return ["## Bodies: masses and inertias", "",
+            "Inertia about the centre of mass in the assembly axes (kg·m², products I_xy = "
+            "−∫xy dm); principal moments in lb·in² (1 kg·m² = 3417 lb·in²).", "",
+            md_table(["body", "mass (kg)", "mass (lb)", "COM x, y, z (m)", "Ixx", "Iyy", "Izz",
+                      "Ixy", "Ixz", "Iyz", "principal moments (lb·in²)"], rows)]
+
+
+def _assumption_line(a) -> str:
+    if not isinstance(a, dict):
+        return f"- {a}"
+    reason = (a.get("reason") or DASH).replace(".;", ";").rstrip(". ")
+    cal = " *Calibrated*: the session's calibrated value replaces it." if a.get("calibrated") \
+        else ""
+    if a.get("key"):
+        return f"- `{a['key']}` = `{a.get('value')}`: {reason}.{cal}"
+    return f"- {reason} ({a.get('file') or 'combviz'})."
+
+
+def _assumptions_section(summary: dict) -> list[str]:
+    items = summary.get("assumptions") or []
+    if not items:
+        return []
+    src = {a.get("file") for a in items if isinstance(a, dict) and a.get("key")}
+    return (["## Assumptions", "",
+             "Every value the design file marks *assumed* (not given by the reference), with its "
+             "reason as the design file states it"
+             + (f" ({', '.join(sorted(s for s in src if s))})" if src else "")
+             + "; then what the template derived from them.", ""]
+            + [_assumption_line(a) for a in items] + [""])
+
+
+def _no_offsets(fig) -> None:
+    """Plain tick labels on every axis of a figure: no '+1.203e2' offset or 1e-3 multiplier."""
+    from matplotlib.ticker import ScalarFormatter
+
+    for ax in fig.get_axes():
+        for axis in (ax.xaxis, ax.yaxis, getattr(ax, "zaxis", None)):
+            if axis is None:
+                continue
+            f = axis.get_major_formatter()
+            if isinstance(f, ScalarFormatter):
+                f.set_useOffset(False)
+                f.set_scientific(False)
 
 
 def _band_cells(b: dict, dual, *, deciles: bool) -> list[str]:
@@ -350,7 +436,7 @@ def _finger_section(summary: dict, volumes: dict, worst: str, written: dict) -> 
         return out + ["No per-finger wear volumes in the results.", ""]
     vals = {k: number(v) for k, v in volumes.items()}
     finite = {k: v for k, v in vals.items() if v is not None}
-    out.append(f"{len(volumes)} fingers. Worn volume per finger over the service period"
+    out.append(f"{len(volumes)} fingers. Worn volume per finger over the service hours"
                + (f"; worst finger **`{worst}`** ({fmt(vals.get(worst))} mm³)." if worst
                   else "."))
     out.append("")
@@ -396,7 +482,7 @@ def _map_section(summary: dict, worst: str, worst_map, written: dict) -> list[st
     return out
 
 
-def _series_section(series, written: dict) -> list[str]:
+def _series_section(series, written: dict, window_s=None) -> list[str]:
     if series is None:
         return []
     name = series.get("name", "finger 1")
@@ -405,10 +491,19 @@ def _series_section(series, written: dict) -> list[str]:
     if vel.ndim == 2:
         vel = np.linalg.norm(vel, axis=1)
     out = [f"## Load and rubbing velocity of `{name}`", ""]
+    t = np.asarray(series.get("t_s", []), dtype=float)
     if load.size:
-        out += [f"Load {load_dual(np.min(load))} to {load_dual(np.max(load))}; rubbing "
-                f"velocity up to {velocity_dual(np.max(np.abs(vel)))}. Shaded: the steady "
-                "window the means are taken over.", ""]
+        sel = (np.ones(load.shape, bool) if window_s is None or t.size != load.size else
+               (t >= window_s[0] - 1e-12) & (t <= window_s[1] + 1e-12))
+        if not sel.any():
+            sel = np.ones(load.shape, bool)
+        vmax = steady_max(t, vel, window_s) if t.size == vel.size else None
+        where = "over the steady window" if window_s is not None else "over the run"
+        out += [f"{where.capitalize()}: load {load_dual(np.min(load[sel]))} to "
+                f"{load_dual(np.max(load[sel]))}; rubbing velocity up to "
+                f"{velocity_dual(vmax if vmax is not None else np.max(np.abs(vel)))} (the start-up "
+                "transient before the window is left out). Shaded: the steady window the means "
+                "are taken over.", ""]
     if "series" in written:
         out += [f"![Load and rubbing velocity of {name}]({written['series']})", ""]
     if "zoom" in written:
@@ -438,6 +533,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     written: dict[str, str] = {}
 
     def save(key, fig):
+        _no_offsets(fig)
         atomic_save_figure(fig, out_dir / FIGURES[key])
         written[key] = FIGURES[key]
 
@@ -478,6 +574,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     lines = [f"# {title}", ""]
     lines += _headline(summary)
     lines += _design_section(summary)
+    lines += _bodies_section(summary)
     lines += _installed_section(summary)
     lines += _steady_section(summary)
     lines += _group_sections(summary)
@@ -486,9 +583,12 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     lines += _motion_section(summary)
     lines += _finger_section(summary, volumes, worst_finger, written)
     lines += _map_section(summary, worst_finger, worst_map, written)
-    lines += _series_section(finger1_series, written)
-    assumptions = summary.get("assumptions") or []
-    if assumptions:
-        lines += ["## Assumptions", ""] + [f"- {a}" for a in assumptions] + [""]
+    win = (number(settings.get("window_start_s")), number(settings.get("window_end_s")))
+    lines += _series_section(finger1_series, written, None if None in win else win)
+    lines += _assumptions_section(summary)
     text = "\n".join(lines).rstrip() + "\n"
-    return atomic_write_text(out_dir / "report.md", text)
+    path = atomic_write_text(out_dir / "report.md", text)
+    from .html import write_html
+
+    write_html(path, title=title)  # report.html: the same report, self-contained
+    return path

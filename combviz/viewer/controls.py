@@ -275,12 +275,16 @@ _WITH_UNIT = re.compile(r"([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*([^\
 _PINT_UNITS = {"°C": "degC", "N·m": "N*m", "h": "hour", "": "dimensionless"}
 
 
+DISPLAY_DIGITS = 4  # significant figures a number field shows (a calibrated 121.7292922 µm: 121.7)
+
+
 def display_text(control: Control, value: Any) -> Any:
-    """What a control's field shows for ``value``: a number field (text) the shortest text that
-    reads back as the value; a slider or a dropdown the value itself."""
+    """What a control's field shows for ``value``: a number field (text) the value to
+    DISPLAY_DIGITS significant figures in plain notation (the value itself is kept exact: only
+    a value typed into the field replaces it); a slider or a dropdown the value itself."""
     if control.kind != "number":
         return value
-    return f"{float(value):.10g}"
+    return f"{float(f'{float(value):.{DISPLAY_DIGITS}g}'):.10g}"  # 121.7 µm, 10000 µm, 0.0005
 
 
 def parse_typed(control: Control, text: Any) -> Any:

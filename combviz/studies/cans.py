@@ -173,7 +173,7 @@ def explain(rows: list[dict], service_h: float) -> list[str]:
     mean = {grp: _mean([r.get(f"{grp}_load_n") for r in ok]) for grp in LOAD_GROUPS}
     head = ["can", "clock", "g axial m/s² (+ onto the stops)", "g across m/s²",
             "g across faces", *[f"{g} load N" for g in LOAD_GROUPS if mean[g] is not None],
-            "interval h", "set by"]
+            "computed inspection interval h", "set by"]
     lines += ["## Gravity in each can's frame and the loads", "",
               "Gravity's part along the liner axis adds to (+) or takes from (−) the pressure "
               "load on the loaded stop faces; its part across the axis hangs the collar on the "
@@ -281,8 +281,8 @@ def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | 
     atomic_write_text(out / "cans.md", "\n".join(explain(rows, service_h)))
     if rows:
         fig = can_ring(rows, service_h=service_h, thresholds=rule,
-                       title=f"{session_path.stem}: hula-seal, floating-seal and fuel-nozzle wear "
-                             "around the ring")
+                       title=f"{session_path.stem}: wear of every component that can set the "
+                             "inspection interval, around the ring")
         atomic_save_figure(fig, out / "can_ring.png")
     report["stats"] = stats
     return report

@@ -31,67 +31,85 @@ def _hours(h) -> str:
     return f"{h / 1000:.1f}k h" if h >= 1000 else f"{h:.0f} h"
 
 
-# (column prefix, label, bar colour) of the components shown per can
-RING_COMPONENTS = (("hula", "hula seal (worst finger)", "#4C72B0"),
-                   ("floating_seal", "floating seal", "#8172B3"),
-                   ("nozzle", "fuel nozzle", "#DD8452"),
-                   ("liner_stop", "liner stops", "#937860"))
+# (column prefix, label, bar colour, letter) of the components shown per can: every
+# component that can set a can's inspection interval
+RING_COMPONENTS = (("hula", "hula seal (worst finger)", "#4C72B0", "H"),
+                   ("floating_seal", "floating seal", "#8172B3", "F"),
+                   ("nozzle", "fuel nozzle", "#DD8452", "N"),
+                   ("liner_stop", "liner stops", "#937860", "S"))
+
+
+def ring_components(rows: list[dict]) -> list[tuple[str, str, str, str]]:
+    """The components the ring shows: those with an hours-to-limit at some can, or that set
+    some can's interval (all of RING_COMPONENTS when no row says)."""
+    shown = [c for c in RING_COMPONENTS
+             if any(isinstance(r.get(f"{c[0]}_hours_to_limit"), int | float)
+                    or r.get(f"{c[0]}_severity") not in (None, "n/a") for r in rows)]
+    return shown or list(RING_COMPONENTS)
 
 
 def can_ring(rows: list[dict], *, service_h: float, thresholds: str, title: str = "") -> Figure:
     """The ring of cans looking downstream (can 1 at 12 o'clock, numbered clockwise): each can
-    a circle whose outer ring is coloured by its hula-seal severity, its middle ring by its
-    floating-seal severity and its centre by its fuel-nozzle severity (severity against the
-    service hours S); beside it the hours to limit of each component per can, with S, 2 S and
-    each can's computed inspection interval."""
-    fig = _figure(13.0, 6.6)
+    a set of concentric bands, one per component that can set its inspection interval (hula
+    seal outside, then floating seal, fuel nozzle, liner stops at the centre), each coloured
+    by that component's severity against the service hours S; the component that sets the
+    can's computed interval is named under it; beside it the hours to limit of each
+    component per can, with S, 2 S and each can's computed inspection interval."""
+    fig = _figure(13.0, 6.8)
     ax, bx = fig.subplots(1, 2, width_ratios=[1.05, 1.0])
     ax.set_aspect("equal")
     ax.axis("off")
     n = max((r["position"] for r in rows), default=14)
     R = 1.0
+    comps = ring_components(rows)
     ax.add_patch(Circle((0, 0), R + 0.28, fill=False, lw=1.0, color="#888888"))
     ax.add_patch(Circle((0, 0), R - 0.28, fill=False, lw=1.0, color="#888888"))
     ax.add_patch(Circle((0, 0), 0.25, color="#DDDDDD"))
     ax.text(0, 0, "shaft", ha="center", va="center", fontsize=8, color="#555555")
     r_can = min(0.2, 0.42 * math.pi * R / n * 2)
+    band = r_can / len(comps)
+    by_name = {"hula_finger": "hula", "nozzle": "nozzle", "floating_seal": "floating_seal",
+               "liner_stop": "liner_stop"}
     for row in rows:
         th = math.radians(row["clock_angle_deg"])
         x, y = R * math.sin(th), R * math.cos(th)
-        sev = {p: SEVERITY_COLOURS[row.get(f"{p}_severity") or "n/a"]
-               for p, _, _ in RING_COMPONENTS}
-        ax.add_patch(Wedge((x, y), r_can, 0, 360, width=0.3 * r_can, color=sev["hula"], lw=0))
-        ax.add_patch(Wedge((x, y), 0.7 * r_can, 0, 360, width=0.25 * r_can,
-                           color=sev["floating_seal"], lw=0))
-        ax.add_patch(Circle((x, y), 0.45 * r_can, color=sev["nozzle"], lw=0))
+        for k, (prefix, _, _, _) in enumerate(comps):  # outside in
+            colour = SEVERITY_COLOURS[row.get(f"{prefix}_severity") or "n/a"]
+            outer = r_can - k * band
+            if k == len(comps) - 1:
+                ax.add_patch(Circle((x, y), outer, color=colour, lw=0))
+            else:
+                ax.add_patch(Wedge((x, y), outer, 0, 360, width=band, color=colour, lw=0))
         ax.add_patch(Circle((x, y), r_can, fill=False, lw=0.8, color="black"))
         if row.get("error"):
             ax.text(x, y, "x", ha="center", va="center", fontsize=14, color="black")
         lx, ly = (R + 0.43) * math.sin(th), (R + 0.43) * math.cos(th)
         ax.text(lx, ly, f"{row['position']}", ha="center", va="center", fontsize=11,
                 fontweight="bold")
-        rt = R + 0.7 + 0.14 * abs(math.sin(th))  # side labels are wide
+        rt = R + 0.72 + 0.16 * abs(math.sin(th))  # side labels are wide
         tx, ty = rt * math.sin(th), rt * math.cos(th)
-        ax.text(tx, ty, f"H {_hours(row.get('hula_hours_to_limit'))}\n"
-                        f"F {_hours(row.get('floating_seal_hours_to_limit'))}\n"
-                        f"N {_hours(row.get('nozzle_hours_to_limit'))}",
-                ha="center", va="center", fontsize=6.0, color="#333333")
-    ax.set_xlim(-2.05, 2.05)
-    ax.set_ylim(-2.65, 2.1)  # room for the legend below the ring
-    ax.text(0, 2.02, "top (12 o'clock)", ha="center", fontsize=8, color="#555555")
-    ax.text(0, -2.02, "bottom", ha="center", fontsize=8, color="#555555")
+        setter = by_name.get(row.get("interval_set_by") or "", None)
+        lines = [f"{c[3]} {_hours(row.get(f'{c[0]}_hours_to_limit'))}"
+                 + (" ◀" if c[0] == setter else "") for c in comps]
+        ax.text(tx, ty, "\n".join(lines), ha="center", va="center", fontsize=5.6,
+                color="#333333")
+    ax.set_xlim(-2.1, 2.1)
+    ax.set_ylim(-2.75, 2.15)  # room for the legend below the ring
+    ax.text(0, 2.07, "top (12 o'clock)", ha="center", fontsize=8, color="#555555")
+    ax.text(0, -2.07, "bottom", ha="center", fontsize=8, color="#555555")
     handles = [Patch(color=SEVERITY_COLOURS[s], label=s) for s in ("severe", "mild", "light")]
+    order = "; ".join(f"{'outer band' if k == 0 else 'centre' if k == len(comps) - 1 else 'next'}: "
+                      f"{label} ({ch})" for k, (_, label, _, ch) in enumerate(comps))
     ax.legend(handles=handles, loc="lower center", fontsize=8, frameon=False, ncols=3,
-              title="outer ring: hula seal (worst finger, H); middle: floating seal (F); "
-                    "centre: fuel nozzle (N)", title_fontsize=7.5)
+              title=f"{order}\n◀ sets the can's computed inspection interval",
+              title_fontsize=7.0)
     ax.set_title("looking downstream, cans numbered clockwise\n" + thresholds, fontsize=9)
 
     pos = np.array([r["position"] for r in rows])
     top = 4.0 * service_h  # bars beyond 4 S are cut and labelled with their value
-    shown = [c for c in RING_COMPONENTS
-             if any(isinstance(r.get(f"{c[0]}_hours_to_limit"), int | float) for r in rows)]
+    shown = comps
     width = 0.8 / max(len(shown), 1)
-    for k, (prefix, label, colour) in enumerate(shown):
+    for k, (prefix, label, colour, _) in enumerate(shown):
         off = (k - (len(shown) - 1) / 2) * width
         key = f"{prefix}_hours_to_limit"
         h = np.array([np.nan if r.get(key) is None else r[key] for r in rows], float)
@@ -168,7 +186,8 @@ def tornado(effects: list[dict], *, groups: list[str], title: str = "",
 
 def histograms(panels: list[dict], *, interval_h: float, title: str = "") -> Figure:
     """One histogram per panel ({"label", "hours": [...], "p_exceed", "ci"}) of hours to limit,
-    the inspection interval marked and the probability of reaching the limit before it."""
+    the assumed period (the study's ``interval_h``, by default the service hours: not the
+    computed inspection interval) marked and the probability of reaching the limit before it."""
     n = max(1, len(panels))
     cols = min(2, n)
     rows = math.ceil(n / cols)
@@ -183,7 +202,8 @@ def histograms(panels: list[dict], *, interval_h: float, title: str = "") -> Fig
             if not isinstance(bins, int):
                 ax.set_xscale("log")
                 ax.xaxis.set_minor_formatter(NullFormatter())
-        ax.axvline(interval_h, color="#C44E52", ls="--", lw=1.2)
+        ax.axvline(interval_h, color="#C44E52", ls="--", lw=1.2,
+                   label=f"assumed period (service hours) {interval_h:,.0f} h")
         ci = p.get("ci") or (None, None)
         ptxt = ("-" if p.get("p_exceed") is None else
                 f"{p['p_exceed']:.2f} (95% {ci[0]:.2f}-{ci[1]:.2f})")

@@ -128,6 +128,7 @@ class ViewerApp:
             self.h_chart_pick = gui.add_dropdown("chart of", ("(waiting)",))
             self.h_load_chart = self._chart("load (N)", "#c0392b")
             self.h_speed_chart = self._chart(SPEED_TITLE, "#2471a3")
+            self.h_chart_mean = gui.add_html("<div id='combviz-chart-mean'></div>")
             self.h_message = gui.add_html("")
         self.b_unpin = b_unpin
         panel.dock_left()
@@ -606,6 +607,9 @@ class ViewerApp:
             self.h_speed_chart.title = title
         self.h_load_chart.data = (x, lv)
         self.h_speed_chart.data = (x, np.zeros_like(x) * np.nan if is_open else sv)
+        caption = chart_caption(self._chart_picks.get(self.view.chart or ""), x, lv, sv)
+        if self.h_chart_mean.content != caption:
+            self.h_chart_mean.content = caption
 
     # ------------------------------------------------------------------ control hints
     def _show_control_notes(self, fig) -> None:
@@ -626,6 +630,22 @@ class ViewerApp:
                     h.content = html
             if h.visible != visible:
                 h.visible = visible
+
+
+def chart_caption(pick, x, load_n, v_mm_s) -> str:
+    """The charts' means over the samples shown (for a group: the table's L and V over those
+    samples), with the values as data attributes."""
+    kind, key = pick or ("", "")
+    span_ms = float(x[-1] - x[0]) if len(x) > 1 else 0.0
+    lm = float(np.mean(load_n)) if len(load_n) else math.nan
+    finite = np.asarray(v_mm_s)[np.isfinite(v_mm_s)]
+    vm = float(np.mean(v_mm_s)) if finite.size == len(v_mm_s) and finite.size else \
+        (float(finite.mean()) if finite.size and kind == "contact" else None)
+    vt = "open (never closes): no rubbing velocity" if vm is None else f"V = {vm:.4g} mm/s"
+    return (f"<div id='combviz-chart-mean' data-kind='{_esc(kind)}' data-key='{_esc(key)}' "
+            f"data-load-n='{lm:.9g}' data-v-mm-s='{'' if vm is None else f'{vm:.9g}'}' "
+            f"style='font-size:11px;color:#555'>means over the {span_ms:.0f} ms shown: "
+            f"L = {lm:.4g} N, {vt}</div>")
 
 
 def chart_picks(layout) -> dict[str, tuple[str, str]]:

@@ -122,8 +122,9 @@ def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
                  f"{html.escape(label)}</td>"]
         for key, _, _, _, lower in COLUMNS:
             p = ch.get(r["group"], {}).get(key) if ch else None
-            cells.append(f"<td style='padding:2px 4px;text-align:right' data-col='{key}'>"
-                         f"{_cell(r, key)}{_pct_html(p, lower)}</td>")
+            val = "" if r[key] is None else f"{r[key]:.9g}"
+            cells.append(f"<td style='padding:2px 4px;text-align:right' data-col='{key}' "
+                         f"data-value='{val}'>{_cell(r, key)}{_pct_html(p, lower)}</td>")
         driver = html.escape(r["driver"] or "–")
         cells.append(f"<td style='padding:2px 4px;text-align:right'>{driver}</td>")
         body.append(f"<tr data-group='{html.escape(r['group'])}'>{''.join(cells)}</tr>")

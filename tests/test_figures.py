@@ -318,9 +318,9 @@ def test_report_details(run):
     assert vmax < v.max()  # the start-up transient is higher: it is not reported
     assert ut.velocity_dual(vmax) != ut.velocity_dual(v.max())
     assert f"rubbing velocity up to {ut.velocity_dual(vmax)}" in report
-    # no axis offset: a load of 120.3 N +- 0.01 N reads 120.30, not "+1.203e2"
+    # no axis offset: a load of 120.3 N +- 1 mN reads 120.2990, not "+1.203e2" and -0.0010
     t = np.linspace(0, 0.1, 200)
-    fig = plots.contact_series(t, 120.3 + 0.01 * np.sin(300 * t), 1e-3 * np.abs(np.sin(300 * t)),
+    fig = plots.contact_series(t, 120.3 + 1e-3 * np.sin(300 * t), 1e-3 * np.abs(np.sin(300 * t)),
                                name="f")
     _no_offsets(fig)
     fig.canvas.draw()

@@ -22,7 +22,7 @@ GROUP_LABELS = {
     "hula_top": "Hula seal, top fingers",
     "hula_side": "Hula seal, side fingers",
     "hula_bottom": "Hula seal, bottom fingers",
-    "hula_oblique": "Hula seal, oblique fingers (between top, side and bottom)",
+    "hula_oblique": "Hula seal, oblique fingers",
     "floating_seal": "Floating seal",
     "liner_stops": "Liner stops",
 }

@@ -143,6 +143,7 @@ class ViewerApp:
         def _(ev) -> None:
             self.view.chart = self.h_chart_pick.value
             self._last_chart = 0.0
+            self._seen.pop("history", None)  # redraw now, also while paused (no new frames)
 
         # ---- main panel (right): simulation, view, design controls, session
         with gui.add_folder("Simulation"):

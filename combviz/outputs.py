@@ -3,6 +3,23 @@ has wear maps, wear_maps.npz) — atomically.
 
 The output folder is assembled under a temporary name beside the target and renamed into
 place at the end, so a folder named like the target is always complete.
+
+Group figures (L, V, L·V) come from ``combviz.figures`` (per junction), the one reduction the
+report, the CLI table, the viewer's table and chart and the studies show.
+
+Compatibility (issue 13; no key was renamed or removed):
+
+* ``contacts[name]`` has ``state`` ("open": it never carried load in the steady window, or
+  "closed"); an open contact's ``mean_rubbing_velocity_m_s`` and ``mean_slip_velocity_m_s``
+  are null (they were the tangential velocity of two surfaces that do not touch).
+  ``contacts.csv`` has the ``state`` column after ``group`` and "open" in those two cells.
+* ``groups[g]`` of every group is per junction (``averaged_over = "junctions"``; a group
+  without wear specs was a mean over its contacts), with ``state``, ``junctions``,
+  ``open_junctions``, ``open_contacts``; V is the mean over the closed junctions, null when
+  every junction is open.  ``contact_groups`` (per-contact means) averages the velocities over
+  the closed contacts only and counts ``open_contacts``.
+* ``settings.service_hours`` is the assumed period the wear is extrapolated to (the "service
+  hours"), ``inspection_interval_h`` the computed interval: the names were already right.
 """
 
 from __future__ import annotations

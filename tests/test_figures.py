@@ -357,3 +357,21 @@ def test_can_ring_shows_every_component_that_can_set_the_interval():
     # one band per component per can (+ the outline): 14 x (4 + 1) patches besides the ring
     assert len(ax.patches) - 3 == 14 * 5
     assert math.isclose(len(fig.get_axes()[1].patches), 14 * 4)
+
+
+def test_comparison_has_its_self_contained_html_and_no_double_negatives(tmp_path):
+    from combviz.report import write_comparison
+
+    def summ(lv, h):
+        return {"groups": {"nozzle_liner": {"mean_load_n": 150.0, "mean_rubbing_velocity_m_s":
+                                            lv / 150.0, "mean_lv_w": lv, "hours_to_limit": h}},
+                "inspection_interval_h": h, "interval_set_by": "nozzle_liner",
+                "masses_kg": {"liner": 20.3}}
+
+    md, _ = write_comparison(tmp_path, a=summ(0.40, 6000.0), b=summ(0.256, 9000.0),
+                             name_a="A", name_b="B")
+    text = md.read_text()
+    assert "36 % less wear" in text and "-36 % less" not in text
+    assert "Inspection interval (computed)" in text
+    html = (tmp_path / "comparison.html").read_text()
+    assert "36 % less wear" in html and "src=" not in html and "<link" not in html

@@ -1,9 +1,10 @@
 """Reports and design comparisons from a run's plain results (an adapter, not physics).
 
 * ``write_report(out_dir, *, summary, finger_volumes_mm3, worst_finger, worst_map,
-  finger1_series, title)`` -> ``out_dir/report.md`` + PNG figures beside it.
+  finger1_series, title)`` -> ``out_dir/report.md`` + PNG figures beside it, and
+  ``report.html``: the same report with its figures embedded (self-contained).
 * ``write_comparison(out_dir, *, a, b, name_a, name_b)`` -> ``comparison.md``,
-  ``comparison.csv``.
+  ``comparison.csv``, ``comparison.html``.
 
 Inputs are dicts and numpy arrays (a summary as written to ``summary.json``, with the wear
 keys of each group: ``mean_load_n``, ``mean_rubbing_velocity_m_s``, ``mean_lv_w``,

@@ -87,7 +87,8 @@ def contact_rows(res: Results, wear=None) -> list[dict]:
             "body_a": ct.body_a,
             "body_b": ct.body_b,
             "mean_load_n": float(m["mean_load_n"][i]),
-            "mean_rubbing_velocity_m_s": float(m["mean_rubbing_velocity_m_s"][i]) if closed else None,
+            "mean_rubbing_velocity_m_s": (float(m["mean_rubbing_velocity_m_s"][i]) if closed
+                                          else None),
             "mean_slip_velocity_m_s": float(m["mean_slip_velocity_m_s"][i]) if closed else None,
             "mean_lv_w": float(m["mean_lv_w"][i]),
             "mean_l_slip_w": float(m["mean_ls_w"][i]),

@@ -167,7 +167,8 @@ def test_an_open_contact_shows_no_velocity(run):
     assert row["state"] == "open" and row["mean_rubbing_velocity_m_s"] == "open"
     # the chart of that contact: a load line, no velocity line
     layout = _layout(run.res)
-    pick = next(k for k, v in app.chart_picks(layout).items() if v == ("contact", "stop_1_fwd_face"))
+    pick = next(k for k, v in app.chart_picks(layout).items()
+                if v == ("contact", "stop_1_fwd_face"))
     _, lv, sv = app.chart_data(layout, _steady_history(run.res), pick)
     assert np.all(lv == 0) and np.all(np.isnan(sv))
     assert "open" in app.chart_caption(("contact", "stop_1_fwd_face"), np.arange(3.0),

@@ -29,7 +29,7 @@ import numpy as np
 from combviz.engine import capi
 from combviz.engine import kernel as K
 from combviz.engine.sim import Simulation, _step
-from combviz.laws._jit import JIT
+from combviz.laws._jit import KERNEL_JIT as JIT
 
 DT_S = 5e-5
 DEFAULT_DESIGN = "sessions/ms9e_baseline.toml"

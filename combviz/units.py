@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import re
+from pathlib import Path
 
 import pint
 
@@ -18,9 +20,24 @@ _MIL = re.compile(r"(?<![A-Za-z_])mils?(?![A-Za-z_])")
 _NUM_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-z_°].*?)\s*$")
 
 
+def _cache_folder() -> Path | None:
+    """Where pint keeps its parsed unit definitions (beside combviz's compiled kernels): parsing
+    them is most of a registry's 0.4-0.8 s start-up, reading them back takes 0.06 s."""
+    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "combviz" / "pint"
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError:  # no writable cache: parse the definitions every time
+        return None
+    return root if os.access(root, os.W_OK) else None
+
+
 @functools.cache
 def registry() -> pint.UnitRegistry:
-    ureg = pint.UnitRegistry()
+    folder = _cache_folder()
+    try:
+        ureg = pint.UnitRegistry(cache_folder=folder) if folder else pint.UnitRegistry()
+    except Exception:  # noqa: BLE001 - a torn or foreign cache file: parse afresh
+        ureg = pint.UnitRegistry()
     # Vickers hardness as a pressure: HV is kgf/mm^2 (ISO 6507); 1 HV = 9.80665 MPa.
     ureg.define("HV = kilogram_force / millimeter ** 2 = vickers")
     return ureg

@@ -180,3 +180,25 @@ def test_accelerometer_reads_specific_force(design_raw):
     np.testing.assert_allclose(ax, a_fd, atol=1e-6 * np.abs(a_fd).max() + 1e-9)
     assert np.abs(x).max() > 1e-4  # it did move
     np.testing.assert_allclose(res.accel_m_s2[:, res.accel_names.index("az")], 9.80665, rtol=1e-9)
+
+
+def test_kernel_interpolation_is_numpys():
+    """The run loop's allocation-free interpolation of CSV load signals against np.interp (an
+    answer it did not produce): inside, at and beyond both ends, at repeated abscissae, and on
+    a window of a longer array (the kernel stores every signal in one)."""
+    from combviz.engine.kernel import _interp
+
+    rng = np.random.default_rng(3)
+    xs = np.concatenate([[-5.0], np.sort(rng.uniform(0.0, 1.0, 40)), [0.5, 0.5], [9.0]])
+    xs[1:-1] = np.sort(xs[1:-1])
+    ys = rng.normal(size=xs.size)
+    s0, n = 1, xs.size - 2  # the window leaves out the first and the last sample
+    win_x, win_y = xs[s0:s0 + n], ys[s0:s0 + n]
+    probes = np.concatenate([rng.uniform(-0.5, 1.5, 300), win_x, [win_x[0], win_x[-1], 0.5]])
+    for x in probes:
+        want = np.interp(x, win_x, win_y)
+        got = _interp(float(x), xs, ys, s0, n)
+        if x == 0.5:  # a repeated abscissa: either side's value is a right answer
+            assert got in (win_y[win_x == 0.5].tolist() + [want])
+        else:
+            assert got == pytest.approx(want, rel=1e-12, abs=1e-12), x

@@ -35,7 +35,7 @@ from numba import types
 from numba.extending import intrinsic
 
 from combviz.engine.kernel import JD_Q, JD_QD, JD_TAU, body_frame_points, step_kernel
-from combviz.laws._jit import JIT
+from combviz.laws._jit import KERNEL_JIT as JIT
 
 # function table indices (F_*)
 (F_REQ_STATE, F_COMP_VEL, F_COMP_FK, F_SUBMIT, F_ACTUAL_STATE, F_LINK_STATE, F_STEP_INIT,
@@ -277,6 +277,22 @@ def step_world(fn, h):
     ccall_u64(fn[F_SUBMIT], (h, ccall_u64(fn[F_STEP_INIT], (h,))))
 
 
+@numba.njit(inline="always", **JIT)
+def _store_sample(bodies, contacts, accel, loads, k, bs, co, aout, lv):
+    """bodies[k] = bs etc., as loops (an array assignment needs numba's reference counting,
+    which the run loop runs without)."""
+    for i in range(bs.shape[0]):
+        for j in range(bs.shape[1]):
+            bodies[k, i, j] = bs[i, j]
+    for i in range(co.shape[0]):
+        for j in range(co.shape[1]):
+            contacts[k, i, j] = co[i, j]
+    for i in range(aout.shape[0]):
+        accel[k, i] = aout[i]
+    for i in range(lv.shape[0]):
+        loads[k, i] = lv[i]
+
+
 @numba.njit(**JIT)
 def run_steps(fn, h, rplan, aplan, juid, ls, ptrs, jbuf,
               bs, rot, cp, ci, cs, co, sp, si, lp, li, csv_t, csv_v, csv_off, lv,
@@ -313,10 +329,7 @@ def run_steps(fn, h, rplan, aplan, juid, ls, ptrs, jbuf,
         if sample and k < ns:
             t_s[k] = (step0 + s) * dt  # the state before the step (Python: t - dt, to round-off)
             body_frame_points(bs, rot, b0, ci, co)
-            bodies[k] = bs
-            contacts[k] = co
-            accel[k] = aout
-            loads[k] = lv
+            _store_sample(bodies, contacts, accel, loads, k, bs, co, aout, lv)
             k += 1
             if each_sample:
                 return s + 1, k

@@ -13,7 +13,7 @@ import math
 import numba
 import numpy as np
 
-from combviz.laws._jit import JIT
+from combviz.laws._jit import KERNEL_JIT as JIT
 from combviz.laws.friction import (
     bristle_scalar,
     coulomb_scalar,
@@ -355,6 +355,29 @@ def spring_forces(bs, rot, sp, si, w):
             _add_wrench(w, bs, a, pbx, pby, pbz, -fx, -fy, -fz)
 
 
+@numba.njit(inline="always", **JIT)
+def _interp(x, xs, ys, s0, n):
+    """np.interp(x, xs[s0:s0+n], ys[s0:s0+n]) without an allocation (the kernel runs without
+    numba's reference counting): linear between the bracketing samples, the end values beyond
+    the ends; xs increasing."""
+    if x <= xs[s0]:
+        return ys[s0]
+    hi = s0 + n - 1
+    if x >= xs[hi]:
+        return ys[hi]
+    lo = s0
+    while hi - lo > 1:  # xs[lo] < x < xs[hi]
+        mid = (lo + hi) // 2
+        if xs[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    x0, x1 = xs[lo], xs[hi]
+    if x1 <= x0:
+        return ys[hi]
+    return ys[lo] + (ys[hi] - ys[lo]) * (x - x0) / (x1 - x0)
+
+
 @numba.njit(**JIT)
 def load_values(t, ramp_s, dyn_scale, static_on, lp, li, csv_t, csv_v, csv_off, out):
     """Scalar value of every load at time t (N, N*m or Pa*area = N): static part plus
@@ -376,7 +399,7 @@ def load_values(t, ramp_s, dyn_scale, static_on, lp, li, csv_t, csv_v, csv_off, 
             t1 = csv_t[s0 + n - 1]
             if csv_off[c, 2] == 1 and t1 > t0:
                 tt = t0 + (t - t0) % (t1 - t0)
-            vd += np.interp(tt, csv_t[s0:s0 + n], csv_v[s0:s0 + n])
+            vd += _interp(tt, csv_t, csv_v, s0, n)
         vd *= dyn_scale
         if li[i, LI_RAMP] == 1 and ramp_s > 0.0 and t < ramp_s:
             r = 0.5 * (1.0 - math.cos(math.pi * t / ramp_s))

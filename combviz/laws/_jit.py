@@ -19,6 +19,13 @@ import numba
 
 JIT = dict(cache=True, error_model="numpy", fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
 
+# The per-step kernel and the compiled run loop allocate nothing, so they run without numba's
+# reference counting (NRT): with it, every array handed to an inlined helper took an atomic
+# incref/decref pair, and on the MS9E those ``lock incq/decq`` were a third of the kernel's
+# cycles (found with ``perf``; 27.5 -> 18.5 us per kernel call on a loaded machine, results
+# bit-identical).  A kernel that allocates fails to compile with this option, loudly.
+KERNEL_JIT = dict(JIT, _nrt=False)
+
 _PKG = Path(__file__).resolve().parents[1]
 # every file defining or inlining a compiled function
 _SOURCES = (*sorted((_PKG / "laws").glob("*.py")), _PKG / "engine" / "kernel.py",

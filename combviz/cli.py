@@ -1,18 +1,10 @@
-"""The ``combviz`` command.
+"""The ``combviz`` command: the argparse parser (``build_parser``), the commands and ``main``.
 
-    combviz run SESSION [--out DIR] [--no-record] [--ensemble]   simulate, write results, recording.rrd
-    combviz check SESSION               validate a session/design, print what it holds
-    combviz designs                     list the built-in designs
-    combviz compare SESSION_A SESSION_B [--out DIR] [--ensemble]   run both, compare like the study
-    combviz attribute SESSION_A SESSION_B [--out DIR]   why the wear changes from design A to B
-    combviz calibrate SESSION --targets FILE --out FILE [--ensemble N]   fit to targets
-    combviz bench [--json]              per-step cost of the MS9E, read/kernel/apply/step
-    combviz bench-workflows [SESSION]   wall time of run, cans and a live change (warm)
-    combviz cans SESSION | sweep STUDY | optimize STUDY | uq STUDY   studies on Dask
-    combviz replay FILE.rrd [--web]     open a run's recording in the rerun viewer
-    combviz bench-record [SESSION]      the recording's share of run time and MB per simulated s
-
-Bad input prints one message (file, key, value, what was expected) and exits with status 2.
+``main`` maps outcomes to exit statuses (0 done, 2 bad input, 3 a simulation that cannot go on
+or an internal error, 130 interrupted by Ctrl-C, SIGINT or SIGTERM) and installs the SIGINT
+handler itself, so a command started with SIGINT ignored (a shell's ``&``) still stops on it.
+The help texts are plain text (``DESCRIPTION``, ``EPILOG``); the CLI reference in docs/ is
+generated from this parser.
 """
 
 from __future__ import annotations
@@ -29,6 +21,26 @@ from combviz.errors import CombvizError, InputError
 
 EXIT_INPUT = 2
 EXIT_SIM = 3
+EXIT_INTERRUPTED = 130
+
+DESCRIPTION = """\
+combviz: micro-dynamics, contact and Archard wear of gas-turbine combustor assemblies.
+
+Simulates the parts' micron-scale vibration under combustion pressure pulsations (PyBullet
+plus combviz's own contact and friction laws), turns every contact's load and rubbing
+velocity into wear, maps it on the parts and predicts the inspection interval.
+
+Start with:
+  combviz run sessions/ms9e_baseline.toml     the calibrated MS9E top can: runs/ms9e_baseline/
+  combviz serve                               the same design live in the browser
+  combviz designs                             the built-in designs"""
+
+EPILOG = """\
+Run "combviz COMMAND --help" for a command's arguments. Documentation: docs/ (mkdocs serve).
+
+Exit status: 0 done; 2 bad input (one line naming the file, key and value; nothing written);
+3 a simulation that cannot go on, or an internal error (its traceback in a log file);
+130 interrupted (Ctrl-C, SIGINT or SIGTERM: a run keeps and writes what it computed)."""
 
 
 class Progress:
@@ -302,15 +314,27 @@ def cmd_check(args) -> int:
 
 
 def cmd_designs(args) -> int:
+    """Each built-in design's name and its whole description (the design file's
+    ``description``), wrapped to the terminal beside the name."""
+    import shutil
+    import textwrap
+
     from combviz.spec.load import builtin_designs, load_design
 
-    for name, path in builtin_designs().items():
+    designs = builtin_designs()
+    col = max((len(n) for n in designs), default=0) + 2
+    width = max(60, min(120, shutil.get_terminal_size((100, 24)).columns))
+    for name, path in designs.items():
         try:
             d, _, _ = load_design(path)
-            first = d.description.strip().splitlines()[0] if d.description.strip() else ""
+            text = " ".join(d.description.split()) or "(no description)"
         except CombvizError as exc:
-            first = f"(invalid: {exc})"
-        print(f"{name:<24} {first}")
+            text = f"(invalid: {_one_line(exc)})"
+        lines = textwrap.wrap(text, width=width - col, break_on_hyphens=False,
+                              break_long_words=False) or [""]
+        print(f"{name:<{col}}{lines[0]}")
+        for ln in lines[1:]:
+            print(" " * col + ln)
     return 0
 
 
@@ -465,8 +489,13 @@ def _register_attribute(sub) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from combviz.studies.commands import positive_int
 
-    p = argparse.ArgumentParser(prog="combviz", description=__doc__.split("\n\n")[0])
-    sub = p.add_subparsers(dest="command", required=True)
+    from combviz import __version__
+
+    p = argparse.ArgumentParser(prog="combviz", description=DESCRIPTION, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"combviz {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                           title="commands")
     r = sub.add_parser("run", help="simulate a session and write its results")
     r.add_argument("session", help="session file (sessions/*.toml) or a design file")
     r.add_argument("--out", help="output folder (default runs/<session name>)")
@@ -533,7 +562,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     register_viewer(sub)  # serve: the interactive browser design session
     _register_attribute(sub)  # attribute: design-change attribution
+    _describe_commands(sub)
     return p
+
+
+def _describe_commands(sub) -> None:
+    """A command's --help opens with its one-line help (as a sentence) where it has no longer
+    description, and lists the exit statuses like the main help."""
+    helps = {a.dest: a.help for a in sub._choices_actions}
+    for name, cp in sub.choices.items():
+        if not cp.description and helps.get(name):
+            h = helps[name]
+            cp.description = h[0].upper() + h[1:] + ("" if h.endswith(".") else ".")
+        if cp.epilog is None:
+            cp.epilog = EPILOG.split("\n\n", 1)[1]
+            cp.formatter_class = argparse.RawDescriptionHelpFormatter
 
 
 def _raise_interrupt(signum, frame):
@@ -563,17 +606,23 @@ def _one_line(text: object) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run a command: bad input exits 2, a simulation that cannot go on 3, Ctrl-C (or SIGTERM)
-    130, each with one line on stderr; an unexpected exception gives one line naming the log
-    file that holds its traceback (exit 3), never a bare traceback."""
+    """Run a command: bad input exits 2, a simulation that cannot go on 3, Ctrl-C (SIGINT) or
+    SIGTERM 130, each with one line on stderr; an unexpected exception gives one line naming
+    the log file that holds its traceback (exit 3), never a bare traceback.
+
+    SIGINT is handled the same whether or not the parent ignored it: a shell starts a
+    background job (``&``) with SIGINT ignored, the ignore is inherited across exec and Python
+    then never raises KeyboardInterrupt, so Ctrl-C or ``kill -INT`` did nothing. ``main``
+    installs Python's own handler explicitly (and SIGTERM's), and restores both on return."""
     import signal
     import threading
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    old_term = None
-    if threading.current_thread() is threading.main_thread():  # SIGTERM: stop as on Ctrl-C
-        old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    old_handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        old_handlers = {signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+                        signal.SIGTERM: signal.signal(signal.SIGTERM, _raise_interrupt)}
     try:
         return args.func(args)
     except InputError as exc:
@@ -584,7 +633,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_SIM
     except KeyboardInterrupt:
         print("combviz: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader of stdout went away (| head): nothing to say
         with contextlib.suppress(OSError):
             sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - no flush error at exit
@@ -600,8 +649,8 @@ def main(argv: list[str] | None = None) -> int:
               + (f" (traceback in {log})" if log else ""), file=sys.stderr)
         return EXIT_SIM
     finally:
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
+        for sig, old in old_handlers.items():
+            signal.signal(sig, old if old is not None else signal.SIG_DFL)
 
 
 if __name__ == "__main__":

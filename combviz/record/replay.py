@@ -1,6 +1,7 @@
 """``combviz replay FILE.rrd``: open a recording in the rerun viewer that ships with
 rerun-sdk (its ``rerun_cli`` binary, else ``python -m rerun``) — native where a display
-exists, else (or with ``--web``) the web viewer served on 127.0.0.1, whose URL is printed."""
+exists, else (or with ``--web``) the web viewer served on 127.0.0.1, whose URL is printed.
+Ctrl-C (SIGINT, also when started in the background) or SIGTERM stops the viewer and exits 0."""
 
 from __future__ import annotations
 
@@ -98,23 +99,27 @@ def replay(path: str | Path, *, web: bool = False, web_port: int | None = None,
                             stderr=subprocess.DEVNULL if web else None, start_new_session=True,
                             preexec_fn=(die_with_parent(os.getpid()) if sys.platform == "linux"
                                         else None))
-    # a replay ended by SIGTERM (not only Ctrl-C) stops its viewer group too
-    old_term = None
+    # Ctrl-C or SIGTERM stops the replay and its viewer group. SIGINT's handler is installed
+    # here, not inherited: a replay started in the background (a shell's `&`) has SIGINT
+    # ignored, and with the ignore in place Python never raises KeyboardInterrupt
+    old = {}
     if threading.current_thread() is threading.main_thread():
-        old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+        old = {signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+               signal.SIGTERM: signal.signal(signal.SIGTERM, _raise_interrupt)}
     try:
         if web:
             url = web_url(host, web_port, grpc_port)
             _wait_listening(host, web_port, proc)
             print(f"rerun web viewer for {path}: {url}", file=out, flush=True)
-            print("(Ctrl-C to stop)", file=out, flush=True)
+        print("(Ctrl-C to stop)", file=out, flush=True)
         return proc.wait()
     except KeyboardInterrupt:
+        print("combviz replay: stopped, the viewer is closed", file=sys.stderr, flush=True)
         return 0
     finally:
         _stop_group(proc)
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
+        for sig, handler in old.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 def _raise_interrupt(signum, frame):

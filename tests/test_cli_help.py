@@ -151,17 +151,23 @@ time.sleep(300)
 """
 
 
-@pytest.mark.parametrize("ignored", [True, False], ids=["sigint-ignored", "sigint-default"])
-def test_replay_stops_on_sigint_even_when_backgrounded(tmp_path, ignored):
+REPLAY_FN = "import sys; from combviz.record.replay import replay; sys.exit(replay(sys.argv[1]))"
+
+
+@pytest.mark.parametrize("ignored, entry", [(True, "cli"), (False, "cli"), (True, "function")],
+                         ids=["sigint-ignored", "sigint-default", "function-sigint-ignored"])
+def test_replay_stops_on_sigint_even_when_backgrounded(tmp_path, ignored, entry):
     """`combviz replay FILE.rrd &`: SIGINT stops the replay and the viewer it started (a fake
-    viewer here, standing in for rerun's binary), with its message and exit status 0."""
+    viewer here, standing in for rerun's binary), with its message and exit status 0; also
+    when ``replay()`` is called from Python rather than through ``combviz.cli.main``."""
     viewer = tmp_path / "fake-rerun"
     viewer.write_text(f"#!{sys.executable}\n" + FAKE_VIEWER)
     viewer.chmod(0o755)
     rrd = tmp_path / "x.rrd"
     rrd.write_bytes(b"RRF2" + bytes(64))
     env = {**_env(), "RERUN_CLI_PATH": str(viewer), "DISPLAY": ":0"}
-    p = subprocess.Popen([sys.executable, "-m", "combviz.cli", "replay", str(rrd)],
+    cmd = ["-m", "combviz.cli", "replay"] if entry == "cli" else ["-c", REPLAY_FN]
+    p = subprocess.Popen([sys.executable, *cmd, str(rrd)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                          preexec_fn=_ignore_sigint if ignored else None)
     started = Path(str(viewer) + ".started")

@@ -119,14 +119,15 @@ def test_units_ranges_and_defaults_come_from_the_models():
     rows = {r.path: r for s in reference.design_sections() for r in s.rows}
     assert rows["bodies.NAME.mass_kg"].unit == "kg"
     assert rows["bodies.NAME.mass_kg"].default == "required"
-    assert "> 0" in rows["bodies.NAME.mass_kg"].range and "≤ 1e+06" in rows["bodies.NAME.mass_kg"].range
+    assert rows["bodies.NAME.mass_kg"].range == "> 0, ≤ 1e+06"
     assert rows["run.dt_s"].unit == "s" and rows["run.dt_s"].default == "`5e-05`"
     assert rows["contacts.NAME.friction.stiffness_n_per_m"].unit == "N/m"
     assert rows["gravity.vector_m_s2"].unit == "m/s²"
     comb = {r.path: r for s in reference.combustor_sections() for r in s.rows}
     assert comb["stops.fore_aft_clearance_m"].range == "≥ 0, ≤ 0.01"
     ms9e = reference.ms9e_values()
-    assert ms9e["transition_piece.aft_mount.kz_n_per_m"]["text"].startswith('`"65700 lbf/in"`: reference')
+    kz = ms9e["transition_piece.aft_mount.kz_n_per_m"]["text"]
+    assert kz.startswith('`"65700 lbf/in"`: reference')
 
 
 def test_cli_reference_lists_every_command_and_option(site):

@@ -72,7 +72,8 @@ def _pretty_unit(u: str) -> str:
     if u == "":
         return "1 (dimensionless)"
     u = {"hour": "h", "1/s": "1/s"}.get(u, u)
-    u = re.sub(r"\*\*(\d(?:\.\d)?)", lambda m: {"2": "²", "3": "³"}.get(m.group(1), "^" + m.group(1)), u)
+    sup = {"2": "²", "3": "³"}
+    u = re.sub(r"\*\*(\d(?:\.\d)?)", lambda m: sup.get(m.group(1), "^" + m.group(1)), u)
     return u.replace("*", "·")
 
 

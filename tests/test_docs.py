@@ -4,6 +4,7 @@ every key of the models and every command, every key is described, the tutorial'
 as the tutorial says, and the README's Quick start is still the two commands CI runs."""
 
 import html
+import json
 import math
 import os
 import re
@@ -159,22 +160,21 @@ def test_verification_page_lists_every_verification_test():
 # ------------------------------------------------------------------ the tutorial
 
 
-def _figures(out: str) -> dict[str, list[float]]:
-    """The group table printed by `combviz run`: {group: [load, V, L*V, depth, worst, limit,
-    hours]}, and the inspection interval under "interval"."""
-    rows, in_table = {}, False
+NUMBER = re.compile(r"^[-+]?\d[\d,]*(?:\.\d+)?(?:e[-+]?\d+)?$")
+
+
+def _figures(out: str, groups) -> dict:
+    """The figures `combviz run` prints: {group: the numbers on its row of the group table
+    (the first is the load)}, "interval": the inspection interval in hours, "set_by": what
+    sets it. Tolerant of the table's exact columns: it reads the numbers on each row."""
+    rows = {}
     for line in out.splitlines():
-        if line.strip().startswith("group") and "load N" in line:
-            in_table = True
-            continue
-        if in_table:
-            parts = line.split()
-            if len(parts) < 9:
-                break
-            rows[parts[0]] = [float(x.replace(",", "")) for x in parts[1:8]]
-    m = re.search(r"inspection interval \(component depth\): ([\d,.]+) h, set by (\w+)", out)
+        parts = line.split()
+        if parts and parts[0] in groups:
+            rows[parts[0]] = [float(x.replace(",", "")) for x in parts[1:] if NUMBER.match(x)]
+    m = re.search(r"inspection interval[^:\n]*: ([\d,]+(?:\.\d+)?) h, set by (\w+)", out)
     assert m, out
-    rows["interval"] = [float(m.group(1).replace(",", ""))]
+    rows["interval"] = float(m.group(1).replace(",", ""))
     rows["set_by"] = m.group(2)
     return rows
 
@@ -199,13 +199,14 @@ def test_tutorial_check_and_runs(tmp_path, capsys):
     for name, path in (("rig", design), ("press", session)):
         assert main(["run", str(path), "--out", str(tmp_path / name), "--quiet",
                      "--no-record"]) == 0
-        figs[name] = f = _figures(capsys.readouterr().out)
-        assert set(f) >= {"foot", "pad", "interval"}
-        for group in ("foot", "pad"):
-            assert len(f[group]) == 7 and all(math.isfinite(x) and x > 0 for x in f[group]), f
-        assert math.isfinite(f["interval"][0]) and f["interval"][0] > 0
+        figs[name] = f = _figures(capsys.readouterr().out, ("foot", "pad"))
+        summ = json.loads((tmp_path / name / "summary.json").read_text())
+        for group in ("foot", "pad"):  # load, V, L*V, depth, ..., hours to the limit
+            assert len(f[group]) >= 5 and all(math.isfinite(x) and x > 0 for x in f[group]), f
+            assert f[group][0] == pytest.approx(summ["groups"][group]["mean_load_n"], abs=0.01)
+        assert math.isfinite(f["interval"]) and f["interval"] > 0
+        assert f["interval"] == pytest.approx(summ["inspection_interval_h"], abs=0.5)
         assert f["set_by"] in ("foot", "pad")
-        assert (tmp_path / name / "summary.json").is_file()
     # what the page says about them: the pad carries the press and the weight, the heavier
     # press loads the pad more, slides it less and shortens the interval
     g = 9.80665
@@ -213,7 +214,7 @@ def test_tutorial_check_and_runs(tmp_path, capsys):
     assert 3 * figs["rig"]["foot"][0] == pytest.approx(40 + 4 * g, rel=0.02)
     assert figs["press"]["pad"][0] == pytest.approx(80 + 2 * g, rel=0.02)
     assert figs["press"]["pad"][1] < figs["rig"]["pad"][1]
-    assert figs["press"]["interval"][0] < figs["rig"]["interval"][0]
+    assert figs["press"]["interval"] < figs["rig"]["interval"]
 
 
 # ------------------------------------------------------------------ the README

@@ -254,3 +254,22 @@ def test_pyproject_test_extra_has_what_the_docs_build_needs():
     names = {re.split(r"[<>=\[ ]", e, maxsplit=1)[0] for e in extra}
     assert {"mkdocs", "mkdocs-material", "mkdocstrings"} <= names
     assert any(e.startswith("mkdocstrings[python]") for e in extra)
+
+
+def test_api_page_example_names_what_exists():
+    """The Python API page's example: its imports resolve and its calls bind to the real
+    signatures (running it is the MS9E run the Quick start already makes)."""
+    import inspect
+
+    from combviz.engine.sim import Simulation
+    from combviz.outputs import write_outputs
+
+    code = re.search(r"```python\n(.*?)```", (DOCS / "reference" / "api.md").read_text(),
+                     re.S).group(1)
+    compile(code, "api.md", "exec")
+    for line in code.splitlines():
+        if line.startswith(("from ", "import ")):
+            exec(line, {})
+    inspect.signature(Simulation).bind("design", dt_s=5e-5, design_file="x")
+    inspect.signature(write_outputs).bind("res", Path("out"), session_name="s", design_file="x")
+    assert "sim.close()" in code

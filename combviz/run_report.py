@@ -54,7 +54,7 @@ def write_run_report(out_dir: Path, res, wear, summary: dict) -> Path | None:
     worst_map = None
     for key, m in wear.maps.items():
         if worst in (m.get("contacts") or []) and key.startswith("finger"):
-            worst_map = {"u_m": m["u_m"], "v_m": m["v_m"], "depth_m": m["depth_m"]}
+            worst_map = dict(m)  # with its "part" (combviz.wear.partmaps) when it has one
             break
     series = None
     if "finger_01" in res.contact_names:
@@ -65,4 +65,4 @@ def write_run_report(out_dir: Path, res, wear, summary: dict) -> Path | None:
     title = f"{res.design.name or 'combviz'} - {summary.get('session', '')}"
     return write_report(out_dir, summary=report_summary(summary, res.design),
                         finger_volumes_mm3=volumes, worst_finger=worst, worst_map=worst_map,
-                        finger1_series=series, title=title)
+                        finger1_series=series, title=title, wear_maps=wear.maps)

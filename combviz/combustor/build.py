@@ -244,6 +244,14 @@ def build_design(spec: CombustorSpec) -> dict:
             "b": {"center_m": _l((st.x_m + rflat) * x_hat + base), "radius_m": rflat},
             "note": "loaded fore-aft face: small liner sphere on a very large ground sphere (a flat)",
         }
+        # the stop's wear map: the block's loaded face (on the ground block, where the limit and
+        # the block thickness apply), u around the liner, v radial
+        contacts[f"stop_{i + 1}_aft_face"]["wear"] = {
+            **common["wear"],
+            "map": {"body": "b", "origin_m": _l(st.x_m * x_hat + base), "u_axis": _l(et),
+                    "v_axis": _l(er), "surface": f"stop_{i + 1}_block",
+                    "size_m": [2.0 * st.block_half_width_m, 2.0 * st.block_half_width_m],
+                    "cells": [49, 49]}}
         contacts[f"stop_{i + 1}_fwd_face"] = {
             "type": "sphere_sphere", "body_a": "liner", "body_b": "ground", **common,
             "a": {"center_m": _l((st.x_m + st.block_thickness_m + rfa) * x_hat + base), "radius_m": rfa},
@@ -279,6 +287,7 @@ def build_design(spec: CombustorSpec) -> dict:
             f"E {e / 1e9:.0f} GPa): bending {k_bend:.3g} N/m radially in series with the local "
             f"contact {col.stiffness_n_per_m:.3g} N/m: {k_collar:.3g} N/m per sphere; axially EA/L")
     col_mat = {"materials": [col.material, col.material]} if col.material else {}
+    noz_touch = np.array([col.x_m, 0.0, 0.0]) + noz_off - col.sphere_radius_m * down
     for name, dx in (("collar_fwd", -col.sphere_spacing_m / 2), ("collar_aft", col.sphere_spacing_m / 2)):
         c = np.array([col.x_m + dx, 0.0, 0.0]) + noz_off
         touch = c - col.sphere_radius_m * down  # the liner hangs on the spheres' tops
@@ -293,8 +302,12 @@ def build_design(spec: CombustorSpec) -> dict:
             "friction": fric(col.friction, k_nozzle_axial), **col_mat,
             "wear": {"law": "archard", "k": k_def, "side": "a", "component": "nozzle",
                      "temperature_k": col.temperature_k, **h_def,
-                     "map": {"body": "a", "origin_m": _l(touch), "u_axis": _l(np.cross(x_hat, down)),
-                             "v_axis": [1.0, 0.0, 0.0], "size_m": [0.06, 0.06], "cells": [41, 41]}},
+                     # one surface for the junction (both spheres are the one nozzle tip), sized
+                     # to the worn footprint (length around the tip x width along the axis)
+                     "map": {"body": "a", "origin_m": _l(noz_touch), "u_axis": _l(np.cross(x_hat, down)),
+                             "v_axis": [1.0, 0.0, 0.0], "surface": "nozzle_tip",
+                             "size_m": [1.2 * col.worn_length_m, 2.0 * col.worn_width_m],
+                             "cells": [97, 41]}},
             "note": "collar (hollow cylinder on the liner) against the top of a fuel-nozzle sphere",
         }
 
@@ -313,6 +326,9 @@ def build_design(spec: CombustorSpec) -> dict:
         **({"part_size_m": hula.finger_thickness_m} if hula.finger_thickness_m else {}),
     }
     preload = hula.preload_n - hula.lost_preload_n
+    # the finger as its limit reads it (hula_finger_limit: the pitch on r_liner + s)
+    limit_bore_r = r_liner + hula.finger_height_m + hula.sphere_radius_m
+    finger_pitch = 2 * math.pi * limit_bore_r / hula.fingers
     hula_mat = hula.material if hula.material in materials else None
     for k in range(hula.fingers):
         phi = 2 * math.pi * k / hula.fingers
@@ -322,7 +338,7 @@ def build_design(spec: CombustorSpec) -> dict:
         wear = {"law": "archard", "k": hula.k_wear, "side": "a", "component": "hula_finger",
                 "temperature_k": hula.temperature_k,
                 "map": {"body": "a", "origin_m": _l(tip), "u_axis": _l(et), "v_axis": [1.0, 0.0, 0.0],
-                        "size_m": [hula.map_size_m, hula.map_size_m], "cells": [41, 41]}}
+                        "size_m": [finger_pitch, hula.finger_length_m], "cells": [49, 97]}}
         if hula_mat is None:
             wear.update(h_def)
         contacts[name] = {
@@ -406,8 +422,8 @@ def build_design(spec: CombustorSpec) -> dict:
                            "damping_n_s_per_m": fs.damping_n_s_per_m},
                 "friction": fric(fs.friction), **seal_mat,
                 "wear": {**wear_common, "map": {"body": "a", "origin_m": _l(mid_n), "u_axis": _l(e2),
-                                                "v_axis": _l(s * e3), "size_m": [fs.contact_length_m * 1.3, 0.04],
-                                                "cells": [81, 21], "surface": f"{body}_nozzle_face"}},
+                                                "v_axis": _l(s * e3), "size_m": [fs.contact_length_m * 1.3, 4 * fs.contact_width_m],
+                                                "cells": [121, 41], "surface": f"{body}_nozzle_face"}},
                 "note": "floating-seal edge against the first-stage nozzle face",
             }
             # seal / TP: edge on the seal against the TP aft-frame rail (normal s*e3)
@@ -422,8 +438,8 @@ def build_design(spec: CombustorSpec) -> dict:
                            "damping_n_s_per_m": fs.damping_n_s_per_m},
                 "friction": fric(fs.friction), **seal_mat,
                 "wear": {**wear_common, "map": {"body": "a", "origin_m": _l(mid_t), "u_axis": _l(e2),
-                                                "v_axis": _l(e1), "size_m": [fs.contact_length_m * 1.3, 0.04],
-                                                "cells": [81, 21], "surface": f"{body}_tp_face"}},
+                                                "v_axis": _l(e1), "size_m": [fs.contact_length_m * 1.3, 4 * fs.contact_width_m],
+                                                "cells": [121, 41], "surface": f"{body}_tp_face"}},
                 "note": "floating-seal edge against the TP aft frame",
             }
         # pressure holds each seal against both faces; applied in line with the contacts
@@ -498,6 +514,32 @@ def build_design(spec: CombustorSpec) -> dict:
 
     accelerometers = spec.accelerometers or _default_accelerometers(L, x_tp0, x_tp1, r_liner)
 
+    # the wearing parts' shapes, for wear maps shaped like the parts (combviz.wear.partmaps)
+    wear_parts = {
+        "hula_finger": {
+            "kind": "crown", "count": hula.fingers, "pitch_m": finger_pitch,
+            "width_m": finger_pitch - hula.slot_width_m, "slot_m": hula.slot_width_m,
+            "length_m": hula.finger_length_m, "crown_radius_m": crown,
+            "crown_height_m": hula.finger_height_m + hula.sphere_radius_m,
+            "thickness_m": hula.finger_thickness_m, "bore_radius_m": limit_bore_r, "axial_x_m": x_h,
+            "limit_m": h_lim,
+            "angles_deg": {f"finger_{k + 1:02d}": 360.0 * k / hula.fingers for k in range(hula.fingers)}},
+        "nozzle": {"kind": "footprint", "footprint_u_m": col.worn_length_m,
+                   "footprint_v_m": col.worn_width_m,
+                   "what": "fuel-nozzle tip: the worn footprint, about 4 in around the tip (a 90 deg "
+                           "arc, u) x 0.5 in along the axis (v), reference"},
+        "floating_seal": {"kind": "footprint", "footprint_u_m": fs.contact_length_m,
+                          "footprint_v_m": fs.contact_width_m,
+                          "what": "floating-seal contact: 7.5 in along the seal edge (u) x 0.2 in "
+                                  "across it (v), reference"},
+        "liner_stop": {"kind": "footprint", "footprint_u_m": math.sqrt(st.footprint_area_m2),
+                       "footprint_v_m": math.sqrt(st.footprint_area_m2),
+                       "face_u_m": 2.0 * st.block_half_width_m,
+                       "part_size_m": st.block_thickness_m,
+                       "what": "liner-stop block, loaded fore-aft face: the assumed footprint "
+                               "(stops.footprint_area_m2) as a square, on the block's face "
+                               "(2 x stops.block_half_width_m wide)"},
+    }
     design = {
         "name": spec.name, "description": spec.description,
         "gravity": {"vector_m_s2": g},
@@ -510,7 +552,8 @@ def build_design(spec: CombustorSpec) -> dict:
                  "clock_angle_deg": clock_angle_deg(spec.installation), "assumptions": assumptions,
                  "masses_kg": {"liner": L.mass_kg, "tp": T.mass_kg, "inner_seal": fs.inner.mass_kg,
                                "outer_seal": fs.outer.mass_kg},
-                 "hula_finger_limit_m": h_lim, "hula_plane_x_m": x_h, "pressure_loads": pressure_meta},
+                 "hula_finger_limit_m": h_lim, "hula_plane_x_m": x_h, "pressure_loads": pressure_meta,
+                 "wear_parts": wear_parts},
     }
     return design
 

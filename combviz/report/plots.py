@@ -15,6 +15,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
+from combviz import colormap as cmap
+
 from ._util import MM_PER_IN, N_PER_LBF, fmt
 
 # hula groups first, in the order an engineer reads the ring; other groups get the cycle
@@ -112,7 +114,14 @@ def _levels(d, n: int = 16) -> np.ndarray:
 
 def wear_map_contour(worst_map: dict, *, name: str, limit_mm: float | None = None,
                      title: str = "") -> Figure:
-    """Filled contour of a wear map: u, v in mm, depth in µm, with a colour bar."""
+    """A wear map: a map of a part (``part``, combviz.wear.partmaps) drawn on the part
+    (combviz.report.wearmaps); any other map as a filled contour (u, v in mm, depth in µm) on
+    the wear colour scale (unworn neutral)."""
+    if worst_map.get("part") is not None:
+        from .wearmaps import finger_map
+
+        if worst_map["part"]["kind"] == "crown":
+            return finger_map(worst_map, title=title)
     uu, vv, d = _map_arrays(worst_map)
     du, dv = np.ptp(uu) if uu.size else 1.0, np.ptp(vv) if vv.size else 1.0
     ratio = du / dv if dv > 0 and du > 0 else 1.0
@@ -121,7 +130,10 @@ def wear_map_contour(worst_map: dict, *, name: str, limit_mm: float | None = Non
     w = float(np.clip(h * 0.9 * ratio + 2.2, 5.0, 11.0)) if not wide else 10.0
     fig = _figure(w, h)
     ax = fig.add_subplot()
-    cs = ax.contourf(uu, vv, d, levels=_levels(d, 20), cmap="inferno_r")
+    lv = _levels(d, 20)
+    if lv[0] > 0 or not d.count():  # the scale starts at unworn (0: neutral)
+        lv = np.concatenate([[0.0], lv[lv > 0]]) if (lv > 0).any() else lv
+    cs = ax.contourf(uu, vv, d, levels=lv, cmap=cmap.mpl_cmap(over=False))
     cb = fig.colorbar(cs, ax=ax, location="bottom" if wide else "right",
                       shrink=0.8 if wide else 1.0, aspect=40 if wide else 20)
     cb.set_label("wear depth (µm)   [25.4 µm = 0.001 in]")
@@ -144,8 +156,15 @@ def wear_map_contour(worst_map: dict, *, name: str, limit_mm: float | None = Non
 
 
 def wear_map_surface(worst_map: dict, *, name: str, title: str = "") -> Figure:
-    """3D surface of a wear map (depth drawn downwards, as a worn scar)."""
+    """3D surface of a wear map: a crowned part's map as the part after wear (the crown with
+    the flat land cut into it, combviz.report.wearmaps); any other map as its depth drawn
+    downwards."""
     from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3d projection)
+
+    if (worst_map.get("part") or {}).get("kind") == "crown":
+        from .wearmaps import finger_surface
+
+        return finger_surface(worst_map, title=title)
 
     uu, vv, d = _map_arrays(worst_map)
     fig = _figure(7, 5.5)
@@ -153,7 +172,8 @@ def wear_map_surface(worst_map: dict, *, name: str, title: str = "") -> Figure:
     lv = _levels(d)
     z = -d.filled(np.nan)
     rs, cs_ = max(1, uu.shape[0] // 80), max(1, uu.shape[1] // 80)
-    surf = ax.plot_surface(uu, vv, z, cmap="inferno", vmin=-lv[-1], vmax=-lv[0],
+    surf = ax.plot_surface(uu, vv, z, cmap=cmap.mpl_cmap(over=False).reversed(),
+                           vmin=-lv[-1], vmax=-max(lv[0], 0.0),
                            rstride=rs, cstride=cs_, linewidth=0, antialiased=True)
     du, dv = float(np.ptp(uu)) or 1.0, float(np.ptp(vv)) or 1.0
     big = max(du, dv)

@@ -8,7 +8,7 @@ import numpy as np
 
 from combviz.fileio import atomic_save_figure, atomic_write_text
 
-from . import plots
+from . import plots, wearmaps
 from ._util import (
     DASH,
     DRIVER_MEANING,
@@ -31,6 +31,8 @@ FIGURES = {
     "surface": "worst_finger_surface.png",
     "series": "finger1_timeseries.png",
     "zoom": "finger1_timeseries_zoom.png",
+    "ring": "hula_ring_map.png",
+    "parts": "part_wear_maps.png",
 }
 ZOOM_CYCLES = 5  # the zoom shows the last cycles when the record holds many more
 
@@ -367,9 +369,61 @@ def _finger_section(summary: dict, volumes: dict, worst: str, written: dict) -> 
     return out
 
 
-def _map_section(summary: dict, worst: str, worst_map, written: dict) -> list[str]:
-    if worst_map is None:
+def _part_maps_lines(wear_maps: dict | None, written: dict) -> list[str]:
+    """The maps shaped like the parts: what each shows, its peak against the table's depth,
+    the limit as it reads and the sanity errors (a peak deeper than the part)."""
+    parts = {k: m["part"] for k, m in (wear_maps or {}).items() if m.get("part")}
+    if not parts:
         return []
+    out = []
+    if "ring" in written:
+        out += ["### The hula ring, unwrapped", "",
+                "Every finger to scale on its outline (angle around the seal against the axial "
+                "position); blue outline: the scar reaches the finger's edges (the limit).", "",
+                f"![Hula ring wear map]({written['ring']})", ""]
+    if "parts" in written:
+        out += ["### Fuel nozzle, liner stops, floating seals", "",
+                "Each junction's worn volume over its footprint, the depth the table gives.", "",
+                f"![Footprint wear maps]({written['parts']})", ""]
+    rows = []
+    for k, p in parts.items():
+        if p["kind"] == "crown" and k != max(
+                (kk for kk, pp in parts.items() if pp["kind"] == "crown"),
+                key=lambda kk: parts[kk]["peak_depth_m"]):
+            continue  # one finger row (the deepest); the ring shows them all
+        lim = p.get("limit_m")
+        rows.append([f"`{k}`", p["shows"], depth_dual(1e3 * p["peak_depth_m"]),
+                     depth_dual(None if p["table_depth_m"] is None else 1e3 * p["table_depth_m"]),
+                     depth_dual(None if lim is None else 1e3 * lim),
+                     "**reached**" if p["limit_reached"] else "not reached",
+                     "; ".join(p.get("errors") or []) or "ok"])
+    out += ["What each map shows (the deepest finger, the nozzle, stops and seals):", "",
+            md_table(["map", "shows", "map peak", "table depth", "limit", "limit reached", "check"],
+                     rows)]
+    errs = [e for p in parts.values() for e in p.get("errors") or []]
+    if errs:
+        out += ["**Wear-map errors** (a peak deeper than the part: the wear model does not hold "
+                "there):", ""] + [f"- {e}" for e in errs] + [""]
+    return out
+
+
+def _map_section(summary: dict, worst: str, worst_map, written: dict,
+                 wear_maps: dict | None = None) -> list[str]:
+    if worst_map is None:
+        return _part_maps_lines(wear_maps, written)
+    part = worst_map.get("part")
+    if part is not None and part["kind"] == "crown":
+        out = [f"## Wear maps: the worst finger (`{worst}`)", "",
+               part["shows"] + ". " + part["limit_criterion"] + ": "
+               + (f"the scar spans {100 * part['scar_share_of_width']:.0f} % of the finger's "
+                  "width, " + ("**past the limit**" if part["limit_reached"]
+                               else "within the limit") + ".")]
+        out += ["", "The 3D view shows the finger after wear: the flat land the TP bore cut "
+                "into the crown.", ""]
+        for key, alt in (("contour", "Wear map"), ("surface", "Worn crown")):
+            if key in written:
+                out += [f"![{alt} of {worst}]({written[key]})", ""]
+        return out + _part_maps_lines(wear_maps, written)
     d = np.asarray(worst_map["depth_m"], dtype=float)
     u = np.asarray(worst_map["u_m"], dtype=float)
     v = np.asarray(worst_map["v_m"], dtype=float)
@@ -393,7 +447,7 @@ def _map_section(summary: dict, worst: str, worst_map, written: dict) -> list[st
     for key, alt in (("contour", "Wear depth contour"), ("surface", "Worn surface")):
         if key in written:
             out += [f"![{alt} of {worst}]({written[key]})", ""]
-    return out
+    return out + _part_maps_lines(wear_maps, written)
 
 
 def _series_section(series, written: dict) -> list[str]:
@@ -419,7 +473,8 @@ def _series_section(series, written: dict) -> list[str]:
 
 def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, float],
                  worst_finger: str, worst_map: dict | None,
-                 finger1_series: dict | None, title: str) -> Path:
+                 finger1_series: dict | None, title: str,
+                 wear_maps: dict | None = None) -> Path:
     """Write ``out_dir/report.md`` and its PNG figures beside it; return the report's path.
 
     ``summary``: a run summary (see combviz.report).  ``finger_volumes_mm3``: finger contact
@@ -454,6 +509,16 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
                                                title=f"{title}: worn surface of {worst_finger}"))
     else:
         worst_map = None
+    if wear_maps:  # the maps shaped like the parts (combviz.wear.partmaps)
+        parts = {k: m for k, m in wear_maps.items() if m.get("part")}
+        if any(m["part"]["kind"] == "crown" for m in parts.values()):
+            save("ring", wearmaps.ring_map(
+                parts, groups={k: (contacts.get(k) or {}).get("group") for k in parts},
+                title=f"{title}: hula ring wear, unwrapped"))
+        fig = wearmaps.footprint_maps(parts, title=f"{title}: nozzle, stop and seal wear "
+                                      "(each junction's worn volume over its footprint)")
+        if fig is not None:
+            save("parts", fig)
     if finger1_series is not None and np.size(finger1_series.get("t_s", [])):
         win = (number(settings.get("window_start_s")), number(settings.get("window_end_s")))
         name = finger1_series.get("name", "finger_01")
@@ -485,7 +550,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     lines += _ensemble_section(summary)
     lines += _motion_section(summary)
     lines += _finger_section(summary, volumes, worst_finger, written)
-    lines += _map_section(summary, worst_finger, worst_map, written)
+    lines += _map_section(summary, worst_finger, worst_map, written, wear_maps)
     lines += _series_section(finger1_series, written)
     assumptions = summary.get("assumptions") or []
     if assumptions:

@@ -48,6 +48,7 @@ from combviz.wear import driver as drv
 from combviz.wear import geometry as geo
 from combviz.wear.hardness import DEFAULT_HARDNESS_PA, DEFAULT_HARDNESS_SOURCE, resolve_hardness
 from combviz.wear.maps import deposit
+from combviz.wear.partmaps import build_part_maps
 
 if TYPE_CHECKING:
     from combviz.engine.sim import Results
@@ -466,6 +467,8 @@ def analyse(res: Results) -> WearResult:
             "map_body": map_body,
             "surf": surf,
             "map_points": map_pts,
+            "rub_uv": rub_uv,
+            "slip_uv": slip_uv,
         }
 
     # ------------------------------------------------------------------ junctions
@@ -688,6 +691,8 @@ def analyse(res: Results) -> WearResult:
         if w.map is not None:
             key = w.map.surface or r["contact"]
             r["map"] = key
+    # the maps of the parts the design describes (combustor template): shaped like the parts
+    build_part_maps(design, rows, jout, out.maps, samples, t, service_h, out.warnings)
     for r in rows:  # the contact's junction and component readings beside its own depth
         c = cout.get(r["component"]) or {}
         r["junction_wear_depth_mm"] = jout[r["junction"]]["wear_depth_mm"]

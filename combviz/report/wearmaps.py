@@ -1,0 +1,341 @@
+"""Wear-map figures shaped like the parts (maps with a ``part`` entry, built by
+``combviz.wear.partmaps``): a hula finger's map on its outline with its crown, the scar and
+the limit as it reads; its worn crown in 3D (a flat land cut into the arch); the unwrapped ring
+of every finger; the nozzle, stop and floating-seal footprints.  One colour scale everywhere
+(``combviz.colormap``: perceptually uniform, unworn = neutral light grey, past the limit blue).
+
+Plain data in, a matplotlib ``Figure`` out (Agg canvas, no pyplot).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, FancyArrowPatch, Rectangle
+
+from combviz import colormap as cmap
+from combviz.wear.partmaps import crown_surface
+
+from ._util import MM_PER_IN, fmt
+
+SLOT_FACE = "#d9d9d9"
+
+
+def _figure(w: float, h: float) -> Figure:
+    fig = Figure(figsize=(w, h), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _edges(c: np.ndarray) -> np.ndarray:
+    """Cell edges of equally spaced cell centres."""
+    c = np.asarray(c, float)
+    if c.size < 2:
+        return np.array([c[0] - 0.5, c[0] + 0.5]) if c.size else np.array([0.0, 1.0])
+    d = c[1] - c[0]
+    return np.concatenate([c - 0.5 * d, [c[-1] + 0.5 * d]])
+
+
+def _norm(limit_mm: float | None, peak_mm: float) -> Normalize:
+    top = limit_mm if limit_mm else (peak_mm if peak_mm > 0 else 1.0)
+    return Normalize(0.0, top)
+
+
+def _depth_bar(fig, mappable, ax, *, limit_mm, **kw):
+    cb = fig.colorbar(mappable, ax=ax, extend="max" if limit_mm else "neither", **kw)
+    cb.set_label("wear depth (mm)" + (f"; blue: past the {fmt(limit_mm)} mm limit"
+                                      if limit_mm else "")
+                 + f"   [1 mm = {1 / MM_PER_IN:.4f} in]")
+    return cb
+
+
+def _arrow(ax, xy, d, length, text, color="black"):
+    x0, y0 = xy
+    ax.add_patch(FancyArrowPatch((x0 - 0.5 * length * d[0], y0 - 0.5 * length * d[1]),
+                                 (x0 + 0.5 * length * d[0], y0 + 0.5 * length * d[1]),
+                                 arrowstyle="<|-|>", mutation_scale=9, lw=1.0, color=color))
+    ax.annotate(text, (x0, y0), xytext=(0, -11), textcoords="offset points", ha="center",
+                va="top", fontsize=7, color=color)
+
+
+def _stroke_text(p: dict) -> str:
+    return (f"rubbing {p['rubbing']}, stroke {fmt(1e6 * p['rubbing_stroke_m'])} µm "
+            f"(slip {fmt(1e6 * p['slip_stroke_m'])} µm; contact path on this face "
+            f"{fmt(1e6 * p['path_stroke_m'])} µm)")
+
+
+# --------------------------------------------------------------------------- one finger
+
+
+def scar_outline(centre, direction, stroke: float, radius: float, n: int = 181):
+    """(u, v) of the edge of a disc of ``radius`` swept along ``stroke`` (a stadium)."""
+    d = np.asarray(direction, float)
+    d = d / (np.linalg.norm(d) or 1.0)
+    ang0 = math.atan2(d[1], d[0])
+    a1 = np.linspace(-0.5 * math.pi, 0.5 * math.pi, n) + ang0
+    a2 = a1 + math.pi
+    c1 = np.asarray(centre, float) + 0.5 * stroke * d
+    c2 = np.asarray(centre, float) - 0.5 * stroke * d
+    pts = np.concatenate([c1 + radius * np.c_[np.cos(a1), np.sin(a1)],
+                          c2 + radius * np.c_[np.cos(a2), np.sin(a2)]])
+    pts = np.vstack([pts, pts[:1]])
+    return pts[:, 0], pts[:, 1]
+
+
+
+def finger_map(m: dict, *, title: str = "") -> Figure:
+    """A hula finger's wear map on the finger: outline (width, length, the slots to its
+    neighbours), the unworn crown's height contours, the flat land worn into it (colour: depth),
+    the limit as it reads (the scar reaching the finger's edges), the rubbing direction."""
+    p = m["part"]
+    u = np.asarray(m["u_m"], float) * 1e3
+    v = np.asarray(m["v_m"], float) * 1e3
+    d = np.asarray(m["depth_m"], float) * 1e3
+    w, L = 1e3 * p["finger_width_m"], 1e3 * p["finger_length_m"]
+    lim = None if p["limit_m"] is None else 1e3 * p["limit_m"]
+    fig = _figure(6.4, 7.6)
+    ax = fig.add_subplot()
+    cm = cmap.mpl_cmap()
+    pc = ax.pcolormesh(_edges(u), _edges(v), d.T, cmap=cm, norm=_norm(lim, float(d.max())),
+                       shading="flat")
+    _depth_bar(fig, pc, ax, limit_mm=lim, location="bottom", shrink=0.9, aspect=35)
+    # slots: beyond the finger's edges
+    half_pitch = 0.5 * (u[-1] - u[0] + (u[1] - u[0]))
+    for x0 in (-half_pitch, 0.5 * w):
+        ax.add_patch(Rectangle((x0, -0.5 * L), half_pitch - 0.5 * w, L, facecolor=SLOT_FACE,
+                               edgecolor="none", hatch="///", zorder=2))
+    ax.add_patch(Rectangle((-0.5 * w, -0.5 * L), w, L, fill=False, lw=1.4, edgecolor="black",
+                           zorder=4, label=f"finger outline {w:.2f} × {L:.1f} mm (slots hatched)"))
+    # the unworn crown's height below its top
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    z0 = -1e3 * crown_surface(uu * 1e-3, vv * 1e-3, radius_m=p["crown_radius_m"],
+                              height_m=p["crown_height_m"])
+    lv = [x for x in (0.5, 1, 2, 4, 6, 8) if x < 1e3 * p["crown_height_m"]]
+    cs = ax.contour(uu, vv, z0, levels=lv, colors="0.45", linewidths=0.6, linestyles=":",
+                    zorder=3)
+    ax.clabel(cs, fmt=lambda x: f"{x:g}", fontsize=6, inline=True)
+    ax.plot([], [], ls=":", color="0.45", lw=0.8,
+            label=f"unworn crown, mm below its top (R {fmt(1e3 * p['crown_radius_m'])} mm)")
+    c = np.asarray(p["centre_uv_m"]) * 1e3
+    if d.max() > 0:  # the scar's edge: the land (radius rho) swept along the contact's path
+        su, sv = scar_outline(c, np.asarray(p["path_direction_uv"]), 1e3 * p["path_stroke_m"],
+                              1e3 * p["land_radius_m"])
+        ax.plot(su, sv, color="black", lw=1.0, zorder=5,
+                label=f"scar: flat land {1e3 * p['scar_u_extent_m']:.2f} mm wide "
+                      f"({100 * p['scar_share_of_width']:.0f} % of the finger's width)")
+    reached = p["limit_reached"]
+    edge_col = np.array(cmap.OVER_RGB) / 255.0
+    ax.add_patch(Circle(c, 0.5 * w, fill=False, ls="--", lw=1.0, edgecolor=edge_col, zorder=5))
+    ax.plot([], [], ls="--", color=edge_col, lw=1.0,
+            label=f"limit: scar reaching the edges (depth {fmt(lim)} mm)")
+    for side, x in (("low_u", -0.5 * w), ("high_u", 0.5 * w)):
+        if p["edges_reached"][side]:
+            ax.plot([x, x], [-0.5 * L, 0.5 * L], color=edge_col, lw=3.0, zorder=6)
+    _arrow(ax, (0.0, -0.5 * L + 0.09 * L), p["rubbing_direction_uv"], 0.25 * w,
+           f"rubbing {p['rubbing']}, stroke {fmt(1e6 * p['rubbing_stroke_m'])} µm "
+           "(arrow not to scale)")
+    peak = float(d.max())
+    if peak > 0:
+        same = (p["table_depth_m"] is not None
+                and abs(peak - 1e3 * p["table_depth_m"]) <= 1e-3 * max(peak, 1e-9))
+        ax.annotate(f"deepest {fmt(peak)} mm ({fmt(peak / MM_PER_IN)} in)"
+                    + (" = the table's depth" if same else
+                       f"; table {fmt(1e3 * (p['table_depth_m'] or 0))} mm"),
+                    (c[0], c[1] + 1e3 * p["land_radius_m"]), xytext=(0, 6),
+                    textcoords="offset points", ha="center", va="bottom", fontsize=8,
+                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "alpha": 0.85, "lw": 0},
+                    zorder=7)
+    ax.set_xlim(u[0] - 0.5 * (u[1] - u[0]), u[-1] + 0.5 * (u[1] - u[0]))
+    ax.set_ylim(-0.5 * L, 0.5 * L)
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"{p['u_name']} (mm; 0 = the finger's centre line)")
+    ax.set_ylabel(f"{p['v_name']} (mm; 0 = the crown, + downstream)")
+    verdict = ("the scar reaches the finger's edges: past the limit" if reached else
+               f"the scar spans {100 * p['scar_share_of_width']:.0f} % of the finger's width: "
+               "within the limit")
+    ax.set_title((title or f"Wear of {p['junction']}") + f"\n{verdict}", fontsize=10)
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.11), fontsize=7, frameon=False)
+    return fig
+
+
+def finger_surface(m: dict, *, title: str = "") -> Figure:
+    """The finger's crown after wear, in 3D to scale: the arch of radius R over the finger
+    (width x length) with the flat land the bore cut into it, coloured by depth (unworn
+    neutral); the unworn crown's centre lines dashed."""
+    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3d projection)
+
+    p = m["part"]
+    u = np.asarray(m["u_m"], float)
+    v = np.asarray(m["v_m"], float)
+    d = np.asarray(m["depth_m"], float)
+    w = p["finger_width_m"]
+    keep = np.abs(u) <= 0.5 * w + 1e-12
+    u, d = u[keep], d[keep]
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    z0 = crown_surface(uu, vv, radius_m=p["crown_radius_m"], height_m=p["crown_height_m"])
+    z = z0 - d
+    lim = p["limit_m"] or max(float(d.max()), 1e-9)
+    cols = cmap.mpl_cmap()(np.where(d > lim, 1.5, d / lim))
+    fig = _figure(7.2, 6.0)
+    ax = fig.add_subplot(projection="3d")
+    rs, cs_ = max(1, uu.shape[0] // 60), max(1, uu.shape[1] // 90)
+    ax.plot_surface(1e3 * uu, 1e3 * vv, 1e3 * z, facecolors=cols, rstride=rs, cstride=cs_,
+                    linewidth=0, antialiased=False, shade=True)
+    i0 = int(np.argmin(np.abs(u)))
+    ax.plot(np.zeros_like(v), 1e3 * v, 1e3 * z0[i0], "k--", lw=0.7, zorder=10)
+    j0 = int(np.argmin(np.abs(v)))
+    ax.plot(1e3 * u, np.zeros_like(u), 1e3 * z0[:, j0], "k--", lw=0.7, zorder=10)
+    ax.set_box_aspect((1e3 * w, 1e3 * (v[-1] - v[0]), 1e3 * p["crown_height_m"] * 1.6))
+    ax.set_xlabel(f"{p['u_name']} (mm)", fontsize=8)
+    ax.set_ylabel(f"{p['v_name']} (mm)", fontsize=8)
+    ax.set_zlabel("height (mm)", fontsize=8)
+    ax.view_init(elev=28, azim=-58)
+    sm = cmap.mpl_cmap()
+    from matplotlib.cm import ScalarMappable
+
+    mappable = ScalarMappable(norm=Normalize(0.0, 1e3 * lim), cmap=sm)
+    _depth_bar(fig, mappable, ax, limit_mm=1e3 * p["limit_m"] if p["limit_m"] else None,
+               shrink=0.6, pad=0.1)
+    ax.set_title((title or f"Worn crown of {p['junction']}")
+                 + f"\nflat land {fmt(1e3 * p['scar_u_extent_m'])} mm wide, "
+                   f"{fmt(1e3 * p['cut_depth_m'])} mm deep (dashed: the unworn crown)",
+                 fontsize=10)
+    return fig
+
+
+# --------------------------------------------------------------------------- the ring
+
+
+def ring_map(maps: dict, *, groups: dict[str, str] | None = None, title: str = "") -> Figure:
+    """Every finger of the hula ring unwrapped in one image, to scale (1 mm around = 1 mm
+    axially), in two rows (0-180 and 180-360 deg): angle around the seal (from the top,
+    clockwise looking downstream) against the axial position; each finger's outline and the
+    slots between them, its scar coloured by depth on one scale, the fingers whose scar reaches
+    their edges (past the limit) outlined in blue."""
+    fingers = sorted(((k, m) for k, m in maps.items()
+                      if (m.get("part") or {}).get("kind") == "crown"
+                      and m["part"].get("angle_deg") is not None),
+                     key=lambda km: km[1]["part"]["angle_deg"])
+    fig = _figure(15.0, 4.4)
+    if not fingers:
+        ax = fig.add_subplot()
+        ax.text(0.5, 0.5, "no hula fingers", ha="center", transform=ax.transAxes)
+        return fig
+    axes = fig.subplots(2, 1)
+    p0 = fingers[0][1]["part"]
+    r_mm = 1e3 * p0["bore_radius_m"]
+    lim = None if p0["limit_m"] is None else 1e3 * p0["limit_m"]
+    peak = max(float(np.max(m["depth_m"])) for _, m in fingers) * 1e3
+    norm = _norm(lim, peak)
+    cm = cmap.mpl_cmap()
+    edge_col = np.array(cmap.OVER_RGB) / 255.0
+    L = 1e3 * p0["finger_length_m"]
+    half_pitch_deg = math.degrees(0.5 * p0["pitch_m"] / p0["bore_radius_m"])
+    pc = None
+    n_reached = 0
+    for row, ax in enumerate(axes):
+        lo, hi = 180.0 * row - half_pitch_deg, 180.0 * (row + 1) - half_pitch_deg
+        ax.set_facecolor(SLOT_FACE)
+        for k, m in fingers:
+            p = m["part"]
+            phi = p["angle_deg"]
+            if not lo <= phi < hi:
+                continue
+            u = np.asarray(m["u_m"], float)
+            v = np.asarray(m["v_m"], float) * 1e3
+            ang = phi + np.degrees(_edges(u) / p["bore_radius_m"])
+            pc = ax.pcolormesh(ang, _edges(v), 1e3 * np.asarray(m["depth_m"]).T, cmap=cm,
+                               norm=norm, shading="flat")
+            half = math.degrees(0.5 * p["finger_width_m"] / p["bore_radius_m"])
+            reached = p["limit_reached"]
+            n_reached += reached
+            ax.add_patch(Rectangle((phi + half, -0.5 * L), 2 * (half_pitch_deg - half), L,
+                                   facecolor=SLOT_FACE, edgecolor="none", zorder=2.5))
+            ax.add_patch(Rectangle((phi - half, -0.5 * L), 2 * half, L, fill=False,
+                                   edgecolor=edge_col if reached else "black",
+                                   lw=2.2 if reached else 0.6, zorder=3))
+            lab = k.split("_")[-1]
+            g = (groups or {}).get(k)
+            if g:
+                lab += "\n" + g.replace("hula_", "")[:1].upper()
+            ax.text(phi, 0.5 * L + 1.0, lab, ha="center", va="bottom", fontsize=6)
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(-0.5 * L, 0.5 * L)
+        ax.set_aspect(180.0 / (math.pi * r_mm))  # 1 mm around the ring = 1 mm axially
+        ax.set_xticks(np.arange(180 * row, 180 * (row + 1) + 1, 22.5))
+        ax.tick_params(labelsize=7)
+        ax.set_ylabel("axial (mm)", fontsize=8)
+    axes[-1].set_xlabel("angle around the seal (deg from the top, clockwise looking "
+                        "downstream); to scale: 1 mm around = 1 mm axially", fontsize=8)
+    _depth_bar(fig, pc, list(axes), limit_mm=lim, location="right", shrink=0.9, aspect=20)
+    fig.suptitle((title or "Hula ring wear, unwrapped")
+                 + f": {len(fingers)} fingers, {n_reached} with the scar reaching their edges "
+                   "(blue outline: past the limit)"
+                 + ("; letters: group (T top, S side, B bottom, O oblique)" if groups else ""),
+                 fontsize=10)
+    return fig
+
+
+# --------------------------------------------------------------------------- footprints
+
+
+def footprint_maps(maps: dict, *, title: str = "") -> Figure | None:
+    """The footprint parts' maps (fuel nozzle, liner stops, floating seals): each junction's
+    face with its footprint worn to the table's depth, coloured on one scale as a fraction of its
+    own limit; the contacts' positions and the rubbing direction."""
+    items = [(k, m) for k, m in maps.items() if (m.get("part") or {}).get("kind") == "footprint"]
+    if not items:
+        return None
+    order = {"nozzle": 0, "liner_stop": 1, "floating_seal": 2}
+    items.sort(key=lambda km: (order.get(km[1]["part"]["component"], 9), km[0]))
+    n = len(items)
+    ncol = 2
+    nrow = math.ceil(n / ncol)
+    fig = _figure(12.0, 2.6 * nrow + 1.2)
+    axes = fig.subplots(nrow, ncol, squeeze=False)
+    cm = cmap.mpl_cmap()
+    norm = Normalize(0.0, 1.0)
+    pc = None
+    for ax, (k, m) in zip(axes.flat, items, strict=False):
+        p = m["part"]
+        u = np.asarray(m["u_m"], float) * 1e3
+        v = np.asarray(m["v_m"], float) * 1e3
+        d = np.asarray(m["depth_m"], float)
+        lim = p["limit_m"]
+        frac = d / lim if lim else d / max(float(d.max()), 1e-30)
+        # the face unworn, the footprint drawn exactly (the map's cells hold its covered share)
+        pc = ax.pcolormesh(_edges(u), _edges(v), np.zeros_like(frac).T, cmap=cm, norm=norm,
+                           shading="flat")
+        fu, fv = (1e3 * x for x in p["footprint_m"])
+        c = np.asarray(p["centre_uv_m"]) * 1e3
+        f = float(p["uniform_depth_m"] / lim) if lim else 1.0
+        ax.add_patch(Rectangle((c[0] - 0.5 * fu, c[1] - 0.5 * fv), fu, fv,
+                               facecolor=cm(f if f <= 1 else 2.0), lw=0.9, edgecolor="black"))
+        pts = np.asarray(p["contact_uv_m"]) * 1e3
+        ax.plot(pts[:, 0], pts[:, 1], "kx", ms=4, mew=0.8)
+        depth = 1e3 * p["uniform_depth_m"]
+        txt = f"{k}: {fmt(depth)} mm (= table)"
+        if lim:
+            txt += f", limit {fmt(1e3 * lim)} mm" + (" — past it" if p["limit_reached"] else "")
+        if p.get("part_size_m"):
+            txt += f"; of the {fmt(1e3 * p['part_size_m'])} mm part"
+        ax.set_title(txt + "\n" + _stroke_text(p), fontsize=7)
+        for e in p.get("errors") or []:
+            ax.text(0.5, 0.5, "ERROR: deeper than the part", transform=ax.transAxes,
+                    ha="center", color="red", fontsize=9, weight="bold")
+            del e
+        ax.set_xlabel(f"{p['u_name']} (mm)", fontsize=7)
+        ax.set_ylabel(f"{p['v_name']} (mm)", fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.set_aspect("equal" if p["component"] != "floating_seal" else "auto")
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    cb = fig.colorbar(pc, ax=axes, location="bottom", shrink=0.6, aspect=40, extend="max")
+    cb.set_label("wear depth / the component's wear limit (blue: past it); unworn: light grey")
+    fig.suptitle(title or "Wear of the footprint parts: the junction's worn volume over its "
+                 "footprint (the table's depth); x: the contacts", fontsize=10)
+    return fig

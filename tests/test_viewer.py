@@ -337,7 +337,10 @@ def test_contact_arrows_start_on_body_a_and_scale_with_force():
 
 def test_colormap_heatmap_and_map_points():
     c = sc.colormap(np.array([0.0, 1.0, 2.0, np.nan]))
-    assert c.dtype == np.uint8 and c[0].tolist() == [68, 1, 84] and c[1].tolist() == [253, 231, 37]
+    from combviz import colormap
+
+    lo, hi = colormap.rgb_uint8(0.0).tolist(), colormap.rgb_uint8(1.0).tolist()
+    assert c.dtype == np.uint8 and c[0].tolist() == lo and c[1].tolist() == hi
     assert c[2].tolist() == c[1].tolist() and c[3].tolist() == c[0].tolist()
     m = {"u_m": np.array([-0.01, 0.0, 0.01]), "v_m": np.array([-0.005, 0.005]),
          "depth_m": np.array([[0.0, 1e-4], [5e-4, 0.0], [0.0, 0.0]]), "body": "liner",
@@ -346,7 +349,7 @@ def test_colormap_heatmap_and_map_points():
     assert pts.shape == (3, 2, 3) and pts[2, 1] == pytest.approx([1.005, 0.01, 0.2])
     per_body, vmax = sc.heatmap({"f": m})
     p, col = per_body["liner"]
-    assert vmax == 5e-4 and len(p) == 2 and col[-1].tolist() == [253, 231, 37]
+    assert vmax == 5e-4 and len(p) == 2 and col[-1].tolist() == hi
     assert sc.heatmap({"f": {**m, "depth_m": np.zeros((3, 2))}}) == ({}, 0.0)
     cyl = {**m, "projection": "cylinder", "axis_point_m": [0.0, 0.0, 0.0],
            "origin_m": [0.0, 0.0, 0.2], "u_axis": [0.0, -1.0, 0.0]}

@@ -301,12 +301,10 @@ def rotate_into(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 # --------------------------------------------------------------------------- colours
 
-# a perceptual ramp (viridis stops); depth 0 draws as light grey ("unworn")
-_RAMP = np.array([
-    [68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37],
-], dtype=float)
-UNWORN_RGBA = (200, 200, 200, 255)
-OVER_LIMIT_RGBA = (220, 30, 30, 255)
+# the wear scale of every combviz figure (combviz.colormap): perceptually uniform, unworn
+# neutral light grey; past the scale (the wear limit) blue, off the ramp
+UNWORN_RGBA = (243, 243, 243, 255)
+OVER_LIMIT_RGBA = (40, 90, 210, 255)
 
 
 def pack_rgba(rgba: np.ndarray) -> np.ndarray:
@@ -321,14 +319,14 @@ def unpack_rgba(packed: np.ndarray) -> np.ndarray:
 
 
 def wear_colors(depth_m: np.ndarray, scale_m: float) -> np.ndarray:
-    """Per-vertex colours (packed Rgba32) of wear depths: 0 -> grey, (0, scale] along the
-    ramp, above ``scale_m`` (e.g. the component's wear limit) red."""
+    """Per-vertex colours (packed Rgba32) of wear depths: 0 -> neutral light grey, (0, scale]
+    along the wear scale (combviz.colormap), above ``scale_m`` (e.g. the component's wear limit)
+    blue."""
+    from combviz import colormap
+
     d = np.asarray(depth_m, float)
     f = d / scale_m if scale_m > 0 else np.zeros_like(d)
-    x = np.clip(f, 0.0, 1.0) * (len(_RAMP) - 1)
-    i = np.minimum(np.floor(x).astype(int), len(_RAMP) - 2)
-    w = (x - i)[..., None]
-    rgb = _RAMP[i] * (1 - w) + _RAMP[i + 1] * w
+    rgb = colormap.rgb_float(f) * 255.0
     rgba = np.concatenate([rgb, np.full(d.shape + (1,), 255.0)], axis=-1)
     rgba[d <= 0] = UNWORN_RGBA
     rgba[f > 1.0] = OVER_LIMIT_RGBA

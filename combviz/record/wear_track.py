@@ -17,7 +17,10 @@ window is the run's final wear map (to within the recording's sampling), and the
 is the share of it deposited by the samples up to t.  Each contact's numeric depth at t is its
 component's depth model applied to the volume so far (the crowned fingers' cap height grows as
 sqrt(volume)); the map's patch keeps the final radius throughout (the map's shape is the final
-scar's, its depth grows with the deposits).
+scar's, its depth grows with the deposits).  A map of a part the design describes
+(``meta["wear_parts"]``: the combustor's fingers, nozzle, stops, seals) is drawn in every frame
+as ``combviz.wear.partmaps`` draws the final map, at the junction's volume so far: a finger's
+crown cut flat to the cap of that volume (the land grows), a footprint at V / A.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from combviz.wear import geometry as geo
 from combviz.wear.analysis import uv_velocity
 from combviz.wear.hardness import resolve_hardness
 from combviz.wear.maps import deposit
+from combviz.wear.partmaps import principal_direction, render_part, stroke_along
 
 DEFAULT_PATCH_RADIUS_M = 1e-3
 
@@ -229,6 +233,7 @@ class WearTrack:
         scale[ok] = vols[ok] / totals[ok]
         radii, profiles = self._patches(vols, patch_radii_m)
         depth = {k: np.zeros(s.cells) for k, s in self.surfaces.items()}
+        parts = self._part_surfaces(frames)
         vol_so_far = np.zeros(len(self.tracked))
         for f in frames:
             changed: set[str] = set()
@@ -236,11 +241,20 @@ class WearTrack:
                 tr = self.tracked[j]
                 w = np.array(list(cell.values())) * scale[j]
                 vol_so_far[j] += w.sum()
-                if tr.map_key is None or w.sum() <= 0:
+                if tr.map_key is None or w.sum() <= 0 or tr.map_key in parts:
                     continue
                 uv = np.array(list(cell.keys()), dtype=float) * tr.quant_m
                 deposit(depth[tr.map_key], tr.def_surf, uv, w, radii[j], profile=profiles[j])
                 changed.add(tr.map_key)
+            for key, pt in parts.items():  # a part's map: its shape at the volume so far
+                v_now = float(sum(vol_so_far[j] for j in pt["members"]))
+                if v_now <= pt["last"]:
+                    continue
+                pt["last"] = v_now
+                depth[key] = render_part(pt["spec"], pt["component"], *pt["uv"],
+                                         centre=pt["centre"], direction=pt["direction"],
+                                         stroke_m=pt["stroke"], volume_m3=v_now)
+                changed.add(key)
             t = min(self.window_start_s + (f + 1) * self.frame_s, self.t_last)
             yield Frame(
                 t_s=t,
@@ -249,6 +263,50 @@ class WearTrack:
                 depth_m={tr.name: geo.depth_from_volume(float(vol_so_far[j]), tr.component)
                          for j, tr in enumerate(self.tracked)},
             )
+
+    def _part_surfaces(self, frames: list[int]) -> dict[str, dict]:
+        """Map surfaces that show one junction of a part the design describes
+        (``meta["wear_parts"]``, combviz.wear.partmaps): drawn in every frame as the part's worn
+        surface at the junction's volume so far (all its wearing contacts, mapped or not),
+        centred on the deposits, swept along their path, as ``analyse`` draws the final map."""
+        specs = (self.design.meta or {}).get("wear_parts") or {}
+        if not specs:
+            return {}
+        junction = [self.design.contacts[t.name].junction or t.name for t in self.tracked]
+        out: dict[str, dict] = {}
+        for key, surf in self.surfaces.items():
+            mapped = [j for j, t in enumerate(self.tracked) if t.map_key == key]
+            comps = {self.design.contacts[self.tracked[j].name].wear.component for j in mapped}
+            juncs = {junction[j] for j in mapped}
+            if len(comps) != 1 or len(juncs) != 1:
+                continue
+            cname = comps.pop()
+            spec = specs.get(cname)
+            if spec is None:
+                continue
+            jn = juncs.pop()
+            pts, wts, cen = [], [], []
+            for j in mapped:
+                q = self.tracked[j].quant_m
+                pj = [(np.array(k, float) * q, w) for f in frames
+                      for k, w in self._bins.get(f, {}).get(j, {}).items()]
+                if not pj:
+                    continue
+                p = np.array([a for a, _ in pj])
+                w = np.array([b for _, b in pj])
+                pts.append(p)
+                wts.append(w)
+                cen.append(((p * w[:, None]).sum(0) / w.sum(), w.sum()))
+            if not cen:
+                continue
+            centre = sum(c * w for c, w in cen) / sum(w for _, w in cen)
+            lead = int(np.argmax([w.sum() for w in wts]))
+            d = principal_direction(pts[lead], wts[lead])
+            out[key] = {"spec": spec, "component": self.design.components[cname],
+                        "members": [j for j in range(len(self.tracked)) if junction[j] == jn],
+                        "uv": surf.cell_centres(), "centre": centre, "direction": d,
+                        "stroke": stroke_along(pts[lead], d), "last": 0.0}
+        return out
 
     def _patches(self, vols: np.ndarray, given: dict[str, float] | None):
         """Patch radius and profile of each tracked contact, by combviz.wear.analyse's rule."""

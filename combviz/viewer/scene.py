@@ -151,32 +151,27 @@ def contact_arrows(layout: Layout, contacts: np.ndarray, pos: np.ndarray, rots: 
 
 # --------------------------------------------------------------------------- colours
 
-# viridis at 0, 1/8, ..., 1
-_VIRIDIS = np.array([
-    [68, 1, 84], [71, 44, 122], [59, 81, 139], [44, 113, 142], [33, 144, 141],
-    [39, 173, 129], [92, 200, 99], [170, 220, 50], [253, 231, 37],
-], float)
+# the wear scale of every combviz figure (combviz.colormap): perceptually uniform, unworn neutral
 
 
 def colormap(x: np.ndarray) -> np.ndarray:
-    """Values in [0, 1] (clipped; NaN -> 0) -> (n, 3) uint8 viridis colours."""
-    x = np.nan_to_num(np.clip(np.asarray(x, float), 0.0, 1.0))
-    f = x * (len(_VIRIDIS) - 1)
-    i = np.minimum(f.astype(int), len(_VIRIDIS) - 2)
-    t = (f - i)[..., None]
-    c = _VIRIDIS[i] * (1 - t) + _VIRIDIS[i + 1] * t
-    return np.round(c).astype(np.uint8)
+    """Values in [0, 1] (clipped; NaN -> 0) -> (n, 3) uint8 colours of the wear scale
+    (combviz.colormap: 0 = unworn, neutral light grey; darker red-brown deeper)."""
+    from combviz import colormap as wear_cmap
+
+    return wear_cmap.rgb_uint8(x)
 
 
 def legend_html(vmax_mm: float, *, title: str) -> str:
-    stops = ", ".join(f"rgb({r:.0f},{g:.0f},{b:.0f}) {100 * k / 8:.0f}%"
-                      for k, (r, g, b) in enumerate(_VIRIDIS))
+    from combviz import colormap as wear_cmap
+
     mid = 0.5 * vmax_mm
     return (f"<div id='combviz-legend' style='font-size:11px'>{html.escape(title)}"
-            "<div style='height:10px;border-radius:2px;"
-            f"background:linear-gradient(to right, {stops})'>"
+            "<div style='height:10px;border-radius:2px;border:1px solid #bbb;"
+            f"background:linear-gradient(to right, {wear_cmap.css_stops()})'>"
             "</div><div style='display:flex;justify-content:space-between'>"
-            f"<span>0</span><span>{mid:.3g}</span><span>{vmax_mm:.3g} mm</span></div></div>")
+            f"<span>0 (unworn)</span><span>{mid:.3g}</span><span>{vmax_mm:.3g} mm</span>"
+            "</div></div>")
 
 
 # --------------------------------------------------------------------------- wear maps

@@ -302,9 +302,8 @@ def _crown(spec, comp, u, v, p, volume, table) -> dict:
     stroke, d = p["path_stroke_m"], np.asarray(p["path_direction_uv"])
     h = swept_cap_height(volume, radius, stroke)
     rho = land_radius(h, radius)
-    uu, vv = np.meshgrid(u, v, indexing="ij")
-    depth = crown_depth(uu, vv, centre=p["centre_uv_m"], direction=d, stroke_m=stroke,
-                        cut_m=h, radius_m=radius)
+    depth = render_part(spec, comp, u, v, centre=p["centre_uv_m"], direction=d,
+                        stroke_m=stroke, volume_m3=volume)
     width = float(spec["width_m"])
     u_extent = 2 * rho + stroke * abs(float(d[0]))
     v_extent = 2 * rho + stroke * abs(float(d[1]))
@@ -347,7 +346,9 @@ def _footprint(spec, comp, u, v, p, volume, table) -> dict:
     if abs(fu * fv / area - 1.0) > 1e-6:  # keep the table's area: the side across u follows
         fv = area / fu
     depth_m = volume / area
-    depth = footprint_depth(u, v, centre=p["centre_uv_m"], size_m=(fu, fv), depth_m=depth_m)
+    depth = render_part(spec, comp, u, v, centre=p["centre_uv_m"],
+                        direction=p["path_direction_uv"], stroke_m=p["path_stroke_m"],
+                        volume_m3=volume)
     part_size = comp.part_size_m if comp.part_size_m is not None else spec.get("part_size_m")
     shows = (f"{p['junction']}: the junction's worn volume ({1e9 * volume:.4g} mm³ after "
              f"{p['service_hours']:,.0f} h) over its footprint {_fmt(_mm(fu), nd=4)} × "
@@ -383,3 +384,22 @@ def _errors(key: str, part: dict, comp) -> list[str]:
                        f"({1e3 * size:.3g} mm): the part is worn through, the wear model does not "
                        "hold there")
     return out
+
+
+def render_part(spec: dict, comp, u_m, v_m, *, centre, direction, stroke_m: float,
+                volume_m3: float) -> np.ndarray:
+    """(nu, nv) depth of a part's map holding ``volume_m3``: a crown cut to the swept cap's
+    depth, or the footprint at V / A (as :func:`build_part_maps`; the replay's frames use it
+    with the volume worn so far)."""
+    u, v = np.asarray(u_m, float), np.asarray(v_m, float)
+    if spec["kind"] == "crown":
+        radius = float(comp.crown_radius_m)
+        h = swept_cap_height(volume_m3, radius, stroke_m)
+        uu, vv = np.meshgrid(u, v, indexing="ij")
+        return crown_depth(uu, vv, centre=centre, direction=direction, stroke_m=stroke_m,
+                           cut_m=h, radius_m=radius)
+    fu, fv = float(spec["footprint_u_m"]), float(spec["footprint_v_m"])
+    area = float(comp.footprint_area_m2) if comp.footprint_area_m2 else fu * fv
+    if abs(fu * fv / area - 1.0) > 1e-6:
+        fv = area / fu
+    return footprint_depth(u, v, centre=centre, size_m=(fu, fv), depth_m=volume_m3 / area)

@@ -1,0 +1,376 @@
+"""Wear maps shaped like the parts (combviz.wear.partmaps, combviz.report.wearmaps) and the wear
+colour scale (combviz.colormap).
+
+The expected numbers come from the geometry, solved here independently of the code: a sphere of
+radius R cut by a plane to depth h leaves a flat land of radius sqrt(2 R h - h^2), its depth at
+r from the centre h - (R - sqrt(R^2 - r^2)), its volume pi h^2 (R - h/3); swept along a path of
+length S the cap adds S x its section R^2 acos((R - h)/R) - (R - h) sqrt(2 R h - h^2).
+"""
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from combviz import colormap
+from combviz.engine import kernel as K
+from combviz.engine.sim import Results, simulate
+from combviz.engine.world import matrix_to_quat, principal_frame
+from combviz.spec.load import load_design_dict, load_session
+
+REPO = Path(__file__).resolve().parents[1]
+IN = 0.0254
+T = np.arange(0.0, 0.04, 1.0 / 175.0 / 40.0)  # 7 cycles at 175 Hz, 40 samples per cycle
+R_CROWN = 0.03
+WIDTH, PITCH, LENGTH = 0.020, 0.022, 0.040
+
+
+# --------------------------------------------------------------------------- synthetic parts
+
+
+def _design(crown_map_body="a", part_size=None):
+    """One crowned finger and one footprint pad, each on its own map, with wear_parts."""
+    def contact(junction, component, origin, size, cells):
+        return {
+            "type": "sphere_plane", "body_a": "liner", "body_b": "ground", "junction": junction,
+            "group": junction,
+            "a": {"center_m": [0.5, 0.0, 0.1], "radius_m": 0.005},
+            "b": {"point_m": [0.5, 0.0, 0.095], "normal": [0.0, 0.0, 1.0]},
+            "normal": {"law": "linear", "stiffness_n_per_m": 1e6},
+            "wear": {"law": "archard", "k": 5e-4, "hardness_pa": 7.8e8, "side": "a",
+                     "component": component,
+                     "map": {"body": crown_map_body, "origin_m": origin, "u_axis": [0, 1, 0],
+                             "v_axis": [1, 0, 0], "size_m": size, "cells": cells}},
+        }
+    raw = {
+        "bodies": {"liner": {"mass_kg": 20.0, "com_m": [0.4, 0.0, 0.0],
+                             "inertia_kg_m2": {"xx": 0.6, "yy": 4.5, "zz": 4.6}}},
+        "contacts": {
+            "finger": contact("finger", "crown", [0.5, 0.0, 0.095], [PITCH, LENGTH], [111, 201]),
+            "pad": contact("pad", "pad", [0.5, 0.0, 0.095], [0.03, 0.03], [61, 61]),
+        },
+        "components": {
+            "crown": {"limit_m": R_CROWN - math.sqrt(R_CROWN**2 - WIDTH**2 / 4),
+                      "crown_radius_m": R_CROWN},
+            "pad": {"limit_m": 1e-3, "footprint_area_m2": 0.02 * 0.01,
+                    **({"part_size_m": part_size} if part_size else {})},
+        },
+        "loads": {"F": {"body": "liner", "direction": [1.0, 0.0, 0.0],
+                        "harmonics": [{"amplitude": 1.0, "frequency_hz": 175.0}]}},
+        "run": {"duration_s": 0.05, "dt_s": 1e-4, "service_hours": 8000.0},
+        "meta": {"wear_parts": {
+            "crown": {"kind": "crown", "count": 1, "pitch_m": PITCH, "width_m": WIDTH,
+                      "slot_m": PITCH - WIDTH, "length_m": LENGTH, "crown_radius_m": R_CROWN,
+                      "crown_height_m": 0.008, "thickness_m": None, "bore_radius_m": 0.2,
+                      "limit_m": None, "angles_deg": {"finger": 0.0}},
+            "pad": {"kind": "footprint", "footprint_u_m": 0.02, "footprint_v_m": 0.01},
+        }},
+    }
+    return load_design_dict(raw, file=Path("parts"))
+
+
+def _results(design, *, load_n, speed_m_s, path_m, direction=(0.0, 1.0, 0.0)):
+    """Results with the sampled series given: both contacts at ``load_n`` rubbing harmonically
+    along ``direction`` with mean speed ``speed_m_s``, the contact point moving along it by
+    ``path_m`` peak to peak (on the map's surface)."""
+    ns, nc = len(T), 2
+    d = np.asarray(direction, float)
+    w = 2 * math.pi * 175.0
+    amp = speed_m_s * math.pi / 2  # mean |A sin| = 2A/pi
+    vel = amp * np.sin(w * T)[:, None] * d[None, :]
+    pos = np.array([0.5, 0.0, 0.095]) + 0.5 * path_m * np.sin(w * T)[:, None] * d[None, :]
+    nb = len(design.bodies) + 1
+    bodies = np.zeros((ns, nb, 13))
+    bodies[:, 0, 6] = 1.0
+    for k, b in enumerate(design.bodies.values()):
+        _, rot0 = principal_frame(b.inertia_tensor_assembly())
+        bodies[:, k + 1, :3] = b.com_m
+        bodies[:, k + 1, 3:7] = matrix_to_quat(rot0)
+    co = np.zeros((ns, nc, K.NCO))
+    co[:, :, K.CO_FN] = load_n
+    for c in range(nc):
+        co[:, c, K.CO_V:K.CO_V + 3] = vel
+        co[:, c, K.CO_S:K.CO_S + 3] = vel
+        co[:, c, K.CO_PA:K.CO_PA + 3] = pos
+        co[:, c, K.CO_PB:K.CO_PB + 3] = pos
+    acc = np.zeros((nc, K.NAC))
+    speed = np.linalg.norm(co[:, :, K.CO_V:K.CO_V + 3], axis=2)
+    acc[:, K.AC_N] = ns
+    acc[:, K.AC_FN] = co[:, :, K.CO_FN].sum(0)
+    acc[:, K.AC_V] = speed.sum(0)
+    acc[:, K.AC_S] = speed.sum(0)
+    acc[:, K.AC_FNV] = (co[:, :, K.CO_FN] * speed).sum(0)
+    acc[:, K.AC_FNS] = (co[:, :, K.CO_FN] * speed).sum(0)
+    dt = float(T[1] - T[0])
+    return Results(design=design, run=design.run, dt_s=dt, body_names=list(design.bodies),
+                   contact_names=list(design.contacts),
+                   contact_groups=[c.group for c in design.contacts.values()], load_names=[],
+                   accel_names=[], t_s=T, bodies=bodies, contacts=co,
+                   accel_m_s2=np.zeros((ns, 0)), loads=np.zeros((ns, 0)), acc=acc,
+                   cycles=np.zeros((1, nc, 3)), window_start_s=float(T[0]),
+                   t_end_s=float(T[-1] + dt), cycle_s=1 / 175.0, steps=ns, wall_s=1.0)
+
+
+def _archard_volume(row) -> float:
+    """K L V t / (3 H) from the row's own mean L*V (m^3)."""
+    return 5e-4 * row["mean_lv_w"] / (3 * 7.8e8) * 8000.0 * 3600.0
+
+
+def _cap_h(volume, radius, stroke=0.0):
+    """The cut depth whose (swept) cap holds the volume, solved here."""
+    def vol(h):
+        seg = radius**2 * math.acos((radius - h) / radius) - (radius - h) * math.sqrt(
+            2 * radius * h - h * h)
+        return math.pi * h * h * (radius - h / 3) + stroke * seg
+    return brentq(lambda h: vol(h) - volume, 1e-15, radius, xtol=1e-16, rtol=1e-14)
+
+
+def _analysed(path_m=0.0, **kw):
+    from combviz.wear import analyse
+
+    d = _design(**kw)
+    return analyse(_results(d, load_n=10.0, speed_m_s=2e-3, path_m=path_m))
+
+
+def test_worn_crown_is_a_crown_cut_by_a_plane():
+    """No sweep: the map is the closed-form cap; the surface after wear is flat where worn."""
+    w = _analysed(path_m=0.0)
+    m = w.maps["finger"]
+    p = m["part"]
+    vol = _archard_volume(w.contact("finger"))
+    assert w.contact("finger")["wear_volume_mm3"] * 1e-9 == pytest.approx(vol, rel=1e-9)
+    h = _cap_h(vol, R_CROWN)
+    assert 0.2e-3 < h < 2e-3  # a visible scar, inside the finger
+    uu, vv = np.meshgrid(m["u_m"], m["v_m"], indexing="ij")
+    r = np.hypot(uu - p["centre_uv_m"][0], vv - p["centre_uv_m"][1])
+    crown = -(R_CROWN - np.sqrt(R_CROWN**2 - r**2))  # unworn height below the top
+    want = np.clip(h + crown, 0.0, None)
+    np.testing.assert_allclose(m["depth_m"], want, rtol=0, atol=1e-9 * h)
+    worn = m["depth_m"] > 0
+    after = crown - m["depth_m"]
+    assert np.ptp(after[worn]) < 1e-12  # flat: one plane at -h
+    assert after[worn].mean() == pytest.approx(-h, rel=1e-9)
+    assert m["max_depth_m"] == pytest.approx(w.junctions["finger"]["wear_depth_mm"] * 1e-3,
+                                             rel=1e-6)  # = the table's cap height
+    assert p["land_radius_m"] == pytest.approx(math.sqrt(2 * R_CROWN * h - h * h), rel=1e-9)
+    # the grid holds the worn volume (to its cells)
+    cell = (m["size_m"][0] / m["cells"][0]) * (m["size_m"][1] / m["cells"][1])
+    assert m["depth_m"].sum() * cell == pytest.approx(vol, rel=2e-3)
+
+
+def test_scar_length_is_the_patch_plus_the_stroke():
+    """The contact moving 6 mm (peak to peak) over the finger along u: the land swept along it,
+    its length 2 rho + S, its width 2 rho, with h from the swept cap's volume."""
+    stroke = 6e-3
+    w = _analysed(path_m=stroke)
+    m = w.maps["finger"]
+    p = m["part"]
+    vol = _archard_volume(w.contact("finger"))
+    s_sampled = float(np.ptp(0.5 * stroke * np.sin(2 * math.pi * 175.0 * T)))
+    h = _cap_h(vol, R_CROWN, s_sampled)
+    rho = math.sqrt(2 * R_CROWN * h - h * h)
+    assert p["path_stroke_m"] == pytest.approx(s_sampled, rel=1e-9)
+    assert p["scar_length_m"] == pytest.approx(2 * rho + s_sampled, rel=1e-9)
+    assert p["scar_width_m"] == pytest.approx(2 * rho, rel=1e-9)
+    assert abs(p["path_direction_uv"][0]) == pytest.approx(1.0, abs=1e-9)  # along u
+    assert p["rubbing"] == "along around the ring"
+    # measured on the grid: the worn cells along u through the centre, across along v
+    du = m["size_m"][0] / m["cells"][0]
+    dv = m["size_m"][1] / m["cells"][1]
+    j0 = int(np.argmin(np.abs(np.asarray(m["v_m"]) - p["centre_uv_m"][1])))
+    i0 = int(np.argmin(np.abs(np.asarray(m["u_m"]) - p["centre_uv_m"][0])))
+    along = (m["depth_m"][:, j0] > 0).sum() * du
+    across = (m["depth_m"][i0, :] > 0).sum() * dv
+    assert along == pytest.approx(2 * rho + s_sampled, abs=2 * du)
+    assert across == pytest.approx(2 * rho, abs=2 * dv)
+    cell = du * dv
+    assert m["depth_m"].sum() * cell == pytest.approx(vol, rel=3e-3)
+    assert m["max_depth_m"] == pytest.approx(h, rel=1e-9)  # shallower than the unswept cap
+    assert h < w.junctions["finger"]["wear_depth_mm"] * 1e-3
+
+
+def test_footprint_map_is_the_table_depth_and_a_part_too_thin_is_an_error():
+    w = _analysed()
+    m = w.maps["pad"]
+    j = w.junctions["pad"]
+    assert m["part"]["kind"] == "footprint"
+    assert m["max_depth_m"] == pytest.approx(j["wear_depth_mm"] * 1e-3, rel=1e-12)
+    cell = (m["size_m"][0] / m["cells"][0]) * (m["size_m"][1] / m["cells"][1])
+    assert m["depth_m"].sum() * cell == pytest.approx(j["wear_volume_mm3"] * 1e-9, rel=1e-9)
+    assert not m["part"]["errors"]
+    # a 0.1 mm part worn ~deeper: an error in the map, the run's warnings and the report
+    thin = _analysed(part_size=1e-4)
+    assert thin.maps["pad"]["max_depth_m"] > 1e-4
+    errs = thin.maps["pad"]["part"]["errors"]
+    assert errs and "exceeds the part's thickness" in errs[0]
+    assert any(x.startswith("error: wear map pad") for x in thin.warnings)
+    from combviz.report.report import _part_maps_lines
+
+    text = "\n".join(_part_maps_lines(thin.maps, {}))
+    assert "Wear-map errors" in text and "exceeds the part's thickness" in text
+
+
+# --------------------------------------------------------------------------- the MS9E
+
+
+@pytest.fixture(scope="module")
+def ms9e():
+    """A short MS9E baseline run and its wear (the maps' shapes do not need a steady run)."""
+    from combviz.wear import analyse
+
+    ls = load_session(REPO / "sessions" / "ms9e_baseline.toml")
+    run = ls.design.run.model_copy(update={"duration_s": 0.08, "stop_when_steady": False,
+                                           "steady_window_s": 0.03})
+    res = simulate(ls.design, run=run)
+    return ls, res, analyse(res)
+
+
+def _raw_ms9e():
+    return tomllib.loads((REPO / "assets" / "designs" / "ms9e.toml").read_text())
+
+
+def test_finger_outline_is_the_designs_finger(ms9e):
+    ls, _, w = ms9e
+    h = _raw_ms9e()["hula"]
+    s = h["finger_height_m"] + h["sphere_radius_m"]
+    pitch = 2 * math.pi * (14 * IN / 2 + s) / h["fingers"]  # the finger as its limit reads it
+    width = pitch - h["slot_width_m"]
+    length = 2 * IN
+    spec = ls.design.meta["wear_parts"]["hula_finger"]
+    assert spec["width_m"] == pytest.approx(width, rel=1e-12)
+    m = w.maps["finger_01"]
+    p = m["part"]
+    assert p["finger_width_m"] == pytest.approx(width, rel=1e-12)
+    assert p["finger_length_m"] == pytest.approx(length, rel=1e-12)
+    assert m["size_m"] == pytest.approx([pitch, length], rel=1e-12)  # the finger and its slots
+    # the limit drawn as it reads: the land at the limit depth spans exactly the finger's width
+    lim, crown = ls.design.components["hula_finger"].limit_m, p["crown_radius_m"]
+    assert 2 * math.sqrt(2 * crown * lim - lim**2) == pytest.approx(width, rel=1e-9)
+    assert p["limit_reached"] == (p["scar_u_extent_m"] >= width)
+    # the figure draws that outline
+    from matplotlib.patches import Rectangle
+
+    from combviz.report.wearmaps import finger_map
+
+    fig = finger_map(m)
+    outlines = [a for a in fig.axes[0].patches
+                if isinstance(a, Rectangle) and not a.get_fill()]
+    assert any(abs(r.get_width() - 1e3 * width) < 1e-9 and
+               abs(r.get_height() - 1e3 * length) < 1e-9 for r in outlines)
+
+
+def test_ring_map_has_44_fingers_at_their_design_angles(ms9e):
+    ls, _, w = ms9e
+    d = ls.design
+    crowns = {k: m for k, m in w.maps.items() if (m.get("part") or {}).get("kind") == "crown"}
+    assert len(crowns) == 44
+    for k, m in crowns.items():
+        c = np.asarray(d.contacts[k].a.center_m)
+        phi = math.degrees(math.atan2(-c[1], c[2])) % 360.0  # from +z, clockwise downstream
+        assert m["part"]["angle_deg"] == pytest.approx(phi, abs=1e-9)
+        assert m["part"]["angle_deg"] == pytest.approx(360.0 * (int(k[-2:]) - 1) / 44, abs=1e-9)
+    from matplotlib.patches import Rectangle
+
+    from combviz.report.wearmaps import ring_map
+
+    fig = ring_map(w.maps, groups={r["contact"]: r["group"] for r in w.contacts})
+    outlines = [r for ax in fig.axes[:2] for r in ax.patches
+                if isinstance(r, Rectangle) and not r.get_fill()]
+    assert len(outlines) == 44
+    centres = sorted(r.get_x() + 0.5 * r.get_width() for r in outlines)
+    assert centres == pytest.approx([360.0 * k / 44 for k in range(44)], abs=1e-9)
+
+
+def test_stop_and_seal_maps_exist_and_peak_at_their_table_depth(ms9e):
+    _, _, w = ms9e
+    stops = [f"stop_{i}_block" for i in (1, 2, 3)]
+    seals = [f"{s}_seal_{f}_face" for s in ("inner", "outer") for f in ("tp", "nozzle")]
+    for key in stops + seals:
+        m = w.maps[key]
+        jn = m["part"]["junction"]
+        table = w.junctions[jn]["wear_depth_mm"] * 1e-3
+        assert table > 0
+        assert m["max_depth_m"] == pytest.approx(table, rel=1e-12), key
+    for g, keys in (("liner_stops", stops), ("floating_seal", seals)):
+        assert max(w.maps[k]["max_depth_m"] for k in keys) == pytest.approx(
+            w.groups[g]["max_wear_depth_mm"] * 1e-3, rel=1e-12)  # the table's "worst" column
+    assert all(w.maps[k]["body"] == "ground" for k in stops)  # on the block
+
+
+def test_nozzle_table_and_map_agree(ms9e):
+    """Issue 13 item 4: one nozzle map for the junction at the table's depth (the study's
+    reading: the junction's volume over the 12.7 x 101.6 mm footprint)."""
+    _, _, w = ms9e
+    nozzle = [k for k, m in w.maps.items() if (m.get("part") or {}).get("component") == "nozzle"]
+    assert nozzle == ["nozzle_tip"]
+    m = w.maps["nozzle_tip"]
+    g = w.groups["nozzle_liner"]
+    comp = w.components["nozzle"]
+    assert m["max_depth_m"] == pytest.approx(g["wear_depth_mm"] * 1e-3, rel=1e-12)
+    assert m["max_depth_m"] == pytest.approx(comp["wear_depth_mm"] * 1e-3, rel=1e-12)
+    vol = w.junctions["nozzle_liner"]["wear_volume_mm3"] * 1e-9
+    assert m["max_depth_m"] == pytest.approx(vol / (0.5 * IN * 4 * IN), rel=1e-9)
+    cell = (m["size_m"][0] / m["cells"][0]) * (m["size_m"][1] / m["cells"][1])
+    assert m["depth_m"].sum() * cell == pytest.approx(vol, rel=1e-9)
+    assert sorted(m["contacts"]) == ["collar_aft", "collar_fwd"]
+
+
+def test_replay_frames_end_at_the_part_map(ms9e):
+    """The recording's wear frames of a part's map grow to the run's final map."""
+    from combviz.record.convert import Layout
+    from combviz.record.wear_track import WearTrack
+
+    from combviz.engine.sim import Simulation
+
+    ls, res, w = ms9e
+    d = res.design
+    sim = Simulation(d, dt_s=res.dt_s)
+    try:
+        lay = Layout.from_world(sim.world, d)
+    finally:
+        sim.close()
+    track = WearTrack(d, lay, window_start_s=res.window_start_s, frame_s=0.01)
+    track.add(res.t_s, res.bodies, res.contacts, float(np.median(np.diff(res.t_s))))
+    vols = {r["contact"]: r["wear_volume_mm3"] * 1e-9 for r in w.contacts}
+    frames = list(track.frames(volumes_m3=vols))
+    last: dict[str, np.ndarray] = {}
+    for fr in frames:
+        last.update(fr.maps)
+    for key in ("finger_01", "nozzle_tip", "stop_1_block", "inner_seal_tp_face"):
+        want, got = w.maps[key]["depth_m"], last[key]
+        assert got.max() == pytest.approx(want.max(), rel=1e-6), key
+        assert got.sum() == pytest.approx(want.sum(), rel=1e-6), key
+        # the same shape: the centre from the recorded deposits (to 0.05 cell) moves only the
+        # covered share of the edge cells
+        assert (np.abs(got - want) > 2e-3 * want.max()).mean() < 0.05, key
+
+
+# --------------------------------------------------------------------------- colours
+
+
+def test_colour_scale_unworn_is_neutral_and_uniform():
+    from combviz.record import convert as cv
+    from combviz.viewer import scene as sc
+
+    lab = colormap.srgb_to_lab(colormap.rgb_float(np.linspace(0.0, 1.0, 129)))
+    assert lab[0, 0] > 90 and math.hypot(lab[0, 1], lab[0, 2]) < 1.0  # light, no hue
+    assert np.all(np.diff(lab[:, 0]) < 0)  # darker with depth, monotonic
+    de = np.linalg.norm(np.diff(lab, axis=0), axis=1)
+    assert de.max() / de.min() < 1.05  # equal steps, equal colour differences
+    raw = colormap._table()
+    assert raw.min() >= 0.0 and raw.max() <= 1.0  # inside the sRGB gamut
+    # the viewer's heat map, its legend and the replay's colours use it
+    c0 = sc.colormap(np.array([0.0]))[0].astype(float) / 255
+    assert math.hypot(*colormap.srgb_to_lab(c0)[1:]) < 1.5
+    assert sc.colormap(np.array([1.0]))[0].tolist() == colormap.rgb_uint8(1.0).tolist()
+    r, g, b = colormap.rgb_uint8(0.0)
+    assert f"rgb({r},{g},{b}) 0%" in sc.legend_html(1.0, title="wear")
+    px = cv.unpack_rgba(cv.wear_colors(np.array([0.0, 0.5e-3, 2e-3]), 1e-3))
+    assert math.hypot(*colormap.srgb_to_lab(px[0, :3] / 255)[1:]) < 1.5  # unworn: neutral
+    assert px[1, :3].tolist() == colormap.rgb_uint8(0.5).tolist()
+    assert tuple(px[2]) == cv.OVER_LIMIT_RGBA  # past the limit: off the ramp
+    over = colormap.srgb_to_lab(np.array(colormap.OVER_RGB) / 255)
+    assert math.degrees(math.atan2(over[2], over[1])) < -60  # blue, not the ramp's red

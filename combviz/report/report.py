@@ -31,6 +31,9 @@ FIGURES = {
     "surface": "worst_finger_surface.png",
     "series": "finger1_timeseries.png",
     "zoom": "finger1_timeseries_zoom.png",
+}
+# the maps shaped like the parts (written when the run has them: combviz.wear.partmaps)
+PART_FIGURES = {
     "ring": "hula_ring_map.png",
     "parts": "part_wear_maps.png",
 }
@@ -492,9 +495,11 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     volumes = dict(finger_volumes_mm3 or {})
     written: dict[str, str] = {}
 
+    names = {**FIGURES, **PART_FIGURES}
+
     def save(key, fig):
-        atomic_save_figure(fig, out_dir / FIGURES[key])
-        written[key] = FIGURES[key]
+        atomic_save_figure(fig, out_dir / names[key])
+        written[key] = names[key]
 
     if volumes:
         save("bars", plots.finger_bars(
@@ -536,7 +541,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
                 title=f"{title}: {name}, last {ZOOM_CYCLES} cycles"))
     else:
         finger1_series = None
-    for key, fname in FIGURES.items():  # an old figure that was not redrawn would mislead
+    for key, fname in names.items():  # an old figure that was not redrawn would mislead
         if key not in written:
             (out_dir / fname).unlink(missing_ok=True)
 

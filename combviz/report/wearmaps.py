@@ -58,8 +58,9 @@ def _arrow(ax, xy, d, length, text, color="black"):
     ax.add_patch(FancyArrowPatch((x0 - 0.5 * length * d[0], y0 - 0.5 * length * d[1]),
                                  (x0 + 0.5 * length * d[0], y0 + 0.5 * length * d[1]),
                                  arrowstyle="<|-|>", mutation_scale=9, lw=1.0, color=color))
-    ax.annotate(text, (x0, y0), xytext=(0, -11), textcoords="offset points", ha="center",
-                va="top", fontsize=7, color=color)
+    ax.annotate(text, (x0, y0 - 0.5 * length), xytext=(0, -4), textcoords="offset points",
+                ha="center", va="top", fontsize=7, color=color,
+                bbox={"boxstyle": "round,pad=0.15", "fc": "white", "alpha": 0.85, "lw": 0})
 
 
 def _stroke_text(p: dict) -> str:
@@ -135,7 +136,7 @@ def finger_map(m: dict, *, title: str = "") -> Figure:
     for side, x in (("low_u", -0.5 * w), ("high_u", 0.5 * w)):
         if p["edges_reached"][side]:
             ax.plot([x, x], [-0.5 * L, 0.5 * L], color=edge_col, lw=3.0, zorder=6)
-    _arrow(ax, (0.0, -0.5 * L + 0.09 * L), p["rubbing_direction_uv"], 0.25 * w,
+    _arrow(ax, (0.0, -0.5 * L + 0.17 * L), p["rubbing_direction_uv"], 0.25 * w,
            f"rubbing {p['rubbing']}, stroke {fmt(1e6 * p['rubbing_stroke_m'])} µm "
            "(arrow not to scale)")
     peak = float(d.max())

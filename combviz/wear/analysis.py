@@ -31,6 +31,11 @@ inspection interval.
   component without a limit or past its part gets a ``status`` warning.
 * **inspection interval**: the least hours-to-limit over the components under the selected
   basis, and which component / group / junction sets it; ``intervals`` holds both bases.
+* **maps**: each wear map's depth from the sampled contact points (combviz.wear.maps.deposit);
+  a map of a part the design describes (``meta["wear_parts"]``: the combustor's fingers,
+  nozzle, stops and seals) is then drawn as the part (combviz.wear.partmaps: a crown cut flat,
+  a footprint at the table's depth) and carries ``part`` (what it shows, the limit as it
+  reads, the rubbing direction and stroke, errors such as a peak deeper than the part).
 """
 
 from __future__ import annotations

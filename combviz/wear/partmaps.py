@@ -250,8 +250,8 @@ def build_part_maps(design, rows: list[dict], jout: dict, maps: dict, samples: d
             warnings.append("error: " + e)
         if m["volume_outside_m3"] > 1e-3 * max(part["volume_m3"], 1e-30):
             warnings.append(f"map {key}: {m['volume_outside_m3'] / part['volume_m3']:.1%} of the "
-                            "worn volume lies beyond the part's map (the scar is wider than the "
-                            "part)")
+                            "worn volume lies beyond the part (the scar is wider than the part: "
+                            "the depth model counts material that is not there)")
         m["part"] = part
 
 
@@ -396,8 +396,12 @@ def render_part(spec: dict, comp, u_m, v_m, *, centre, direction, stroke_m: floa
         radius = float(comp.crown_radius_m)
         h = swept_cap_height(volume_m3, radius, stroke_m)
         uu, vv = np.meshgrid(u, v, indexing="ij")
-        return crown_depth(uu, vv, centre=centre, direction=direction, stroke_m=stroke_m,
-                           cut_m=h, radius_m=radius)
+        d = crown_depth(uu, vv, centre=centre, direction=direction, stroke_m=stroke_m,
+                        cut_m=h, radius_m=radius)
+        # no finger in the slots beside it (|u| > w / 2) nor beyond its ends: nothing to wear
+        d[np.abs(u) > 0.5 * float(spec["width_m"]) + 1e-12, :] = 0.0
+        d[:, np.abs(v) > 0.5 * float(spec["length_m"]) + 1e-12] = 0.0
+        return d
     fu, fv = float(spec["footprint_u_m"]), float(spec["footprint_v_m"])
     area = float(comp.footprint_area_m2) if comp.footprint_area_m2 else fu * fv
     if abs(fu * fv / area - 1.0) > 1e-6:

@@ -21,7 +21,7 @@ NAME = "combviz wear (CIELAB uniform, unworn neutral)"
 
 
 def _path(t: np.ndarray) -> np.ndarray:
-    """(n,) parameter -> (n, 3) CIELAB points of the ramp, before the arc-length reparametrization."""
+    """(n,) parameter -> (n, 3) CIELAB points of the ramp (before the arc-length step)."""
     t = np.asarray(t, float)
     lum = L_START + (L_END - L_START) * t
     chroma = 62.0 * np.sin(0.5 * np.pi * t) ** 1.1 * (1.0 - 0.25 * t**3)

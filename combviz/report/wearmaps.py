@@ -325,10 +325,9 @@ def footprint_maps(maps: dict, *, title: str = "") -> Figure | None:
         if p.get("part_size_m"):
             txt += f"; of the {fmt(1e3 * p['part_size_m'])} mm part"
         ax.set_title(txt + "\n" + _stroke_text(p), fontsize=7)
-        for e in p.get("errors") or []:
+        if p.get("errors"):
             ax.text(0.5, 0.5, "ERROR: deeper than the part", transform=ax.transAxes,
                     ha="center", color="red", fontsize=9, weight="bold")
-            del e
         ax.set_xlabel(f"{p['u_name']} (mm)", fontsize=7)
         ax.set_ylabel(f"{p['v_name']} (mm)", fontsize=7)
         ax.tick_params(labelsize=6)

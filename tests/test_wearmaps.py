@@ -316,6 +316,11 @@ def test_nozzle_table_and_map_agree(ms9e):
     cell = (m["size_m"][0] / m["cells"][0]) * (m["size_m"][1] / m["cells"][1])
     assert m["depth_m"].sum() * cell == pytest.approx(vol, rel=1e-9)
     assert sorted(m["contacts"]) == ["collar_aft", "collar_fwd"]
+    # its wall is the part a depth is checked against: (OD - ID) / 2 of the nozzle tube
+    col = _raw_ms9e()["collar"]
+    wall = 0.5 * (col["nozzle_outer_diameter_m"] - col["nozzle_inner_diameter_m"])
+    assert m["part"]["part_size_m"] == pytest.approx(wall, rel=1e-12)
+    assert (m["max_depth_m"] > wall) == bool(m["part"]["errors"])
 
 
 def test_replay_frames_end_at_the_part_map(ms9e):

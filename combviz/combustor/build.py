@@ -526,6 +526,8 @@ def build_design(spec: CombustorSpec) -> dict:
             "angles_deg": {f"finger_{k + 1:02d}": 360.0 * k / hula.fingers for k in range(hula.fingers)}},
         "nozzle": {"kind": "footprint", "footprint_u_m": col.worn_length_m,
                    "footprint_v_m": col.worn_width_m,
+                   "part_size_m": 0.5 * (col.nozzle_outer_diameter_m - col.nozzle_inner_diameter_m),
+                   "part_what": "the nozzle tube's wall (collar.nozzle_outer/inner_diameter_m)",
                    "what": "fuel-nozzle tip: the worn footprint, about 4 in around the tip (a 90 deg "
                            "arc, u) x 0.5 in along the axis (v), reference"},
         "floating_seal": {"kind": "footprint", "footprint_u_m": fs.contact_length_m,
@@ -536,6 +538,7 @@ def build_design(spec: CombustorSpec) -> dict:
                        "footprint_v_m": math.sqrt(st.footprint_area_m2),
                        "face_u_m": 2.0 * st.block_half_width_m,
                        "part_size_m": st.block_thickness_m,
+                       "part_what": "the stop block's thickness (stops.block_thickness_m)",
                        "what": "liner-stop block, loaded fore-aft face: the assumed footprint "
                                "(stops.footprint_area_m2) as a square, on the block's face "
                                "(2 x stops.block_half_width_m wide)"},

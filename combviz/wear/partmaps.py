@@ -358,6 +358,8 @@ def _footprint(spec, comp, u, v, p, volume, table) -> dict:
         "_depth": depth, "footprint_m": [fu, fv], "footprint_area_m2": area,
         "uniform_depth_m": depth_m, "part_size_m": part_size,
         "face_u_m": spec.get("face_u_m"), "footprint_what": spec.get("what", ""),
+        "part_what": spec.get("part_what") or ("the part's thickness (part_size_m)"
+                                               if comp.part_size_m is not None else None),
         "limit_criterion": (f"depth over the footprint reaches {_fmt(_mm(comp.limit_m), nd=4)}"
                             if comp.limit_m else "no limit"),
         "limit_reached": bool(comp.limit_m is not None and depth_m >= comp.limit_m),
@@ -370,10 +372,8 @@ def _errors(key: str, part: dict, comp) -> list[str]:
     out = []
     peak = part["peak_depth_m"]
     sizes = []
-    if comp.part_size_m is not None:
-        sizes.append((comp.part_size_m, "the part's thickness (part_size_m)"))
-    elif part.get("part_size_m") is not None:
-        sizes.append((part["part_size_m"], "the part's thickness"))
+    if part.get("part_size_m") is not None:  # the component's part_size_m, else the part's own
+        sizes.append((part["part_size_m"], part.get("part_what") or "the part's thickness"))
     if part["kind"] == "crown":
         if part.get("thickness_m"):
             sizes.append((part["thickness_m"], "the finger's thickness"))

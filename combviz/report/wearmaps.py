@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, FancyArrowPatch, Rectangle
@@ -38,6 +39,16 @@ def _edges(c: np.ndarray) -> np.ndarray:
         return np.array([c[0] - 0.5, c[0] + 0.5]) if c.size else np.array([0.0, 1.0])
     d = c[1] - c[0]
     return np.concatenate([c - 0.5 * d, [c[-1] + 0.5 * d]])
+
+
+def _grid_image(ax, x_edges, y_edges, values_xy, **kw):
+    """A map on a regular grid as one image (cells x_edges x y_edges, values indexed [x, y]):
+    the same picture as pcolormesh, drawn in a fraction of the time (one bitmap, not one path
+    per cell; the part-map figure of the MS9E took 5.8 s with pcolormesh)."""
+    x_edges, y_edges = np.asarray(x_edges, float), np.asarray(y_edges, float)
+    return ax.imshow(np.asarray(values_xy).T, origin="lower", interpolation="nearest",
+                     extent=(x_edges[0], x_edges[-1], y_edges[0], y_edges[-1]), aspect="auto",
+                     **kw)
 
 
 def _norm(limit_mm: float | None, peak_mm: float) -> Normalize:
@@ -101,8 +112,7 @@ def finger_map(m: dict, *, title: str = "") -> Figure:
     fig = _figure(6.4, 7.6)
     ax = fig.add_subplot()
     cm = cmap.mpl_cmap()
-    pc = ax.pcolormesh(_edges(u), _edges(v), d.T, cmap=cm, norm=_norm(lim, float(d.max())),
-                       shading="flat")
+    pc = _grid_image(ax, _edges(u), _edges(v), d, cmap=cm, norm=_norm(lim, float(d.max())))
     _depth_bar(fig, pc, ax, limit_mm=lim, location="bottom", shrink=0.9, aspect=35)
     # slots: beyond the finger's edges
     half_pitch = 0.5 * (u[-1] - u[0] + (u[1] - u[0]))
@@ -249,8 +259,8 @@ def ring_map(maps: dict, *, groups: dict[str, str] | None = None, title: str = "
             u = np.asarray(m["u_m"], float)
             v = np.asarray(m["v_m"], float) * 1e3
             ang = phi + np.degrees(_edges(u) / p["bore_radius_m"])
-            pc = ax.pcolormesh(ang, _edges(v), 1e3 * np.asarray(m["depth_m"]).T, cmap=cm,
-                               norm=norm, shading="flat")
+            pc = _grid_image(ax, ang, _edges(v), 1e3 * np.asarray(m["depth_m"]), cmap=cm,
+                             norm=norm)
             half = math.degrees(0.5 * p["finger_width_m"] / p["bore_radius_m"])
             reached = p["limit_reached"]
             n_reached += reached
@@ -307,10 +317,13 @@ def footprint_maps(maps: dict, *, title: str = "") -> Figure | None:
         v = np.asarray(m["v_m"], float) * 1e3
         d = np.asarray(m["depth_m"], float)
         lim = p["limit_m"]
-        frac = d / lim if lim else d / max(float(d.max()), 1e-30)
         # the face unworn, the footprint drawn exactly (the map's cells hold its covered share)
-        pc = ax.pcolormesh(_edges(u), _edges(v), np.zeros_like(frac).T, cmap=cm, norm=norm,
-                           shading="flat")
+        ue, ve = _edges(u), _edges(v)
+        ax.add_patch(Rectangle((ue[0], ve[0]), ue[-1] - ue[0], ve[-1] - ve[0],
+                               facecolor=cm(0.0), edgecolor="none"))
+        ax.set_xlim(ue[0], ue[-1])
+        ax.set_ylim(ve[0], ve[-1])
+        pc = ScalarMappable(norm=norm, cmap=cm)
         fu, fv = (1e3 * x for x in p["footprint_m"])
         c = np.asarray(p["centre_uv_m"]) * 1e3
         f = float(p["uniform_depth_m"] / lim) if lim else 1.0

@@ -2,11 +2,12 @@
 MS9E, ``sessions/ms9e_baseline.toml``; ``--design`` a session, a design file or a built-in
 design name), one core, at dt = 5e-5 s, as a run steps it, with the breakdown:
 
-- ``read_us``: reading every moving body's state from PyBullet;
+- ``read_us``: reading every moving body's state and the joint DOFs' coordinates and speeds
+  from PyBullet (one state request per multibody);
 - ``kernel_us``: combviz's compiled kernel (contacts, the friction solve, springs, joint
   springs and friction, loads, sensors);
-- ``joints_us``: the joint DOFs (read their coordinates and speeds, apply the spring and
-  break-away friction torques the kernel computed);
+- ``joints_us``: applying the joint DOFs' spring and break-away friction torques the kernel
+  computed;
 - ``apply_us``: applying one force and one torque per body;
 - ``pybullet_step_us``: PyBullet's own step (integration of the bodies and joints);
 
@@ -63,9 +64,9 @@ def _blocks(fn, steps: int, nblocks: int = 5) -> float:
 
 
 @numba.njit(**JIT)
-def _loop_read(n, fn, h, plan, ls, ptrs, bs):
+def _loop_read(n, fn, h, plan, ls, ptrs, bs, juid, jbuf, jd):
     for _ in range(n):
-        capi.read_states(fn, h, plan, ls, ptrs, bs)
+        capi.read_all(fn, h, plan, ls, ptrs, bs, juid, jbuf, jd)
 
 
 @numba.njit(**JIT)
@@ -77,10 +78,9 @@ def _loop_kernel(n, bs, rot, cp, ci, cs, co, sp, si, lp, li, csv_t, csv_v, csv_o
 
 
 @numba.njit(**JIT)
-def _loop_joints(n, fn, h, juid, jbuf, ptrs, jd):
+def _loop_joints(n, fn, h, juid, jd):
     for _ in range(n):
         if juid.shape[0]:
-            capi.joint_states(fn, h, juid, jbuf, ptrs, jd)
             capi.apply_joint_torques(fn, h, juid, jd)
 
 
@@ -134,10 +134,10 @@ def run_bench(*, steps: int = 20000, design: str = DEFAULT_DESIGN) -> dict:
             fn, h = c[0], c[1]
             sim.sc[9] = 0.0
             parts = {
-                "read_us": _blocks(lambda n: _loop_read(n, fn, h, c[2], c[5], c[6], sim.bs), steps),
+                "read_us": _blocks(lambda n: _loop_read(n, fn, h, c[2], c[5], c[6], sim.bs,
+                                                        c[4], c[7], sim.jd.copy()), steps),
                 "kernel_us": _blocks(lambda n: _loop_kernel(n, *sim._kargs), steps),
-                "joints_us": _blocks(lambda n: _loop_joints(n, fn, h, c[4], c[7], c[6],
-                                                            sim.jd.copy()), steps),
+                "joints_us": _blocks(lambda n: _loop_joints(n, fn, h, c[4], sim.jd.copy()), steps),
                 "apply_us": _blocks(lambda n: _loop_apply(n, fn, h, c[3], np.zeros_like(sim.wrench),
                                                           sim.bs), steps),
                 "pybullet_step_us": _blocks(lambda n: _loop_step(n, fn, h), steps),

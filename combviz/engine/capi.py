@@ -174,10 +174,33 @@ def client_handle(cid: int) -> int:
 
 
 # ----------------------------------------------------------------------------- compiled I/O
+@numba.njit(inline="always", **JIT)
+def _joints_from(fn, status, uid, juid, jbuf, ptrs, jd):
+    """jd[:, JD_Q], jd[:, JD_QD] of uid's joint DOFs, from the actual-state status of uid."""
+    p_addr = ptrs.ctypes.data
+    b_addr = jbuf.ctypes.data
+    got = False
+    for r in range(juid.shape[0]):
+        if juid[r, 0] != uid:
+            continue
+        if not got:
+            ccall_i32(fn[F_ACTUAL_STATE], (status, np.uint64(0), np.uint64(0), np.uint64(0),
+                                           np.uint64(0), p_addr, p_addr + np.uint64(8), np.uint64(0)))
+            got = True
+        ccall_u64(fn[F_MEMCPY], (b_addr, ptrs[0] + np.uint64(8 * juid[r, 1]), np.uint64(8)))
+        jd[r, JD_Q] = jbuf[0]
+        ccall_u64(fn[F_MEMCPY], (b_addr, ptrs[1] + np.uint64(8 * juid[r, 2]), np.uint64(8)))
+        jd[r, JD_QD] = jbuf[0]
+
+
 @numba.njit(**JIT)
-def read_states(fn, h, plan, ls, ptrs, bs):
-    """Fill bs[slot] (COM position, quaternion xyzw, velocity, angular velocity) for every
-    row of plan (uid, link, slot, first_of_uid, has_links); one state request per uid."""
+def read_all(fn, h, plan, ls, ptrs, bs, juid, jbuf, jd):
+    """Fill bs[slot] (COM position, quaternion xyzw, velocity, angular velocity) for every row
+    of plan (uid, link, slot, first_of_uid, has_links) and jd[:, JD_Q], jd[:, JD_QD] of the
+    joint DOFs (juid rows: uid, q index, u index, torqued), one state request per uid: a
+    multibody's joint DOFs come from the request that reads its links (the MS9E's TP chain: one
+    request a step fewer than reading them apart).  DOFs of a uid no body row reads get their
+    own request."""
     ls_addr = ls.ctypes.data
     p_addr = ptrs.ctypes.data
     bs_addr = bs.ctypes.data
@@ -192,6 +215,7 @@ def read_states(fn, h, plan, ls, ptrs, bs):
                 ccall_i32(fn[F_COMP_VEL], (cmd, np.int32(1)))
                 ccall_i32(fn[F_COMP_FK], (cmd, np.int32(1)))
             status = ccall_u64(fn[F_SUBMIT], (h, cmd))
+            _joints_from(fn, status, uid, juid, jbuf, ptrs, jd)
         dst = bs_addr + np.uint64(slot * 13 * 8)
         if link < 0:
             ccall_i32(fn[F_ACTUAL_STATE], (status, np.uint64(0), np.uint64(0), np.uint64(0),
@@ -205,28 +229,20 @@ def read_states(fn, h, plan, ls, ptrs, bs):
             for k in range(3):
                 bs[slot, 7 + k] = ls[LS_VEL + k]
                 bs[slot, 10 + k] = ls[LS_OMEGA + k]
-
-
-@numba.njit(**JIT)
-def joint_states(fn, h, juid, jbuf, ptrs, jd):
-    """jd[:, JD_Q], jd[:, JD_QD] of the joint DOFs (juid rows: uid, q index, u index, torqued),
-    one state request per uid."""
-    p_addr = ptrs.ctypes.data
-    b_addr = jbuf.ctypes.data
     last = -1
-    status = np.uint64(0)
     for r in range(juid.shape[0]):
         uid = juid[r, 0]
-        if uid != last:
+        if uid == last:
+            continue
+        last = uid
+        read = False
+        for q in range(plan.shape[0]):
+            if plan[q, 0] == uid:
+                read = True
+                break
+        if not read:
             cmd = ccall_u64(fn[F_REQ_STATE], (h, np.int32(uid)))
-            status = ccall_u64(fn[F_SUBMIT], (h, cmd))
-            ccall_i32(fn[F_ACTUAL_STATE], (status, np.uint64(0), np.uint64(0), np.uint64(0),
-                                           np.uint64(0), p_addr, p_addr + np.uint64(8), np.uint64(0)))
-            last = uid
-        ccall_u64(fn[F_MEMCPY], (b_addr, ptrs[0] + np.uint64(8 * juid[r, 1]), np.uint64(8)))
-        jd[r, JD_Q] = jbuf[0]
-        ccall_u64(fn[F_MEMCPY], (b_addr, ptrs[1] + np.uint64(8 * juid[r, 2]), np.uint64(8)))
-        jd[r, JD_QD] = jbuf[0]
+            _joints_from(fn, ccall_u64(fn[F_SUBMIT], (h, cmd)), uid, juid, jbuf, ptrs, jd)
 
 
 @numba.njit(**JIT)
@@ -314,9 +330,7 @@ def run_steps(fn, h, rplan, aplan, juid, ls, ptrs, jbuf,
         n = n0 + s
         sample = n % every == 0
         sc[9] = 1.0 if sample else 0.0
-        if nj > 0:
-            joint_states(fn, h, juid, jbuf, ptrs, jd)
-        read_states(fn, h, rplan, ls, ptrs, bs)
+        read_all(fn, h, rplan, ls, ptrs, bs, juid, jbuf, jd)
         sc[0] = (step0 + s) * dt
         step_kernel(bs, rot, cp, ci, cs, co, sp, si, lp, li, csv_t, csv_v, csv_off, lv,
                     ap, ai, aprev, aout, g, sc, status, acc, cyc, w, cw, ymob, yrow, jd, xw)

@@ -319,10 +319,8 @@ class Simulation:
         # the same states through both APIs, or the Python path
         bs = np.zeros_like(self.bs)
         bs[0, 6] = 1.0
-        capi.read_states(c[0], c[1], rplan, c[5], c[6], bs)
         jd = self.jd.copy()
-        if len(jrows):
-            capi.joint_states(c[0], c[1], juid, c[7], c[6], jd)
+        capi.read_all(c[0], c[1], rplan, c[5], c[6], bs, juid, c[7], jd)
         if not (np.array_equal(bs, self.bs) and np.array_equal(jd, self.jd)):
             self.capi_reason = "pybullet's C API read back different states"
             return

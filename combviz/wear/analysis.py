@@ -31,6 +31,11 @@ inspection interval.
   component without a limit or past its part gets a ``status`` warning.
 * **inspection interval**: the least hours-to-limit over the components under the selected
   basis, and which component / group / junction sets it; ``intervals`` holds both bases.
+* **maps**: each wear map's depth from the sampled contact points (combviz.wear.maps.deposit);
+  a map of a part the design describes (``meta["wear_parts"]``: the combustor's fingers,
+  nozzle, stops and seals) is then drawn as the part (combviz.wear.partmaps: a crown cut flat,
+  a footprint at the table's depth) and carries ``part`` (what it shows, the limit as it
+  reads, the rubbing direction and stroke, errors such as a peak deeper than the part).
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ from combviz.wear import driver as drv
 from combviz.wear import geometry as geo
 from combviz.wear.hardness import DEFAULT_HARDNESS_PA, DEFAULT_HARDNESS_SOURCE, resolve_hardness
 from combviz.wear.maps import deposit
+from combviz.wear.partmaps import build_part_maps
 
 if TYPE_CHECKING:
     from combviz.engine.sim import Results
@@ -467,6 +473,8 @@ def analyse(res: Results) -> WearResult:
             "map_body": map_body,
             "surf": surf,
             "map_points": map_pts,
+            "rub_uv": rub_uv,
+            "slip_uv": slip_uv,
         }
 
     # ------------------------------------------------------------------ junctions
@@ -694,6 +702,8 @@ def analyse(res: Results) -> WearResult:
         if w.map is not None:
             key = w.map.surface or r["contact"]
             r["map"] = key
+    # the maps of the parts the design describes (combustor template): shaped like the parts
+    build_part_maps(design, rows, jout, out.maps, samples, t, service_h, out.warnings)
     for r in rows:  # the contact's junction and component readings beside its own depth
         c = cout.get(r["component"]) or {}
         r["junction_wear_depth_mm"] = jout[r["junction"]]["wear_depth_mm"]

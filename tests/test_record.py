@@ -234,7 +234,7 @@ def test_run_writes_a_recording_with_every_contact(recorded):
                       "/contacts/stops/stop_1_aft_face", "/contacts/floating_seal/outer_seal_tp_1",
                       "/world/liner", "/world/tp", "/world/liner/geometry/shell",
                       "/world/tp/geometry/shell", "/world/liner/forces/hula",
-                      "/world/liner/wear/finger_01", "/world/ground/wear/collar_fwd",
+                      "/world/liner/wear/finger_01", "/world/ground/wear/nozzle_tip",
                       "/world/outer_seal/wear/outer_seal_tp_face", "/wear/hula", "/accelerometers",
                       "/__properties/combviz", "/__properties/settings", "/__properties/summary"]
     missing = [p for p in want if p not in rrd]

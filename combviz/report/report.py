@@ -10,6 +10,7 @@ from combviz.figures import steady_max
 from combviz.fileio import atomic_save_figure, atomic_write_text
 
 from . import plots, wearmaps
+from ._render import render
 from ._util import (
     DASH,
     DRIVER_MEANING,
@@ -592,51 +593,53 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
 
     names = {**FIGURES, **PART_FIGURES}
 
-    def save(key, fig):
-        _no_offsets(fig)
-        atomic_save_figure(fig, out_dir / names[key])
-        written[key] = names[key]
+    jobs: list[tuple[str, tuple]] = []
 
+    def save(key, draw, *args, **kwargs):  # drawn below, all together (in parallel if safe)
+        jobs.append((key, (out_dir / names[key], draw, args, kwargs, _no_offsets)))
+
+    if wear_maps:  # the maps shaped like the parts (combviz.wear.partmaps); the slowest first
+        parts = {k: m for k, m in wear_maps.items() if m.get("part")}
+        if any(m["part"]["kind"] == "crown" for m in parts.values()):
+            save("ring", wearmaps.ring_map,
+                 parts, groups={k: (contacts.get(k) or {}).get("group") for k in parts},
+                 title=f"{title}: hula ring wear, unwrapped")
+        save("parts", wearmaps.footprint_maps, parts,
+             title=f"{title}: nozzle, stop and seal wear (each junction's worn volume over its "
+                   "footprint)")
     if volumes:
-        save("bars", plots.finger_bars(
-            volumes, {k: (contacts.get(k) or {}).get("group") for k in volumes},
-            worst=worst_finger, title=f"{title}: hula seal worn volume per finger"))
+        save("bars", plots.finger_bars,
+             volumes, {k: (contacts.get(k) or {}).get("group") for k in volumes},
+             worst=worst_finger, title=f"{title}: hula seal worn volume per finger")
     if worst_map is not None and np.size(worst_map.get("depth_m", [])):
         group = (contacts.get(worst_finger) or {}).get("group")
         limit = number(((summary.get("groups") or {}).get(group) or {}).get("limit_mm"))
-        save("contour", plots.wear_map_contour(worst_map, name=worst_finger, limit_mm=limit,
-                                               title=f"{title}: wear depth of {worst_finger}"))
-        save("surface", plots.wear_map_surface(worst_map, name=worst_finger,
-                                               title=f"{title}: worn surface of {worst_finger}"))
+        save("contour", plots.wear_map_contour, worst_map, name=worst_finger, limit_mm=limit,
+             title=f"{title}: wear depth of {worst_finger}")
+        save("surface", plots.wear_map_surface, worst_map, name=worst_finger,
+             title=f"{title}: worn surface of {worst_finger}")
     else:
         worst_map = None
-    if wear_maps:  # the maps shaped like the parts (combviz.wear.partmaps)
-        parts = {k: m for k, m in wear_maps.items() if m.get("part")}
-        if any(m["part"]["kind"] == "crown" for m in parts.values()):
-            save("ring", wearmaps.ring_map(
-                parts, groups={k: (contacts.get(k) or {}).get("group") for k in parts},
-                title=f"{title}: hula ring wear, unwrapped"))
-        fig = wearmaps.footprint_maps(parts, title=f"{title}: nozzle, stop and seal wear "
-                                      "(each junction's worn volume over its footprint)")
-        if fig is not None:
-            save("parts", fig)
     if finger1_series is not None and np.size(finger1_series.get("t_s", [])):
         win = (number(settings.get("window_start_s")), number(settings.get("window_end_s")))
         name = finger1_series.get("name", "finger_01")
-        save("series", plots.contact_series(
-            finger1_series["t_s"], finger1_series["load_n"],
-            finger1_series["rubbing_velocity_m_s"], name=name,
-            window_s=None if None in win else win,
-            title=f"{title}: {name} load and rubbing velocity"))
+        save("series", plots.contact_series,
+             finger1_series["t_s"], finger1_series["load_n"],
+             finger1_series["rubbing_velocity_m_s"], name=name,
+             window_s=None if None in win else win,
+             title=f"{title}: {name} load and rubbing velocity")
         t = np.asarray(finger1_series["t_s"], dtype=float)
         cyc = number(settings.get("cycle_s"))
         if cyc and cyc > 0 and t.size > 1 and (t[-1] - t[0]) > 4 * ZOOM_CYCLES * cyc:
-            save("zoom", plots.contact_series(
-                t, finger1_series["load_n"], finger1_series["rubbing_velocity_m_s"], name=name,
-                t_range_s=(t[-1] - ZOOM_CYCLES * cyc, t[-1]),
-                title=f"{title}: {name}, last {ZOOM_CYCLES} cycles"))
+            save("zoom", plots.contact_series,
+                 t, finger1_series["load_n"], finger1_series["rubbing_velocity_m_s"], name=name,
+                 t_range_s=(t[-1] - ZOOM_CYCLES * cyc, t[-1]),
+                 title=f"{title}: {name}, last {ZOOM_CYCLES} cycles")
     else:
         finger1_series = None
+    for (key, _), ok in zip(jobs, render([job for _, job in jobs]), strict=True):
+        if ok:
+            written[key] = names[key]
     for key, fname in names.items():  # an old figure that was not redrawn would mislead
         if key not in written:
             (out_dir / fname).unlink(missing_ok=True)

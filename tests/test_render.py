@@ -1,0 +1,86 @@
+"""Report figures drawn in forked workers: the same files as drawing them one after the other,
+the same error where a job fails, and no fork where it is not safe."""
+
+from __future__ import annotations
+
+import errno
+import threading
+
+import numpy as np
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from combviz.report import _render
+
+
+def _line(seed: int, title: str) -> Figure:
+    fig = Figure(figsize=(3, 2), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.plot(np.random.default_rng(seed).normal(size=50) + 120.3)
+    ax.set_title(title)
+    return fig
+
+
+def _nothing(*_args, **_kwargs):
+    return None
+
+
+def _full_disk(*_args, **_kwargs):
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+def _jobs(tmp, tag):
+    return [(tmp / f"{tag}_{i}.png", _line, (i,), {"title": f"figure {i}"}, None)
+            for i in range(4)] + [(tmp / f"{tag}_none.png", _nothing, (), {}, None)]
+
+
+def test_parallel_figures_are_the_sequential_ones(tmp_path, monkeypatch):
+    monkeypatch.setenv("COMBVIZ_FIGURE_WORKERS", "1")
+    assert _render.workers(5) == 1
+    seq = _render.render(_jobs(tmp_path, "seq"))
+    monkeypatch.setenv("COMBVIZ_FIGURE_WORKERS", "2")
+    assert _render.workers(5) == 2
+    forked = []
+    real_pool = _render.multiprocessing.get_context("fork").Pool
+
+    def counting_pool(n):  # the parallel path really is taken
+        forked.append(n)
+        return real_pool(n)
+
+    ctx = _render.multiprocessing.get_context("fork")
+    monkeypatch.setattr(type(ctx), "Pool", lambda self, n: counting_pool(n))
+    par = _render.render(_jobs(tmp_path, "par"))
+    assert forked == [2]
+    assert seq == par == [True, True, True, True, False]
+    for i in range(4):
+        assert (tmp_path / f"seq_{i}.png").read_bytes() == (tmp_path / f"par_{i}.png").read_bytes()
+    assert not (tmp_path / "seq_none.png").exists() and not (tmp_path / "par_none.png").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [f"{t}_{i}.png" for t in ("seq", "par") for i in range(4)])  # no temporary files left
+
+
+def test_a_failed_figure_raises_its_own_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("COMBVIZ_FIGURE_WORKERS", "2")
+    jobs = _jobs(tmp_path, "f")[:2] + [(tmp_path / "full.png", _full_disk, (), {}, None)]
+    with pytest.raises(OSError) as e:
+        _render.render(jobs)
+    assert e.value.errno == errno.ENOSPC
+    assert not (tmp_path / "full.png").exists()
+
+
+def test_no_fork_while_other_threads_run(monkeypatch):
+    monkeypatch.delenv("COMBVIZ_FIGURE_WORKERS", raising=False)
+    monkeypatch.setattr(_render.os, "cpu_count", lambda: 8)
+    assert _render.workers(7) == 4 and _render.workers(2) == 2 and _render.workers(1) == 1
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        assert _render.workers(7) == 1
+    finally:
+        stop.set()
+        t.join()
+    monkeypatch.setenv("COMBVIZ_FIGURE_WORKERS", "zero")
+    assert _render.workers(7) == 1

@@ -6,7 +6,7 @@ compiled kernels already in the cache: one untimed warm-up first):
 - ``cans_s``: ``combviz cans SESSION --workers 2`` as a command (14 can positions on a local
   Dask cluster of 2 workers, its start-up included);
 - ``live_change_s``: in the browser session's simulation thread (``combviz serve`` without the
-  browser), from a change of a control (the fore-aft clearance of stop 1) to the steady
+  browser), from a change of a control (the aft mount's longitudinal stiffness Kz) to the steady
   figures of the changed design; median of 3 changes.
 
 Targets (issue 11): run < 3 s, cans < 10 s on 2 workers, a live change < 1 s server-side."""
@@ -23,7 +23,9 @@ from pathlib import Path
 
 DEFAULT_SESSION = "sessions/ms9e_baseline.toml"
 TARGETS = {"run_s_max": 3.0, "cans_s_max": 10.0, "live_change_s_max": 1.0}
-LIVE_CONTROL = "stops.fore_aft_clearance_m[0]"
+# a control that changes the figures (the aft mount's longitudinal stiffness); the stop
+# clearances never close on the MS9E, so a change of one would time a run whose answer is known
+LIVE_CONTROL = "transition_piece.aft_mount.kz_n_per_m"
 
 
 def _command(args: list[str]) -> float:

@@ -505,8 +505,9 @@ def _alive(pids: list[int]) -> list[int]:
 
 
 def _slow_sweep(ws: Path, name: str = "slow") -> Path:
-    """Six points of 100 s of the oscillator (about 20 s each): a sweep that is mid-run."""
-    return _study(ws, f"{name}.toml", name=name, run={"duration_s": 100.0,
+    """Six points of 400 s of the oscillator (about 20 s each on 2 cores since the kernel runs
+    without reference counting; 100 s took that long before): a sweep that is mid-run."""
+    return _study(ws, f"{name}.toml", name=name, run={"duration_s": 400.0,
                                                        "steady_window_s": 1.0},
                   parameters={"joints.rail.stiffness": {
                       "levels": [5000.0, 6000.0, 7000.0, 8000.0, 9000.0, 10000.0],
@@ -531,8 +532,10 @@ def test_ctrl_c_on_a_sweep_is_one_line(tmp_path, when):
         kids = _spawned_children(p.pid)
         os.killpg(p.pid, signal.SIGINT)
         # a Ctrl-C in the fraction of a second while the workers are spawned (SIGINT ignored,
-        # so that they inherit it ignored) is not seen: a user presses again
-        if when == "starting" and not _wait_for(lambda: p.poll() is not None, timeout=20):
+        # so that they inherit it ignored) is not seen: a user presses again, and again
+        for _ in range(10):
+            if when != "starting" or _wait_for(lambda: p.poll() is not None, timeout=3):
+                break
             os.killpg(p.pid, signal.SIGINT)
         out, err = p.communicate(timeout=120)
         assert _wait_for(lambda: not _alive(kids), timeout=30)

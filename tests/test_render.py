@@ -36,7 +36,14 @@ def _jobs(tmp, tag):
             for i in range(4)] + [(tmp / f"{tag}_none.png", _nothing, (), {}, None)]
 
 
-def test_parallel_figures_are_the_sequential_ones(tmp_path, monkeypatch):
+@pytest.fixture
+def no_other_threads(monkeypatch):
+    """The test process as a command's is when it draws its report: one Python thread (earlier
+    tests leave servers' and clusters' threads running in pytest's)."""
+    monkeypatch.setattr(_render.threading, "active_count", lambda: 1)
+
+
+def test_parallel_figures_are_the_sequential_ones(tmp_path, monkeypatch, no_other_threads):
     monkeypatch.setenv("COMBVIZ_FIGURE_WORKERS", "1")
     assert _render.workers(5) == 1
     seq = _render.render(_jobs(tmp_path, "seq"))
@@ -61,8 +68,9 @@ def test_parallel_figures_are_the_sequential_ones(tmp_path, monkeypatch):
         [f"{t}_{i}.png" for t in ("seq", "par") for i in range(4)])  # no temporary files left
 
 
-def test_a_failed_figure_raises_its_own_error(tmp_path, monkeypatch):
+def test_a_failed_figure_raises_its_own_error(tmp_path, monkeypatch, no_other_threads):
     monkeypatch.setenv("COMBVIZ_FIGURE_WORKERS", "2")
+    assert _render.workers(3) == 2  # drawn in workers
     jobs = _jobs(tmp_path, "f")[:2] + [(tmp_path / "full.png", _full_disk, (), {}, None)]
     with pytest.raises(OSError) as e:
         _render.render(jobs)
@@ -73,7 +81,9 @@ def test_a_failed_figure_raises_its_own_error(tmp_path, monkeypatch):
 def test_no_fork_while_other_threads_run(monkeypatch):
     monkeypatch.delenv("COMBVIZ_FIGURE_WORKERS", raising=False)
     monkeypatch.setattr(_render.os, "cpu_count", lambda: 8)
-    assert _render.workers(7) == 4 and _render.workers(2) == 2 and _render.workers(1) == 1
+    with monkeypatch.context() as m:
+        m.setattr(_render.threading, "active_count", lambda: 1)
+        assert _render.workers(7) == 4 and _render.workers(2) == 2 and _render.workers(1) == 1
     stop = threading.Event()
     t = threading.Thread(target=stop.wait)
     t.start()

@@ -537,3 +537,91 @@ def test_poses_magnify_the_motion_from_the_installed_state_not_the_sag():
     q, tr = cv.magnified_poses(start, lay, 1000.0)
     shown = np.einsum("nij,nj->ni", cv.quat_to_matrix(q), pts) + tr
     assert np.abs(shown - true_start).max() > 0.05
+
+
+# --------------------------------------------------------------------------- the blueprint
+
+
+def read_blueprint(path) -> dict:
+    """{blueprint entity: {component: last value}} of a recording's default blueprint."""
+    from rerun.chunk import RrdReader
+
+    r = RrdReader(path)
+    out: dict[str, dict] = {}
+    for ch in r.stream(store=r.blueprints()[0]):
+        rb = ch.to_record_batch()
+        e = out.setdefault(ch.entity_path, {})
+        for n in rb.schema.names:
+            if n not in ("rerun.controls.RowId", "blueprint", "log_time"):
+                e[n] = rb.column(n).to_pylist()[-1]
+    return out
+
+
+def _views(bp: dict) -> dict[str, dict]:
+    """Time-series views by display name: their contents, axes."""
+    out = {}
+    for ent, comps in bp.items():
+        if comps.get("ViewBlueprint:class_identifier") == ["TimeSeries"]:
+            name = comps["ViewBlueprint:display_name"][0]
+            out[name] = {"contents": bp.get(f"{ent}/ViewContents", {}).get("ViewContents:query"),
+                         "y": (bp.get(f"{ent}/ScalarAxis") or {}).get("ScalarAxis:range"),
+                         "x": (bp.get(f"{ent}/TimeAxis") or {}).get("TimeAxis:view_range")}
+    return out
+
+
+def test_blueprint_opens_on_the_steady_window(recorded):
+    out, summ, rrd = recorded
+    bp = read_blueprint(out / "recording.rrd")
+    tp = bp["/time_panel"]
+    sel = tp["TimePanelBlueprint:time_selection"][0]
+    st = summ["settings"]
+    dt_rec = 1.0 / summ["recording"]["rate_hz"]
+    assert sel["min"] * 1e-9 == pytest.approx(st["window_start_s"], abs=1e-9)
+    assert st["window_end_s"] - dt_rec - 1e-9 <= sel["max"] * 1e-9 <= st["window_end_s"]
+    assert tp["TimePanelBlueprint:loop_mode"] == [2]  # loops over the selection
+    views = _views(bp)
+    x = views["hula_top: load N"]["x"][0]
+    assert (x["start"], x["end"]) == (sel["min"], sel["max"])
+
+
+def test_blueprint_y_ranges_come_from_the_steady_window(recorded):
+    out, summ, rrd = recorded
+    views = _views(read_blueprint(out / "recording.rrd"))
+    t0 = summ["settings"]["window_start_s"]
+    spikes = 0
+    for group in ("hula_top", "liner_stops"):
+        names = [c for c, row in summ["contacts"].items() if row["group"] == group]
+        ents = [p for p in rrd if p.startswith("/contacts/") and p.rsplit("/", 1)[1] in names]
+        for k, q in enumerate(("load N", "rubbing velocity mm/s")):
+            steady, every = [], []
+            for e in ents:
+                t = rrd[e]["t"]
+                x = np.array([row[k] for row in rrd[e]["rows"]["Scalars:scalars"]])
+                steady.append(x[t >= t0 - 1e-12])
+                every.append(x)
+            lo, hi = np.concatenate(steady).min(), np.concatenate(steady).max()
+            y0, y1 = views[f"{group}: {q}"]["y"][0]
+            pad = (y1 - y0) * 0.08 / 1.16
+            assert y0 == pytest.approx(lo - pad, rel=1e-6, abs=1e-9), (group, q)
+            assert y1 == pytest.approx(hi + pad, rel=1e-6, abs=1e-9), (group, q)
+            # samples before the window (the start-up) are left out
+            whole = np.concatenate(every)
+            spikes += bool(whole.max() > hi or whole.min() < lo)
+    assert spikes >= 2  # so the test tells the steady range from the whole run's
+
+
+def test_blueprint_plots_finger_series_by_group_with_names(recorded):
+    out, summ, rrd = recorded
+    views = _views(read_blueprint(out / "recording.rrd"))
+    groups = {row["group"] for row in summ["contacts"].values()}
+    for g in ("hula_top", "hula_side", "hula_bottom", "liner_stops"):
+        assert g in groups
+        names = {c for c, row in summ["contacts"].items() if row["group"] == g}
+        for q in ("load N", "rubbing velocity mm/s", "slip velocity mm/s", "L·V W"):
+            shown = {c.rsplit("/", 1)[1] for c in views[f"{g}: {q}"]["contents"]}
+            assert shown == {f"{n}" for n in names}, (g, q)
+    hula = [c for c, row in summ["contacts"].items() if row["group"].startswith("hula")]
+    assert len(hula) == 44 and max(
+        sum(1 for c in hula if summ["contacts"][c]["group"] == g) for g in groups) < 44
+    # every series is named after its contact
+    assert rrd["/contacts/hula/finger_07"]["static"]["SeriesLines:names"][0] == "finger_07 load N"

@@ -738,3 +738,293 @@ def test_magnified_pose_starts_from_the_installed_state():
     pos, _, rots = sc.magnified_poses(lay_s, bodies, 1000.0)
     assert pos[1] - p_s == pytest.approx(np.full(3, 1e-3), rel=1e-9)
     assert sc.rotvec_from_matrix(rots[1] @ r_s.T) == pytest.approx([0.0, 1e-3, 0.0], abs=1e-9)
+
+
+# --------------------------------------------------------------------------- issue 13: units,
+# camera, guides, arrows, picking (pure), then one in-process server driven by Chromium
+
+def test_unit_switch_converts_controls_both_ways(ms9e):
+    from combviz.viewer import unitsys as us
+
+    _, _, controls = ms9e
+    c = _control(controls, "stops.fore_aft_clearance_m[0]")
+    shown = us.control_in(c, us.US)
+    assert shown.label == "fore-aft clearance, stop 1 (in)" and shown.unit == "in"
+    assert us.display_text(c, shown, 250.0) == "0.0098425"  # 250 µm / 25,400 µm per inch
+    assert us.parse_typed(c, shown, "0.01") == pytest.approx(254.0, rel=1e-12)
+    assert us.parse_typed(c, shown, "0.25 mm") == pytest.approx(250.0, rel=1e-12)
+    assert us.parse_typed(c, shown, f"{shown.max}") == c.max  # the range's end stays in range
+    with pytest.raises(ctl.ControlError, match=r"\(in\).*above the maximum 0.3937"):
+        us.parse_typed(c, shown, "0.5")
+    t = _control(controls, "hula.temperature_k")
+    ts = us.control_in(t, us.US)
+    assert ts.unit == "°F" and us.parse_typed(t, ts, "212") == pytest.approx(100.0)
+    assert us.display_text(t, ts, 100.0) == "212"
+    k = _control(controls, "hula.normal_stiffness_n_per_m")  # N/mm -> lbf/in
+    ks = us.control_in(k, us.US)
+    assert us.to_system(k, ks, 1.0) == pytest.approx(25.4 / 4.4482216152605, rel=1e-9)
+    assert us.control_in(c, us.SI) is c  # SI: the control as it is
+
+
+def test_group_table_in_us_units():
+    from combviz.viewer import unitsys as us
+
+    rows = rs.group_rows(_summary())
+    si = rs.table_html(rows, service_hours=8000)
+    usc = rs.table_html(rows, service_hours=8000, system=us.US)
+    assert "L (N)" in si and "L (lbf)" in usc and "depth at 8,000 h (in)" in usc
+    r = rows[0]
+    cells = re.findall(r"data-col='load_n'>([^<]+)<", usc)
+    assert float(cells[0]) == pytest.approx(r["load_n"] / 4.4482216152605, abs=0.006)
+    v = re.findall(r"data-col='v_mm_s'>([^<]+)<", usc)
+    assert float(v[0]) == pytest.approx(r["v_mm_s"] / 25.4, abs=6e-6)
+    iv = rs.interval_html(_summary(), system=us.US)
+    assert " in)" in iv and " mm)" not in iv
+
+
+def test_fit_camera_frames_the_bounding_box():
+    rng = np.random.default_rng(3)
+    pts = rng.uniform([-0.2, -0.4, -0.3], [1.9, 0.4, 0.3], (400, 3))
+    for fov, aspect in ((1.309, 1.0), (0.8, 0.55), (1.0, 2.2)):
+        pos, look = sc.fit_camera(pts, direction=[-0.12, -0.9, 0.4], fov_y_rad=fov,
+                                  aspect=aspect, margin=1.08)
+        assert look == pytest.approx(0.5 * (pts.min(0) + pts.max(0)))
+        xy = sc.project(pts, position=pos, look_at=look, fov_y_rad=fov, aspect=aspect)
+        assert np.isfinite(xy).all()
+        # every point inside, the farthest at 1 / margin: framed, not a third of the view
+        assert np.abs(xy).max() == pytest.approx(1 / 1.08, rel=1e-6)
+
+
+def test_label_anchor_runs_towards_the_middle():
+    kw = {"position": [0.0, -3.0, 0.0], "look_at": [0.0, 0.0, 0.0], "fov_y_rad": 1.0,
+          "aspect": 1.5}
+    assert sc.label_anchor([-1.2, 0.0, 0.0], **kw).endswith("left")
+    assert sc.label_anchor([1.2, 0.0, 0.0], **kw).endswith("right")
+    assert sc.label_anchor([0.0, 0.0, 0.0], **kw) == "bottom-center"
+
+
+def test_arrow_scale_draws_the_largest_steady_load_at_the_stated_fraction():
+    lay = _layout([0.5, 0.0, 0.0])
+    summ = {"contacts": {"c1": {"mean_load_n": 1137.0}, "c2": {"mean_load_n": 150.0},
+                         "c3": {"mean_load_n": None}}}
+    name, load = sc.largest_steady_load(summ)
+    assert (name, load) == ("c1", 1137.0)
+    size = 2.1
+    scale = sc.arrow_scale_m_per_n(load, size)
+    from combviz.engine.kernel import CO_FN, CO_N, CO_PA, NCO
+
+    co = np.zeros((1, NCO))
+    co[0, CO_FN], co[0, CO_N:CO_N + 3], co[0, CO_PA:CO_PA + 3] = 1137.0, [0, 0, 1], [0.5, 0, 0]
+    pos, _, rots = sc.magnified_poses(lay, np.array([[0.0] * 13, [0.5, 0, 0, 0, 0, 0, 1,
+                                                                  0, 0, 0, 0, 0, 0]]), 1.0)
+    arrows, _ = sc.contact_arrows(lay, co, pos, rots, scale_m_per_n=scale)
+    length = np.linalg.norm(arrows[0, 1] - arrows[0, 0])
+    assert length == pytest.approx(sc.ARROW_FRACTION * size, rel=1e-12)
+    assert 0.1 <= sc.ARROW_FRACTION <= 0.3  # visible, not across the assembly
+
+
+def test_scale_bar_is_a_round_length():
+    from combviz.viewer import unitsys as us
+
+    assert us.nice_length_m(2.1) == pytest.approx(0.5)  # 20 % of 2.1 m -> 500 mm
+    assert us.nice_length_m(0.6) == pytest.approx(0.1)
+    assert us.nice_length_m(2.1, system=us.US) == pytest.approx(20 * 0.0254)
+    segs = sc.scale_bar([0, -1, -1], [2, 1, 1], 0.5)
+    assert np.linalg.norm(segs[0, 1] - segs[0, 0]) == pytest.approx(0.5)
+    assert segs[0, 0, 2] < -1  # under the assembly
+
+
+def test_click_picks_the_parts_contacts_or_its_body(ms9e):
+    from combviz.viewer import picking as pk
+
+    names = ("finger_01", "finger_10", "stop_1_aft_face", "stop_1_fwd_face", "stop_10_x",
+             "collar_fwd", "collar_aft", "outer_seal_tp_1")
+    assert pk.pick_for_part("finger_10", "liner", names).contacts == ("finger_10",)
+    assert pk.pick_for_part("stop_1_bracket", "liner", names).contacts == (
+        "stop_1_aft_face", "stop_1_fwd_face")
+    assert pk.pick_for_part("fuel_nozzle", "ground", names).contacts == ("collar_fwd",
+                                                                          "collar_aft")
+    assert pk.pick_for_part("outer_seal", "outer_seal", names).contacts == ("outer_seal_tp_1",)
+    assert pk.pick_for_part("liner", "liner", names) == pk.Pick("body", "liner")
+    summ = {"settings": {"service_hours": 8000},
+            "contacts": {"finger_10": {"group": "hula_side", "mean_load_n": 135.6,
+                                       "mean_rubbing_velocity_m_s": 0.953e-3,
+                                       "mean_lv_w": 0.1292, "wear_depth_mm": 1.3339,
+                                       "hours_to_limit": 20198.0, "body_a": "liner",
+                                       "body_b": "tp"}}}
+    html = pk.contacts_html(pk.pick_for_part("finger_10", "liner", names), summ)
+    assert re.findall(r"data-col='load_n'>([^<]+)<", html) == ["135.6"]
+    assert re.findall(r"data-col='hours_to_limit'>([^<]+)<", html) == ["20,198"]
+    sess, _, _ = ms9e
+    info = pk.body_info(sess.design)
+    body = pk.body_html(pk.Pick("body", "liner"), info, summ)
+    assert f"{sess.design.bodies['liner'].mass_kg:.4g} kg" in body and "finger_10" in body
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    """An in-process `combviz serve` of a short MS9E session and one Chromium page on it (the
+    server's state is read directly: cameras, values, the scene's click handlers)."""
+    exe = _browser_or_skip()
+    from playwright.sync_api import sync_playwright
+
+    from combviz.viewer.app import serve
+
+    tmp = tmp_path_factory.mktemp("live")
+    app, sim = serve(_short_session(tmp), port=0, sessions_dir=tmp / "sessions",
+                     record_dir=tmp / "rec", block=False)
+    pw = sync_playwright().start()
+    browser = pw.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+    try:
+        page = browser.new_page(viewport={"width": 1500, "height": 900})
+        page.goto(app.url)
+        page.wait_for_selector("#combviz-kind[data-kind='steady']", timeout=120_000)
+        yield app, sim, page
+    finally:
+        browser.close()
+        pw.stop()
+        app.stop()
+        sim.stop()
+    assert sim.error is None, sim.error
+
+
+def _client(app):
+    _wait(lambda: len(app.server.get_clients()) > 0, 30)
+    return next(iter(app.server.get_clients().values()))
+
+
+def _framing(app, client) -> float:
+    """The largest |screen coordinate| of the assembly's vertices in the client's view."""
+    cam = client.camera
+    xy = sc.project(app._points, position=np.array(cam.position), look_at=np.array(cam.look_at),
+                    fov_y_rad=cam.fov, aspect=cam.aspect)
+    return float(np.nanmax(np.abs(xy))) if np.isfinite(xy).all() else math.inf
+
+
+def test_browser_camera_frames_the_assembly_and_fit_view_restores_it(live):
+    from combviz.viewer.app import FIT_MARGIN
+
+    app, _, page = live
+    client = _client(app)
+    _wait(lambda: client.client_id in app._fitted, 30)
+    _wait(lambda: abs(_framing(app, client) - 1 / FIT_MARGIN) < 0.02, 30)
+    # the user orbits far away; Fit view frames it again
+    look = np.array(client.camera.look_at)
+    client.camera.position = tuple(look + [0.0, -30.0, 5.0])
+    client.camera.look_at = tuple(look)
+    _wait(lambda: _framing(app, client) < 0.2, 30)
+    page.get_by_role("button", name="Fit view").click()
+    _wait(lambda: abs(_framing(app, client) - 1 / FIT_MARGIN) < 0.02, 30)
+    assert page.locator("text=100 mm").count() + page.locator("text=500 mm").count() >= 1 or \
+        "mm (" in app._scale_bar[1]
+
+
+def test_browser_unit_switch_converts_fields_and_table(live):
+    app, sim, page = live
+    label_si, label_us = "fore-aft clearance, stop 1 (µm)", "fore-aft clearance, stop 1 (in)"
+    page.wait_for_function(FIELD_IS, arg=[label_si, "250"], timeout=30_000)
+    load_si = float(page.inner_text(f"{ROW} td[data-col='load_n']").split()[0])
+    _select(page, "units", "US customary")
+    page.wait_for_function(FIELD_IS, arg=[label_us, "0.0098425"], timeout=30_000)
+    page.wait_for_selector("#combviz-groups th:has-text('L (lbf)')", timeout=30_000)
+    load_us = float(page.inner_text(f"{ROW} td[data-col='load_n']").split()[0])
+    assert load_us == pytest.approx(load_si / 4.4482216152605, abs=0.006)
+    assert " in" in page.inner_text("#combviz-arrows")
+    # typed in inches, applied in µm
+    v0 = sim.shared.figures_version
+    box = _field(page, label_us)
+    box.fill("0.004")
+    box.press("Tab")
+    _wait(lambda: sim.values["stops.fore_aft_clearance_m[0]"] == pytest.approx(101.6), 30)
+    _wait(lambda: sim.shared.figures_version > v0 and sim.shared.figures.kind == "steady", 60)
+    _select(page, "units", "SI")
+    page.wait_for_function(FIELD_IS, arg=[label_si, "101.6"], timeout=30_000)
+
+
+def _select(page, label: str, option: str) -> None:
+    """Choose ``option`` in the viser dropdown labelled ``label``."""
+    box = _field(page, label)
+    box.click()
+    page.get_by_role("option", name=option).click()
+
+
+PROGRESS_STATES = """() => { window.__progress = []; const seen = () => {
+  const e = document.querySelector('#combviz-progress');
+  if (e) { const s = e.dataset.state + ':' + (e.dataset.frac || '');
+           if (window.__progress[window.__progress.length - 1] !== s) window.__progress.push(s); } };
+  new MutationObserver(seen).observe(document.body, {subtree: true, childList: true,
+                                                     attributes: true}); seen(); }"""
+
+
+def test_browser_progress_shows_while_a_change_runs_and_completes(live):
+    app, sim, page = live
+    page.wait_for_selector("#combviz-progress[data-state='done']", timeout=60_000)
+    page.evaluate(PROGRESS_STATES)
+    box = _field(page, "TP bore offset z (µm)")
+    box.fill(str(float(sim.values["misalignment.tp_bore_offset_m[1]"]) + 40))
+    box.press("Tab")
+    page.wait_for_function("() => window.__progress.some(s => s.startsWith('running'))",
+                           timeout=60_000)
+    page.wait_for_function("() => window.__progress[window.__progress.length - 1]"
+                           ".startsWith('done')", timeout=60_000)
+    states = page.evaluate("() => window.__progress")
+    running = [float(s.split(":")[1]) for s in states if s.startswith("running")]
+    assert all(0.0 <= f < 1.0 for f in running) and running == sorted(running), states
+    assert "run finished" in page.inner_text("#combviz-progress")
+    took = float(page.get_attribute("#combviz-progress", "data-wall-s"))
+    assert 0 < took < 60
+
+
+def test_browser_click_a_body_or_contact_shows_its_figures(live):
+    from viser._scene_handles import SceneNodePointerEvent
+
+    app, sim, page = live
+    client = _client(app)
+    summ = sim.shared.figures.summary
+    # a real click on the liner's shell, in the middle of its projection on the canvas
+    page.get_by_role("button", name="Fit view").click()
+    _wait(lambda: abs(_framing(app, client) - 0.926) < 0.02, 30)
+    cam = client.camera
+    part = next(p for p in sim.shared.parts if p.name == "liner")
+    layout = sim.shared.layout
+    centre = layout.com0_m[layout.slot("liner")] + part.vertices.mean(0)
+    top = centre + [0.0, 0.0, 0.7 * np.ptp(part.vertices[:, 2]) / 2]  # on the shell, not the axis
+    x, y = sc.project(top[None], position=np.array(cam.position), look_at=np.array(cam.look_at),
+                      fov_y_rad=cam.fov, aspect=cam.aspect)[0]
+    canvas = page.locator("canvas").first.bounding_box()
+    page.mouse.click(canvas["x"] + (x + 1) / 2 * canvas["width"],
+                     canvas["y"] + (1 - y) / 2 * canvas["height"])
+    page.wait_for_selector("#combviz-pick-body[data-body='liner']", timeout=30_000)
+    mass = sim.design.bodies["liner"].mass_kg
+    assert f"{mass:.4g} kg" in page.inner_text("#combviz-pick")
+    # a finger, clicked the way viser calls the handler
+    handle = next(h for h in app._part_handles if h.name.endswith("/finger_10"))
+    ev = SceneNodePointerEvent(client=client, client_id=client.client_id, event="click",
+                               target=handle, ray_origin=(0.0, 0.0, 0.0),
+                               ray_direction=(0.0, 0.0, 1.0), screen_pos=(0.5, 0.5),
+                               instance_index=None, modifier=None)
+    for entry in handle._impl.click_cb:
+        entry.callback(ev)
+    page.wait_for_selector("#combviz-pick-contacts tr[data-contact='finger_10']", timeout=30_000)
+    row = summ["contacts"]["finger_10"]
+    cell = page.inner_text("#combviz-pick-contacts tr[data-contact='finger_10'] "
+                           "td[data-col='load_n']")
+    assert cell == rs.fmt(row["mean_load_n"], "load_n")
+    v = page.inner_text("#combviz-pick-contacts tr[data-contact='finger_10'] td[data-col='v_mm_s']")
+    assert v == rs.fmt(1e3 * row["mean_rubbing_velocity_m_s"], "v_mm_s")
+    h = page.inner_text("#combviz-pick-contacts tr[data-contact='finger_10'] "
+                        "td[data-col='hours_to_limit']")
+    assert h == rs.fmt(row["hours_to_limit"], "hours_to_limit")
+
+
+def test_browser_force_arrows_state_their_scale(live):
+    app, sim, page = live
+    note = page.locator("#combviz-arrows")
+    size = float(note.get_attribute("data-size-m"))
+    m_per_n = float(note.get_attribute("data-m-per-n"))
+    _, load = sc.largest_steady_load(sim.shared.figures.summary)
+    assert float(note.get_attribute("data-max-n")) == pytest.approx(load, rel=1e-5)
+    assert load * m_per_n == pytest.approx(sc.ARROW_FRACTION * size, rel=1e-4)
+    assert f"{100 * sc.ARROW_FRACTION:.0f} % of the assembly" in note.inner_text()
+    # the arrows drawn in the scene use that scale
+    assert app._arrows is not None and app._arrow_key[1] == pytest.approx(m_per_n, rel=1e-5)

@@ -248,3 +248,19 @@ def cell_point(surface: Surface, i: int, j: int) -> np.ndarray:
     u = -0.5 * su + (i + 0.5) * su / nu
     v = -0.5 * sv + (j + 0.5) * sv / nv
     return surface_points(surface, np.array([u]), np.array([v]))[0, 0]
+
+
+def colour_bar(surface: Surface, *, n: int = 32, gap: float = 0.12, width: float = 0.08
+               ) -> MeshData:
+    """A strip beside a wear map's surface (past its low-v edge, along u, the map's full
+    length) for its colour legend: vertices (n + 1, 2) in u-major order, so vertex 2 k + j sits
+    at fraction k / n of the scale; ``gap`` and ``width`` are fractions of the map's v size."""
+    su, sv = surface.size
+    u = np.linspace(-0.5 * su, 0.5 * su, n + 1)
+    v = -0.5 * sv - np.array([gap, gap + width]) * sv
+    pts = surface_points(surface, u, v).reshape(-1, 3)
+    k = np.arange(2 * (n + 1)).reshape(n + 1, 2)
+    q0, q1, q2, q3 = k[:-1, 0], k[1:, 0], k[1:, 1], k[:-1, 1]
+    faces = np.concatenate([np.stack([q0, q1, q2], 1), np.stack([q0, q2, q3], 1)])
+    m = trimesh.Trimesh(vertices=pts, faces=faces, process=False)
+    return _data("wear_legend", "", m, (255, 255, 255, 255))

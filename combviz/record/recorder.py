@@ -130,6 +130,10 @@ class Recorder:
         self._contacts = np.zeros((self.block, nc, K.NCO))
         self._accel = np.zeros((self.block, na))
         self._n = 0
+        # per contact and quantity: the smallest and largest sample of the steady window (the
+        # blueprint's y-ranges: the start-up spike left out)
+        self.steady_range = np.tile([np.inf, -np.inf], (nc, len(cv.QUANTITIES), 1))
+        self.wear_legend: dict | None = None  # the wear-map colour scale shown (blueprint)
         self._origins_sent = False
         self.t_first: float | None = None
         self.t_last: float | None = None
@@ -317,6 +321,11 @@ class Recorder:
         times = [rr.TimeColumn(TIMELINE, duration=t)]
         # contact scalars, one entity per contact
         scal = cv.contact_scalars(contacts)
+        steady = t >= self.window_start_s - 1e-12
+        if steady.any():
+            r = self.steady_range
+            r[:, :, 0] = np.minimum(r[:, :, 0], scal[steady].min(axis=0))
+            r[:, :, 1] = np.maximum(r[:, :, 1], scal[steady].max(axis=0))
         four = np.full(n, 4)
         for i, path in enumerate(self.paths):
             rec.send_columns(path, indexes=times,
@@ -486,9 +495,14 @@ class Recorder:
                 labels=[f"{key}: {d:.3f} mm ({100 * f:.0f} % of {scale_what[key]})"
                         for d, f in zip(depth_mm, frac, strict=True)],
                 radii=np.full(n, 0.0008, np.float32),
+                # a dark point: its label is drawn on the point's colour, light text on it
+                colors=np.tile(np.array([[35, 35, 35, 255]], np.uint8), (n, 1)),
             ))  # labels shown in the wear-map view, hidden in the assembly (view defaults)
             if frac[-1] > worst_f:
                 worst, worst_f = ent, float(frac[-1])
+        if worst is not None:
+            key = next(k for k, (e, _, _) in self._wear_meshes.items() if e == worst)
+            self._send_wear_legend(worst, key, scale[key], scale_what[key])
         self._property("wear_colour_scale", {
             "note": ("wear colours: depth at the service hours over the colour scale (the "
                      "component's wear limit, else the map's final peak); grey unworn, red "
@@ -503,6 +517,26 @@ class Recorder:
             rec.send_columns(f"wear/{fam}", indexes=tcol, columns=rr.Scalars.columns(
                 scalars=1e3 * d.ravel()).partition(np.full(len(frames), len(names))))
         return worst
+
+    def _send_wear_legend(self, ent: str, key: str, scale_m: float, what: str) -> None:
+        """A colour bar beside the wear map ``ent``: a strip coloured as the map's depths 0 ..
+        ``scale_m`` (the same colour function), labelled at 0, half and full scale."""
+        rr = self._rr
+        strip = mh.colour_bar(self.wear.surfaces[key], n=32)
+        depths = np.linspace(0.0, scale_m, 33)
+        colours = cv.wear_colors(np.repeat(depths, 2), scale_m)
+        self.rec.log(f"{ent}/legend", rr.Mesh3D(
+            vertex_positions=strip.vertices, triangle_indices=strip.faces,
+            vertex_colors=colours,
+            face_rendering=rr.components.MeshFaceRendering.DoubleSided), static=True)
+        ends = strip.vertices[[0, 32, 64]]
+        mm = 1e3 * scale_m
+        labels = ["0 (unworn)", f"{0.5 * mm:.3g} mm", f"{mm:.3g} mm ({what})"]
+        self.rec.log(f"{ent}/legend/labels", rr.Points3D(
+            ends.astype(np.float32), labels=labels, radii=np.full(3, 0.0004, np.float32),
+            colors=np.tile(np.array([[35, 35, 35, 255]], np.uint8), (3, 1))), static=True)
+        self.wear_legend = {"entity": f"{ent}/legend", "scale_mm": mm, "what": what,
+                            "labels": labels}
 
     def _send_summary(self, summ: dict) -> None:
         self._property("settings", {**summ.get("settings", {}), "session": summ.get("session"),

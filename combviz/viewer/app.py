@@ -23,9 +23,11 @@ import viser
 import viser.uplot
 
 from combviz.viewer import controls as ctl
+from combviz.viewer import picking as pk
 from combviz.viewer import results as rs
 from combviz.viewer import scene as sc
 from combviz.viewer import sessions as ss
+from combviz.viewer import unitsys as us
 from combviz.viewer.commands import Command
 from combviz.viewer.simthread import DEFAULT_SPEED, SPEEDS, SimThread
 
@@ -37,9 +39,11 @@ TYPING_PAUSE_S = 0.8
 # before typing, or pausing mid-way, is not told off)
 REFUSE_PAUSE_S = 2.0
 CHART_HZ = 2.0
-FORCE_SCALE_M_PER_N = 2e-4  # arrow length per newton at scale 1
 MAGNIFICATION_LOG10 = 3.0  # 1000x: microns show as millimetres
 CAMERA_DIRECTION = np.array([-0.12, -0.9, 0.4])  # from the assembly's centre: side, above
+CAMERA_SETTLE_S = 0.5  # a browser's canvas size must hold this long before it is framed
+FIT_MARGIN = 1.08  # the assembly's farthest point at 1 / FIT_MARGIN of the view's half-size
+SCALE_BAR_FRACTION = 0.2  # the scale bar: a round length near this fraction of the assembly
 
 
 @dataclass
@@ -48,9 +52,11 @@ class ViewState:
 
     magnification: float = 10 ** MAGNIFICATION_LOG10
     arrows: bool = True
-    arrow_scale: float = 1.0
+    arrow_scale: float = 1.0  # times the stated scale (largest steady load at ARROW_FRACTION)
     heatmap: bool = True
     chart: str = ""
+    units: str = us.SI
+    guides: bool = True  # axes triad and scale bar
     dirty: bool = True
 
 
@@ -66,6 +72,7 @@ class ViewerApp:
         self._seen: dict[str, int] = {}
         self._inputs: dict[str, object] = {}  # control key -> GUI handle
         self._controls: dict[str, ctl.Control] = {}  # control key -> its Control
+        self._shown: dict[str, ctl.Control] = {}  # control key -> as shown (the unit system)
         self._typed: dict[str, tuple] = {}  # control key -> (client, text, time) being typed
         self._typed_lock = threading.Lock()
         self._control_folders: list = []
@@ -75,7 +82,18 @@ class ViewerApp:
         self._marker_handles: list = []
         self._arrows = None
         self._arrow_key: tuple = ()
-        self._camera_set = False
+        self._arrow_m_per_n = sc.arrow_scale_m_per_n(0.0, 1.0)
+        self._guide_handles: list = []
+        self._points = np.zeros((1, 3))  # the assembly's vertices at t = 0 (fit view)
+        self._extent = (np.zeros(3), np.ones(3))  # its bounding box
+        # clients whose camera was framed on the assembly: (canvas aspect, camera position)
+        self._fitted: dict[int, tuple[float, np.ndarray]] = {}
+        self._camera_seen: dict[int, tuple[float, float]] = {}  # first report (time, aspect)
+        self._label_dirty = False
+        self._fit_requests: list = []  # clients asking for a fit (the button)
+        self._pick: pk.Pick | None = None
+        self._pick_dirty = False
+        self._units_changed = False
         self._last_chart = 0.0
         self._notices_seen = 0
         self._build_gui()
@@ -112,6 +130,7 @@ class ViewerApp:
         with panel.add_tab("Results"):
             self.h_status = gui.add_html("<div id='combviz-status'>starting…</div>")
             self.h_progress = gui.add_progress_bar(0.0, animated=True)
+            self.h_run = gui.add_html("<div id='combviz-progress' data-state='waiting'></div>")
             self.h_interval = gui.add_html("<div id='combviz-interval'></div>")
             self.h_table = gui.add_html(rs.table_html([]))
             b_pin = gui.add_button("Pin as baseline", icon=viser.Icon.PIN,
@@ -119,6 +138,10 @@ class ViewerApp:
             b_unpin = gui.add_button("Clear baseline", icon=viser.Icon.PINNED_OFF, visible=False)
             b_csv = gui.add_button("Download group table (CSV)", icon=viser.Icon.DOWNLOAD)
             self.h_legend = gui.add_html("")
+            self.h_arrow_note = gui.add_html("")
+            self.h_pick = gui.add_html("<div id='combviz-pick' style='font-size:11px;"
+                                       "color:#777'>click a part in the 3D view to see its "
+                                       "figures</div>")
             self.h_chart_pick = gui.add_dropdown("chart of", ("(waiting)",))
             self.h_load_chart = self._chart("load (N)", "#c0392b")
             self.h_speed_chart = self._chart("rubbing velocity (mm/s)", "#2471a3")
@@ -148,8 +171,21 @@ class ViewerApp:
                                                (4, "10k×")),
                                         hint="the motion is magnified, not the parts")
             self.h_arrows = gui.add_checkbox("contact forces", True)
-            self.h_arrow_scale = gui.add_slider("force arrow scale", 0.1, 10.0, 0.1, 1.0)
+            self.h_arrow_scale = gui.add_slider(
+                "force arrow scale", 0.1, 10.0, 0.1, 1.0,
+                hint="times the stated scale: the largest steady load drawn at "
+                     f"{100 * sc.ARROW_FRACTION:.0f} % of the assembly's size")
             self.h_heat = gui.add_checkbox("wear heat map", True)
+        with gui.add_folder("View"):
+            self.h_units = gui.add_dropdown("units", us.SYSTEMS, initial_value=us.SI,
+                                            hint="every input and figure in SI or US "
+                                                 "customary units")
+            b_fit = gui.add_button("Fit view", icon=viser.Icon.ARROWS_MAXIMIZE,
+                                   hint="frame the whole assembly")
+            self.h_guides = gui.add_checkbox("axes and scale bar", True)
+        b_fit.on_click(self._on_fit)
+        self.h_units.on_update(self._on_units)
+        self.h_guides.on_update(self._on_view)
         row.on_click(lambda ev: self._run_button(ev.target.value))
         self.h_speed.on_update(self._on_speed)
         self.h_mag.on_update(self._on_view)
@@ -191,6 +227,8 @@ class ViewerApp:
         self._control_folders = []
         self._inputs = {}
         self._controls = {}
+        self._shown = {}
+        system = self.view.units
         by_folder: dict[str, list] = {}
         for c in controls:
             by_folder.setdefault(c.folder, []).append(c)
@@ -202,6 +240,7 @@ class ViewerApp:
             with h:
                 for c in by_folder[folder]:
                     v = values.get(c.key)
+                    shown = us.control_in(c, system)  # its label, unit and range as shown
                     if c.kind == "choice":
                         inp = gui.add_dropdown(c.label, c.options, initial_value=v,
                                                hint=c.hint or None)
@@ -212,12 +251,13 @@ class ViewerApp:
                         # a text field, parsed here: a browser number input strips what it
                         # cannot read ("1e309" arrives as 1309, "0x10" as 10), so the server
                         # could not tell a typed value from a mangled one
-                        rng = f"{c.min:g} to {c.max:g} {c.unit}".strip()
-                        inp = gui.add_text(c.label, ctl.display_text(c, v),
+                        rng = f"{shown.min:.4g} to {shown.max:.4g} {shown.unit}".strip()
+                        inp = gui.add_text(shown.label, us.display_text(c, shown, v),
                                            hint=(f"{c.hint}; " if c.hint else "") + rng)
                     inp.on_update(self._on_control(c))
                     self._inputs[c.key] = inp
                     self._controls[c.key] = c
+                    self._shown[c.key] = shown
 
     # ------------------------------------------------------------------ callbacks (no physics)
     def _on_control(self, control: ctl.Control):
@@ -237,21 +277,28 @@ class ViewerApp:
     def _take(self, control: ctl.Control, handle, client, value, *, rest_s: float = math.inf
               ) -> bool:
         """Queue the value, or (once the field has rested REFUSE_PAUSE_S) refuse it with a toast
-        and show the last good value again; False: not yet decided."""
+        and show the last good value again; False: not yet decided.  A number field reads in
+        the unit it shows (the unit system's), the command carries the SI display value."""
+        as_shown = self._shown.get(control.key, control)
         try:
-            cmd = ctl.command_for(control, ctl.parse_typed(control, value))
+            if control.kind == "number":
+                cmd = ctl.command_for(control, us.parse_typed(control, as_shown, value))
+            else:
+                cmd = ctl.command_for(control, ctl.parse_typed(control, value))
         except ctl.ControlError as exc:
             if rest_s < REFUSE_PAUSE_S:
                 return False
             with self.shared.lock:
                 good = self.shared.values.get(control.key)
-            shown = "" if good is None else f"; restored {ctl.display_text(control, good)}"
+            text = None if good is None else us.display_text(control, as_shown, good)
+            shown = "" if good is None else f"; restored {text}"
             self._notify(client, "Value not accepted", f"{exc}{shown}", error=True)
             if good is not None:
-                handle.value = ctl.display_text(control, good)
+                handle.value = text
             return True
         self.queue.put(cmd)
-        shown = ctl.display_text(control, cmd.value[1])  # "0.2 mm" typed: the field reads 200
+        # "0.2 mm" typed: the field reads 200 (µm) or 0.007874 (in)
+        shown = us.display_text(control, as_shown, cmd.value[1])
         if control.kind == "number" and handle.value != shown:
             handle.value = shown
         return True
@@ -284,7 +331,28 @@ class ViewerApp:
         v.arrows = bool(self.h_arrows.value)
         v.arrow_scale = min(10.0, max(0.1, float(self.h_arrow_scale.value)))
         v.heatmap = bool(self.h_heat.value)
+        v.guides = bool(self.h_guides.value)
         v.dirty = True
+
+    def _on_units(self, ev) -> None:
+        system = self.h_units.value
+        if system not in us.SYSTEMS or system == self.view.units:
+            return
+        self.view.units = system
+        self._units_changed = True  # the GUI thread rebuilds the fields in the new units
+        self.view.dirty = True
+
+    def _on_fit(self, ev) -> None:
+        self._fit_requests.append(ev.client)
+
+    def _on_pick(self, part: sc.Part):
+        def cb(ev) -> None:
+            with self.shared.lock:
+                layout = self.shared.layout
+            names = layout.contact_names if layout is not None else ()
+            self._pick = pk.pick_for_part(part.name, part.body, names)
+            self._pick_dirty = True
+        return cb
 
     def _on_preset(self, ev) -> None:
         if ev.client is not None:
@@ -361,12 +429,14 @@ class ViewerApp:
                 "n_notices": sh.notice_count,
                 "sessions": list(sh.sessions), "sessions_v": sh.sessions_version,
                 "base_label": sh.base_label, "recording": sh.recording, "paused": sh.paused,
+                "bodies": sh.bodies,
             }
         view_dirty = self.view.dirty
         self.view.dirty = False
         with self.server.atomic():
             keys = tuple(c.key for c in snap["controls"])
-            if self._changed("controls", hash(keys)):
+            units_changed, self._units_changed = self._units_changed, False
+            if self._changed("controls", hash(keys)) or units_changed:
                 self._build_controls(snap["controls"], snap["values"])
                 self._seen["values"] = snap["values_v"]
                 self._chart_options(snap["layout"])
@@ -375,8 +445,11 @@ class ViewerApp:
                     h, c = self._inputs.get(k), self._controls.get(k)
                     if k in self._typed:  # being typed: not overwritten under the cursor
                         continue
-                    if h is not None and c is not None and h.value != ctl.display_text(c, v):
-                        h.value = ctl.display_text(c, v)
+                    if h is None or c is None:
+                        continue
+                    text = us.display_text(c, self._shown.get(k, c), v)
+                    if h.value != text:
+                        h.value = text
             if self._changed("sessions", snap["sessions_v"]):
                 opts = tuple(snap["sessions"]) or ("(none)",)
                 self.h_load_pick.options = opts
@@ -387,6 +460,12 @@ class ViewerApp:
                 self._build_scene(snap["layout"], snap["parts"])
                 self._chart_options(snap["layout"])
                 view_dirty = True
+            if snap["layout"] is not None and (view_dirty or units_changed):
+                self._show_guides()
+            self._fit_cameras()
+            if self._label_dirty:  # a camera was framed: place the labels for that view
+                self._label_dirty = False
+                self.view.dirty = True
             fig_changed = self._changed("figures", snap["figures_v"])
             base_changed = self._changed("baseline", snap["baseline_v"])
             if (fig_changed or base_changed or view_dirty) and snap["figures"] is not None:
@@ -396,6 +475,9 @@ class ViewerApp:
                     self._changed("frame", snap["frame_v"]) or view_dirty):
                 self._show_frame(snap["layout"], snap["frame"])
             self._show_status(snap)
+            if self._pick_dirty or ((fig_changed or units_changed) and self._pick is not None):
+                self._pick_dirty = False
+                self._show_pick(snap)
             now = time.perf_counter()
             if snap["history"] is not None and now - self._last_chart >= 1.0 / CHART_HZ \
                     and self._changed("history", snap["frame_v"]):
@@ -431,25 +513,105 @@ class ViewerApp:
             self._body_frames[name] = scene.add_frame(f"/assembly/{name}", show_axes=False,
                                                       position=tuple(layout.com0_m[s]))
         for p in parts:
-            self._part_handles.append(scene.add_mesh_simple(
+            h = scene.add_mesh_simple(
                 f"/assembly/{p.body}/{p.name}", p.vertices.astype(np.float32), p.faces,
                 color=p.color, opacity=p.opacity if p.opacity < 1 else None, side="double",
                 flat_shading=p.name.startswith(("stop", "finger")), cast_shadow=False,
-                receive_shadow=False))
-        centre, size = sc.scene_extent(parts, layout)
-        look = tuple(centre)
-        position = tuple(centre + 1.0 * size * CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION))
+                receive_shadow=False)
+            h.on_click(self._on_pick(p))  # a click shows the part's contacts or its body
+            self._part_handles.append(h)
+        self._points = sc.scene_points(parts, layout)
+        self._extent = (self._points.min(0), self._points.max(0))
         cam = self.server.initial_camera  # for browsers that connect later
-        cam.look_at, cam.position, cam.up = look, position, (0.0, 0.0, 1.0)
-        if not self._camera_set:  # and those already here, once (later, the user's view stays)
-            self._camera_set = True
-            for client in list(self.server.get_clients().values()):
-                try:
-                    client.camera.up_direction = (0.0, 0.0, 1.0)
-                    client.camera.look_at = look
-                    client.camera.position = position
-                except Exception:
-                    pass
+        pos, look = sc.fit_camera(self._points, direction=CAMERA_DIRECTION, fov_y_rad=cam.fov,
+                                  aspect=16 / 9, margin=FIT_MARGIN)
+        cam.look_at, cam.position, cam.up = tuple(look), tuple(pos), (0.0, 0.0, 1.0)
+        self._fitted = {}  # a new assembly: every browser's camera is framed on it again
+
+    def _fit_cameras(self) -> None:
+        """Frame the assembly in each browser once its camera has reported (its field of view
+        and canvas aspect are known then), and again for a Fit view click."""
+        if len(self._points) < 2:
+            return
+        requests, self._fit_requests = self._fit_requests, []
+        asked = {c.client_id for c in requests if c is not None}
+        now = time.monotonic()
+        for cid, client in list(self.server.get_clients().items()):
+            cam = client.camera
+            try:
+                if cam.update_timestamp == 0.0:
+                    continue  # not reported yet
+                fov, aspect = float(cam.fov), float(cam.aspect)
+                done = self._fitted.get(cid)
+                if cid not in asked:
+                    if done is None:
+                        # a browser lays its panels out after its first report: framed once
+                        # its canvas has kept its size for a moment
+                        first = self._camera_seen.setdefault(cid, (now, aspect))
+                        if abs(first[1] - aspect) > 1e-3:
+                            self._camera_seen[cid] = (now, aspect)
+                            continue
+                        if now - first[0] < CAMERA_SETTLE_S:
+                            continue
+                    elif abs(done[0] - aspect) < 1e-3 or not np.allclose(
+                            cam.position, done[1], atol=1e-6):
+                        continue  # framed at this size, or the user has moved the camera
+                pos, look = sc.fit_camera(self._points, direction=CAMERA_DIRECTION,
+                                          fov_y_rad=fov, aspect=aspect, margin=FIT_MARGIN)
+                with client.atomic():  # position first: setting it moves look_at along
+                    cam.up_direction = (0.0, 0.0, 1.0)
+                    cam.position = tuple(pos)
+                    cam.look_at = tuple(look)
+            except Exception:  # the browser went away
+                continue
+            self._fitted[cid] = (aspect, np.array(pos))
+            self._label_dirty = True  # the interval label's anchor follows the view
+
+    def _camera_view(self) -> tuple:
+        """(position, look_at, fov, aspect) of the first browser's camera (else the initial)."""
+        for client in list(self.server.get_clients().values()):
+            cam = client.camera
+            try:
+                if cam.update_timestamp != 0.0:
+                    return (np.array(cam.position), np.array(cam.look_at), float(cam.fov),
+                            float(cam.aspect))
+            except Exception:
+                continue
+        cam = self.server.initial_camera
+        return np.array(cam.position), np.array(cam.look_at), float(cam.fov), 16 / 9
+
+    def _show_guides(self) -> None:
+        """The axes triad at the assembly's low corner and a scale bar under it, labelled in
+        the unit system."""
+        for h in self._guide_handles:
+            h.remove()
+        self._guide_handles = []
+        if not self.view.guides:
+            return
+        scene = self.server.scene
+        lo, hi = self._extent
+        size = float(np.linalg.norm(hi - lo))
+        corner, arm = sc.axes_triad(lo, hi)
+        self._guide_handles.append(scene.add_frame(
+            "/guides/axes", show_axes=True, axes_length=arm, axes_radius=0.03 * arm,
+            origin_radius=0.06 * arm, position=tuple(corner)))
+        for k, ax in enumerate("xyz"):
+            tip = corner + 1.12 * arm * np.eye(3)[k]
+            self._guide_handles.append(scene.add_label(f"/guides/axes_{ax}", ax,
+                                                       position=tuple(tip),
+                                                       anchor="center-center"))
+        length = us.nice_length_m(size, fraction=SCALE_BAR_FRACTION, system=self.view.units)
+        segs = sc.scale_bar(lo, hi, length)
+        self._guide_handles.append(scene.add_line_segments(
+            "/guides/scale_bar", segs.astype(np.float32), (40, 40, 40), thickness=4.0,
+            thickness_units="screen"))
+        other = us.US if self.view.units == us.SI else us.SI
+        text = f"{us.length(length, self.view.units)} ({us.length(length, other)})"
+        self._guide_handles.append(scene.add_label(
+            "/guides/scale_bar_label", text,
+            position=tuple(segs[0].mean(0) - [0.0, 0.0, 0.02 * size]),
+            anchor="top-center"))
+        self._scale_bar = (length, text)
 
     def _show_frame(self, layout: sc.Layout, frame) -> None:
         t, bodies, contacts = frame
@@ -460,18 +622,21 @@ class ViewerApp:
             h.wxyz = tuple(wxyz[s])
         scene = self.server.scene
         if self.view.arrows:
-            pts, idx = sc.contact_arrows(layout, contacts, pos, rots,
-                                         scale_m_per_n=FORCE_SCALE_M_PER_N * self.view.arrow_scale)
-            key = tuple(idx.tolist())
+            scale = self._arrow_m_per_n * self.view.arrow_scale
+            pts, idx = sc.contact_arrows(layout, contacts, pos, rots, scale_m_per_n=scale)
+            key = (tuple(idx.tolist()), scale)
             if self._arrows is not None and key == self._arrow_key:
                 self._arrows.points = pts.astype(np.float32)  # same arrows: move them
             elif len(idx):
                 if self._arrows is not None:
                     self._arrows.remove()
                 cols = np.array([_group_color(layout.contact_groups[i]) for i in idx], np.uint8)
+                # thickness from the assembly's size, so an arrow reads at any zoom that frames it
+                size = float(np.linalg.norm(self._extent[1] - self._extent[0]))
                 self._arrows = scene.add_arrows("/forces", pts.astype(np.float32), cols,
-                                                shaft_radius=0.0025, head_radius=0.006,
-                                                head_length=0.012)
+                                                shaft_radius=0.003 * size,
+                                                head_radius=0.008 * size,
+                                                head_length=0.016 * size)
                 self._arrow_key = key
         elif self._arrows is not None:
             self._arrows.remove()
@@ -481,10 +646,13 @@ class ViewerApp:
         summ = fig.summary
         sh = summ.get("settings", {}).get("service_hours")
         base_rows = baseline.rows if baseline is not None else None
-        self.h_table.content = rs.table_html(fig.rows, baseline=base_rows, service_hours=sh)
+        system = self.view.units
+        self.h_table.content = rs.table_html(fig.rows, baseline=base_rows, service_hours=sh,
+                                             system=system)
         self.h_interval.content = rs.interval_html(
-            summ, baseline=baseline.summary if baseline else None)
+            summ, baseline=baseline.summary if baseline else None, system=system)
         self.b_unpin.visible = baseline is not None
+        self._set_arrow_scale(summ)
         if not scene_too or layout is None:
             return
         scene = self.server.scene
@@ -501,7 +669,9 @@ class ViewerApp:
                     f"/assembly/{body}/wear", (pts - c0).astype(np.float32), cols,
                     point_size=0.0022, point_shape="circle", precision="float32"))
             hours = f"{sh:,.0f} h" if sh else "the service hours"
-            self.h_legend.content = sc.legend_html(1e3 * vmax, title=f"wear depth at {hours}")
+            top, unit = us.depth_mm(1e3 * vmax, system)
+            self.h_legend.content = sc.legend_html(top, title=f"wear depth at {hours}",
+                                                   unit=unit)
         else:
             self.h_legend.content = ""
         mk = sc.junction_marker(summ)
@@ -512,10 +682,83 @@ class ViewerApp:
             self._marker_handles.append(scene.add_icosphere(
                 f"/assembly/{body}/interval_marker", radius=0.012, color=(230, 30, 30),
                 position=tuple(p - c0), cast_shadow=False))
+            # anchored so that its text runs towards the view's middle: never under a panel
+            above = p + np.array([0.0, 0.0, 0.03])
+            cam_pos, cam_look, fov, aspect = self._camera_view()
+            anchor = sc.label_anchor(above, position=cam_pos, look_at=cam_look, fov_y_rad=fov,
+                                     aspect=aspect)
             self._marker_handles.append(scene.add_label(
                 f"/assembly/{body}/interval_label",
                 f"sets the interval: {iv['junction']} ({iv['hours']:,.0f} h)",
-                position=tuple(p - c0 + np.array([0.0, 0.0, 0.03])), anchor="bottom-center"))
+                position=tuple(above - c0), anchor=anchor))
+
+    def _set_arrow_scale(self, summ: dict) -> None:
+        """Arrow length per newton: the largest steady load at ARROW_FRACTION of the
+        assembly's size (times the slider), stated under the legend."""
+        lo, hi = self._extent
+        size = float(np.linalg.norm(hi - lo))
+        name, load = sc.largest_steady_load(summ)
+        new = sc.arrow_scale_m_per_n(load, size)
+        if not math.isclose(new, self._arrow_m_per_n, rel_tol=1e-9):
+            self._arrow_m_per_n = new
+            self.view.dirty = True  # once: the arrows are redrawn at the new scale
+        system = self.view.units
+        m_per_n = self._arrow_m_per_n * self.view.arrow_scale
+        ref = 10 ** math.floor(math.log10(max(load, 1.0)))  # a round force: 100 N, 1 kN ...
+        ref_text = us.force(ref, system) if system == us.SI else \
+            f"{ref:g} N ({us.force(ref, system)})"
+        self.h_arrow_note.content = (
+            f"<div id='combviz-arrows' style='font-size:11px;color:#555' "
+            f"data-m-per-n='{m_per_n:.6g}' data-size-m='{size:.6g}' "
+            f"data-max-n='{load:.6g}'>force arrows: {_esc(ref_text)} = "
+            f"{_esc(us.length(ref * m_per_n, system))}; the largest steady load, "
+            f"{_esc(us.force(load, system))} at {_esc(name or '–')}, is drawn "
+            f"{_esc(us.length(load * m_per_n, system))} long = "
+            f"{100 * load * m_per_n / size:.0f} % of the assembly's "
+            f"{_esc(us.length(size, system))}</div>")
+
+    def _show_progress(self, st: dict) -> None:
+        """The run's progress under the status: fraction of its simulated duration, the wall
+        time so far and the time left at that pace; when it is done, how long it took."""
+        mode = st.get("mode", "starting")
+        t, dur = st.get("t_s", 0.0) or 0.0, st.get("duration_s") or 0.0
+        started, took = st.get("run_started_s"), st.get("run_wall_s")
+        if mode in ("settling", "analysing") and started is not None:
+            frac = min(1.0, max(0.0, t / dur)) if dur and mode == "settling" else 0.0
+            el = time.perf_counter() - started
+            if frac > 0.02:
+                left = f"about {el * (1 - frac) / frac:.1f} s left (at most: a steady run stops early)"
+            else:
+                left = "estimating the time left"
+            what = "wear analysis" if mode == "analysing" else (
+                f"run {100 * frac:.0f} % (t = {t:.2f} of {dur:.2f} s simulated)")
+            html = (f"<div id='combviz-progress' data-state='running' data-frac='{frac:.4f}' "
+                    f"style='font-size:11px;color:#b9770e'>⏳ {what}, {el:.1f} s so far; "
+                    f"{left}</div>")
+        elif mode == "live" and took is not None:
+            sim_s = st.get("run_simulated_s") or 0.0
+            what = ("wear re-analysed" if st.get("run_kind") == "analysis"
+                    else f"run finished: {sim_s:.2f} s simulated")
+            html = (f"<div id='combviz-progress' data-state='done' data-frac='1' "
+                    f"data-wall-s='{took:.3f}' style='font-size:11px;color:#1e8449'>✓ {what} "
+                    f"in {took:.1f} s</div>")
+        elif mode == "error":
+            html = "<div id='combviz-progress' data-state='error' style='font-size:11px'></div>"
+        else:
+            html = "<div id='combviz-progress' data-state='waiting'></div>"
+        if self.h_run.content != html:
+            self.h_run.content = html
+
+    def _show_pick(self, snap) -> None:
+        pick, fig = self._pick, snap["figures"]
+        if pick is None:
+            return
+        system = self.view.units
+        summ = fig.summary if fig is not None else None
+        if pick.kind == "contacts":
+            self.h_pick.content = pk.contacts_html(pick, summ, system=system)
+        else:
+            self.h_pick.content = pk.body_html(pick, snap["bodies"], summ, system=system)
 
     def _show_status(self, snap) -> None:
         st, fig = snap["status"], snap["figures"]
@@ -523,6 +766,7 @@ class ViewerApp:
         t = st.get("t_s", 0.0) or 0.0
         dur = st.get("duration_s") or 0.0
         parts = [f"<b>{_esc(snap['base_label'])}</b>"]
+        self._show_progress(st)
         if mode == "settling":
             frac = min(1.0, t / dur) if dur else 0.0
             self.h_progress.value = 100.0 * frac

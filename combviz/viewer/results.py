@@ -91,11 +91,15 @@ def _pct_html(p: float | None, lower_is_better: bool) -> str:
 
 
 def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
-               service_hours: float | None = None) -> str:
-    """The group table as HTML (a change line under each figure when a baseline is pinned)."""
+               service_hours: float | None = None, system: str = "SI") -> str:
+    """The group table as HTML (a change line under each figure when a baseline is pinned),
+    its figures in the unit ``system`` (combviz.viewer.unitsys: "SI" or "US customary")."""
+    from combviz.viewer import unitsys as us
+
     ch = changes(rows, baseline) if baseline else {}
     depth_title = f"depth at {service_hours:,.0f} h (mm)" if service_hours else "wear depth (mm)"
-    heads = ["group", *(depth_title if k == "depth_mm" else t for k, t, *_ in COLUMNS), "driver"]
+    heads = ["group", *(us.table_title(k, depth_title if k == "depth_mm" else t, system)
+                        for k, t, *_ in COLUMNS), "driver"]
     th = "".join(f"<th style='padding:2px 4px;text-align:{'left' if i == 0 else 'right'}'>"
                  f"{html.escape(h)}</th>" for i, h in enumerate(heads))
     body = []
@@ -104,7 +108,7 @@ def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
         for key, _, _, _, lower in COLUMNS:
             p = ch.get(r["group"], {}).get(key) if ch else None
             cells.append(f"<td style='padding:2px 4px;text-align:right' data-col='{key}'>"
-                         f"{fmt(r[key], key)}{_pct_html(p, lower)}</td>")
+                         f"{us.table_cell(r[key], key, system, fmt)}{_pct_html(p, lower)}</td>")
         driver = html.escape(r["driver"] or "–")
         cells.append(f"<td style='padding:2px 4px;text-align:right'>{driver}</td>")
         body.append(f"<tr data-group='{html.escape(r['group'])}'>{''.join(cells)}</tr>")
@@ -113,7 +117,7 @@ def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
             f"<tbody>{''.join(body)}</tbody></table>")
 
 
-def interval_html(summary: dict, *, baseline: dict | None = None) -> str:
+def interval_html(summary: dict, *, baseline: dict | None = None, system: str = "SI") -> str:
     """'Inspection interval: 3,898 h, set by junction inner_seal_tp (floating_seal, ...)'."""
     iv = interval(summary)
     if iv["hours"] is None:
@@ -127,7 +131,13 @@ def interval_html(summary: dict, *, baseline: dict | None = None) -> str:
             f"<span id='combviz-interval-h'>{iv['hours']:,.0f} h</span></b>{pct}<br>"
             f"<span style='font-size:11px'>set by {html.escape(str(iv['component']))} at junction "
             f"<b>{html.escape(str(iv['junction']))}</b> (group {html.escape(str(iv['group']))}, "
-            f"limit {iv['limit_mm']:.3g} mm)</span></div>")
+            f"limit {_limit(iv['limit_mm'], system)})</span></div>")
+
+
+def _limit(limit_mm, system: str) -> str:
+    from combviz.viewer import unitsys as us
+
+    return "–" if limit_mm is None else us.length(1e-3 * limit_mm, system)
 
 
 def table_csv(rows: list[dict], *, baseline: list[dict] | None = None,

@@ -168,7 +168,7 @@ def colormap(x: np.ndarray) -> np.ndarray:
     return np.round(c).astype(np.uint8)
 
 
-def legend_html(vmax_mm: float, *, title: str) -> str:
+def legend_html(vmax_mm: float, *, title: str, unit: str = "mm") -> str:
     stops = ", ".join(f"rgb({r:.0f},{g:.0f},{b:.0f}) {100 * k / 8:.0f}%"
                       for k, (r, g, b) in enumerate(_VIRIDIS))
     mid = 0.5 * vmax_mm
@@ -176,7 +176,7 @@ def legend_html(vmax_mm: float, *, title: str) -> str:
             "<div style='height:10px;border-radius:2px;"
             f"background:linear-gradient(to right, {stops})'>"
             "</div><div style='display:flex;justify-content:space-between'>"
-            f"<span>0</span><span>{mid:.3g}</span><span>{vmax_mm:.3g} mm</span></div></div>")
+            f"<span>0</span><span>{mid:.3g}</span><span>{vmax_mm:.3g} {unit}</span></div></div>")
 
 
 # --------------------------------------------------------------------------- wear maps
@@ -411,12 +411,121 @@ def generic_parts(design) -> list[Part]:
     return parts
 
 
-def scene_extent(parts: list[Part], layout: Layout) -> tuple[np.ndarray, float]:
-    """Centre and size of the assembly at t = 0 (for the camera)."""
+def scene_points(parts: list[Part], layout: Layout) -> np.ndarray:
+    """Every mesh vertex of the assembly at t = 0 in assembly coordinates (n, 3)."""
     pts = []
     for p in parts:
         c = layout.com0_m[layout.slot(p.body)] if p.body != "ground" else np.zeros(3)
         pts.append(p.vertices + c)
-    allp = np.concatenate(pts) if pts else np.zeros((1, 3))
+    return np.concatenate(pts) if pts else np.zeros((1, 3))
+
+
+def scene_extent(parts: list[Part], layout: Layout) -> tuple[np.ndarray, float]:
+    """Centre and size (bounding-box diagonal, m) of the assembly at t = 0."""
+    allp = scene_points(parts, layout)
     lo, hi = allp.min(0), allp.max(0)
     return 0.5 * (lo + hi), float(np.linalg.norm(hi - lo))
+
+
+# --------------------------------------------------------------------------- camera
+
+
+def camera_basis(position, look_at, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Rows: the camera's right, up and forward unit vectors (forward: towards look_at)."""
+    f = np.asarray(look_at, float) - np.asarray(position, float)
+    f = f / np.linalg.norm(f)
+    r = np.cross(f, np.asarray(up, float))
+    if np.linalg.norm(r) < 1e-9:  # looking along up: any right will do
+        r = np.cross(f, [1.0, 0.0, 0.0])
+    r = r / np.linalg.norm(r)
+    return np.array([r, np.cross(r, f), f])
+
+
+def project(points: np.ndarray, *, position, look_at, fov_y_rad: float, aspect: float,
+            up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Points (n, 3) -> normalized screen coordinates (n, 2) of a pinhole camera: x right,
+    y up, -1 .. 1 across the view (vertical field of view ``fov_y_rad``, width / height
+    ``aspect``); points behind the camera come out NaN."""
+    basis = camera_basis(position, look_at, up)
+    rel = (np.asarray(points, float) - np.asarray(position, float)) @ basis.T
+    depth = rel[:, 2]
+    ty = math.tan(0.5 * fov_y_rad)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.stack([rel[:, 0] / (depth * ty * aspect), rel[:, 1] / (depth * ty)], axis=1)
+    out[depth <= 0] = np.nan
+    return out
+
+
+def fit_camera(points: np.ndarray, *, direction, fov_y_rad: float, aspect: float,
+               margin: float = 1.08, up=(0.0, 0.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look_at) of a camera looking along ``-direction`` at the middle of the
+    points' bounding box, as close as it can be with every point in view: the farthest point
+    from the view's centre lands at 1 / ``margin`` of the half-width or half-height."""
+    pts = np.asarray(points, float)
+    lo, hi = pts.min(0), pts.max(0)
+    centre = 0.5 * (lo + hi)
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    basis = camera_basis(centre + d, centre, up)
+    rel = (pts - centre) @ basis.T  # right, up, forward from the centre
+    ty = math.tan(0.5 * fov_y_rad) / margin
+    tx = ty * aspect
+    # a point at (x, y, z) is in view from distance D while |x| <= tx (D + z), |y| <= ty (D + z)
+    dist = float(np.max(np.maximum(np.abs(rel[:, 0]) / tx, np.abs(rel[:, 1]) / ty) - rel[:, 2]))
+    size = float(np.linalg.norm(hi - lo)) or 1.0
+    dist = max(dist, 0.05 * size)
+    return centre + dist * d, centre
+
+
+def label_anchor(point, *, position, look_at, fov_y_rad: float, aspect: float,
+                 up=(0.0, 0.0, 1.0)) -> str:
+    """The anchor that keeps a label at ``point`` inside the view: its text runs towards the
+    view's middle (a label on the right half is anchored by its right end)."""
+    xy = project(np.asarray(point, float)[None, :], position=position, look_at=look_at,
+                 fov_y_rad=fov_y_rad, aspect=aspect, up=up)[0]
+    if not np.isfinite(xy).all():
+        return "bottom-center"
+    vert = "top" if xy[1] > 0.4 else "bottom"
+    horiz = "right" if xy[0] > 0.15 else ("left" if xy[0] < -0.15 else "center")
+    return f"{vert}-{horiz}"
+
+
+# --------------------------------------------------------------------------- force arrows
+
+ARROW_FRACTION = 0.15  # the largest steady load's arrow, as a fraction of the assembly's size
+
+
+def arrow_scale_m_per_n(max_load_n: float, size_m: float, *,
+                        fraction: float = ARROW_FRACTION) -> float:
+    """Arrow length per newton that draws ``max_load_n`` as ``fraction`` of ``size_m``."""
+    if not (max_load_n > 0 and math.isfinite(max_load_n)):
+        return fraction * size_m / 1000.0  # nothing loaded yet: 1 kN at the fraction
+    return fraction * size_m / max_load_n
+
+
+def largest_steady_load(summary: dict) -> tuple[str | None, float]:
+    """(contact, mean load N) of the contact with the largest mean load over the window."""
+    best, name = 0.0, None
+    for c, row in (summary.get("contacts") or {}).items():
+        v = row.get("mean_load_n")
+        if v is not None and math.isfinite(v) and v > best:
+            best, name = float(v), c
+    return name, best
+
+
+def axes_triad(lo, hi, *, fraction: float = 0.12) -> tuple[np.ndarray, float]:
+    """Where the axes triad stands (the bounding box's low corner) and its arm length."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return lo.copy(), fraction * float(np.max(hi - lo))
+
+
+def scale_bar(lo, hi, length_m: float) -> np.ndarray:
+    """A scale bar of ``length_m`` along x under the assembly's bounding box, at its front
+    (low y) and bottom: (2, 3) end points, with end ticks of 10 % of its length as (3, 2, 3)
+    segments (bar, tick, tick)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    z = lo[2] - 0.04 * (hi[2] - lo[2])
+    a = np.array([0.5 * (lo[0] + hi[0]) - 0.5 * length_m, lo[1], z])
+    b = a + [length_m, 0.0, 0.0]
+    t = np.array([0.0, 0.0, 0.1 * length_m])
+    return np.array([[a, b], [a - t / 2, a + t / 2], [b - t / 2, b + t / 2]])

@@ -42,6 +42,7 @@ import numpy as np
 from combviz.engine import kernel as K
 from combviz.errors import CombvizError, InputError
 from combviz.viewer import controls as ctl
+from combviz.viewer import picking as pk
 from combviz.viewer import results as rs
 from combviz.viewer import scene as sc
 from combviz.viewer import sessions as ss
@@ -100,6 +101,7 @@ class Shared:
     version: int = 0  # bumped on every publish
     layout: sc.Layout | None = None
     parts: list = field(default_factory=list)
+    bodies: dict = field(default_factory=dict)  # body -> mass, principal moments, COM (picking)
     parts_version: int = 0
     frame: tuple | None = None  # (t_s, bodies (nb, 13), contacts (nc, NCO))
     frame_version: int = 0
@@ -535,6 +537,7 @@ class SimThread:
                        or old.contact_names != layout.contact_names
                        or not _same_parts(self.shared.parts, parts))
             self.shared.layout = layout
+            self.shared.bodies = pk.body_info(design)
             if changed:
                 self.shared.parts = parts
                 self.shared.parts_version += 1
@@ -571,7 +574,11 @@ class SimThread:
             res = replace(self._last_res, design=design, run=design.run)
             self._last_res = res
             self._cause = kind
+            t_run = time.perf_counter()
+            self._status(mode="analysing", run_started_s=t_run, message="")
             self._publish_figures(res, "steady", t_change, note="wear re-analysed (no new run)")
+            self._status(mode="live", run_wall_s=time.perf_counter() - t_run, run_kind="analysis",
+                         run_simulated_s=0.0)
             return
         self._anchor = None
         try:
@@ -587,8 +594,11 @@ class SimThread:
         self._provisional_done = False
         self._t_run_change = t_change
         self._cause = kind
+        # the progress of a run: simulated time over the run's duration, from the wall clock
+        # of its start (perf_counter, read by the GUI thread in this process)
         self._status(mode="settling", t_s=0.0, duration_s=run.duration_s, ramp_s=run.ramp_s,
-                     window_s=run.duration_s - _window_start(run), message="")
+                     window_s=run.duration_s - _window_start(run), message="",
+                     run_started_s=self._run_t0, run_wall_s=None)
         try:
             res = sim.run(run, on_sample=self._on_sample)
         except _Abort:
@@ -598,7 +608,8 @@ class SimThread:
             return
         self._last_res = res
         self._publish_figures(res, "steady", t_change)
-        self._status(mode="live", t_s=sim.t)
+        self._status(mode="live", t_s=sim.t, run_wall_s=time.perf_counter() - self._run_t0,
+                     run_kind="run", run_simulated_s=float(res.t_end_s))
         self.ready.set()
 
     def _reject(self, exc: Exception) -> None:

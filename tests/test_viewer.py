@@ -913,7 +913,7 @@ def test_browser_camera_frames_the_assembly_and_fit_view_restores_it(live):
     client.camera.position = tuple(look + [0.0, -30.0, 5.0])
     client.camera.look_at = tuple(look)
     _wait(lambda: _framing(app, client) < 0.2, 30)
-    page.get_by_role("button", name="Fit view").click()
+    _press(page, "Fit view")
     _wait(lambda: abs(_framing(app, client) - 1 / FIT_MARGIN) < 0.02, 30)
     assert page.locator("text=100 mm").count() + page.locator("text=500 mm").count() >= 1 or \
         "mm (" in app._scale_bar[1]
@@ -942,10 +942,16 @@ def test_browser_unit_switch_converts_fields_and_table(live):
 
 
 def _select(page, label: str, option: str) -> None:
-    """Choose ``option`` in the viser dropdown labelled ``label``."""
-    box = _field(page, label)
-    box.click()
-    page.get_by_role("option", name=option).click()
+    """Choose ``option`` in the viser dropdown labelled ``label`` (forced clicks: software
+    WebGL on a busy machine draws a frame a second, and the actionability checks wait on
+    frames)."""
+    box = page.get_by_role("combobox", name=label)
+    box.click(force=True, timeout=60_000)
+    page.get_by_role("option", name=option).click(force=True, timeout=60_000)
+
+
+def _press(page, name: str) -> None:
+    page.get_by_role("button", name=name).click(force=True, timeout=60_000)
 
 
 PROGRESS_STATES = """() => { window.__progress = []; const seen = () => {
@@ -960,13 +966,20 @@ def test_browser_progress_shows_while_a_change_runs_and_completes(live):
     app, sim, page = live
     page.wait_for_selector("#combviz-progress[data-state='done']", timeout=60_000)
     page.evaluate(PROGRESS_STATES)
-    box = _field(page, "TP bore offset z (µm)")
-    box.fill(str(float(sim.values["misalignment.tp_bore_offset_m[1]"]) + 40))
-    box.press("Tab")
-    page.wait_for_function("() => window.__progress.some(s => s.startsWith('running'))",
-                           timeout=60_000)
-    page.wait_for_function("() => window.__progress[window.__progress.length - 1]"
-                           ".startsWith('done')", timeout=60_000)
+    # a run of a few seconds, as a full design's is (the short session's takes a fraction of
+    # one, less than a frame of software WebGL on a busy machine)
+    on_sample = sim._on_sample
+    sim._on_sample = lambda s, k: (time.sleep(0.02), on_sample(s, k))[1]
+    try:
+        box = _field(page, "TP bore offset z (µm)")
+        box.fill(str(float(sim.values["misalignment.tp_bore_offset_m[1]"]) + 40))
+        box.press("Tab")
+        page.wait_for_function("() => window.__progress.some(s => s.startsWith('running'))",
+                               timeout=60_000)
+        page.wait_for_function("() => window.__progress[window.__progress.length - 1]"
+                               ".startsWith('done')", timeout=120_000)
+    finally:
+        sim._on_sample = on_sample
     states = page.evaluate("() => window.__progress")
     running = [float(s.split(":")[1]) for s in states if s.startswith("running")]
     assert all(0.0 <= f < 1.0 for f in running) and running == sorted(running), states
@@ -982,7 +995,7 @@ def test_browser_click_a_body_or_contact_shows_its_figures(live):
     client = _client(app)
     summ = sim.shared.figures.summary
     # a real click on the liner's shell, in the middle of its projection on the canvas
-    page.get_by_role("button", name="Fit view").click()
+    _press(page, "Fit view")
     _wait(lambda: abs(_framing(app, client) - 0.926) < 0.02, 30)
     cam = client.camera
     part = next(p for p in sim.shared.parts if p.name == "liner")

@@ -638,6 +638,7 @@ def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
             # lateral face at 0 changes nothing: nothing moves the top can's liner sideways)
             box = _field(page, "fore-aft clearance, stop 1 (µm)")
             assert box.input_value() == "250"
+            page.set_default_timeout(90_000)  # software WebGL on a busy machine: slow actions
             box.fill("0")
             box.press("Tab")
             page.wait_for_function(CHANGED, arg=[ROW, before], timeout=120_000)
@@ -692,6 +693,7 @@ def test_browser_hostile_typed_values_are_refused_and_the_field_restored(served)
             page.goto(url)
             box = _field(page, label)
             box.wait_for(timeout=120_000)
+            page.set_default_timeout(90_000)  # software WebGL on a busy machine: slow actions
             assert box.input_value() == "250"
             for typed, says in (("1e309", "'1e309' is beyond the largest number"),
                                 ("1e300", "1e+300 is above the maximum 10000"),
@@ -702,9 +704,9 @@ def test_browser_hostile_typed_values_are_refused_and_the_field_restored(served)
                 box.fill(typed)
                 box.press("Tab")
                 toast = page.get_by_text(f"{label}: {says}", exact=False)
-                toast.first.wait_for(timeout=30_000)
+                toast.first.wait_for(timeout=90_000)
                 assert "restored 250" in toast.first.inner_text()
-                page.wait_for_function(FIELD_IS, arg=[label, "250"], timeout=30_000)
+                page.wait_for_function(FIELD_IS, arg=[label, "250"], timeout=90_000)
             # typed key by key (the browser sends every keystroke: "0.2 m" on the way is not
             # refused), a value with its unit is what a person typed: applied, in µm
             n_toasts = page.get_by_text("Value not accepted").count()

@@ -91,6 +91,7 @@ class ViewerApp:
         self._camera_seen: dict[int, tuple[float, float]] = {}  # first report (time, aspect)
         self._label_dirty = False
         self._fit_requests: list = []  # clients asking for a fit (the button)
+        self._scale_bar = (0.0, "hidden")  # (length m, label) of the scale bar shown
         self._pick: pk.Pick | None = None
         self._pick_dirty = False
         self._units_changed = False
@@ -586,6 +587,7 @@ class ViewerApp:
         for h in self._guide_handles:
             h.remove()
         self._guide_handles = []
+        self._scale_bar = (0.0, "hidden")
         if not self.view.guides:
             return
         scene = self.server.scene
@@ -595,11 +597,8 @@ class ViewerApp:
         self._guide_handles.append(scene.add_frame(
             "/guides/axes", show_axes=True, axes_length=arm, axes_radius=0.03 * arm,
             origin_radius=0.06 * arm, position=tuple(corner)))
-        for k, ax in enumerate("xyz"):
-            tip = corner + 1.12 * arm * np.eye(3)[k]
-            self._guide_handles.append(scene.add_label(f"/guides/axes_{ax}", ax,
-                                                       position=tuple(tip),
-                                                       anchor="center-center"))
+        # the arms read x red, y green, z blue (stated under the legend): no text labels, each
+        # of which the browser lays out again at every frame
         length = us.nice_length_m(size, fraction=SCALE_BAR_FRACTION, system=self.view.units)
         segs = sc.scale_bar(lo, hi, length)
         self._guide_handles.append(scene.add_line_segments(
@@ -715,7 +714,8 @@ class ViewerApp:
             f"{_esc(us.force(load, system))} at {_esc(name or '–')}, is drawn "
             f"{_esc(us.length(load * m_per_n, system))} long = "
             f"{100 * load * m_per_n / size:.0f} % of the assembly's "
-            f"{_esc(us.length(size, system))}</div>")
+            f"{_esc(us.length(size, system))}; axes at the assembly's corner: x red (liner head "
+            f"to TP exit), y green, z blue (up); scale bar {_esc(self._scale_bar[1])}</div>")
 
     def _show_progress(self, st: dict) -> None:
         """The run's progress under the status: fraction of its simulated duration, the wall

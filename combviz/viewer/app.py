@@ -40,7 +40,9 @@ TYPING_PAUSE_S = 0.8
 REFUSE_PAUSE_S = 2.0
 CHART_HZ = 2.0
 MAGNIFICATION_LOG10 = 3.0  # 1000x: microns show as millimetres
-CAMERA_DIRECTION = np.array([-0.12, -0.9, 0.4])  # from the assembly's centre: side, above
+# a three-quarter view from the head end, above: the long, thin assembly in the portrait canvas
+# between the panels spans 93 % of its width and 48 % of its height (a side view: 18 %)
+CAMERA_DIRECTION = np.array([-0.72, -0.54, 0.45])
 CAMERA_SETTLE_S = 0.5  # a browser's canvas size must hold this long before it is framed
 FIT_MARGIN = 1.08  # the assembly's farthest point at 1 / FIT_MARGIN of the view's half-size
 SCALE_BAR_FRACTION = 0.2  # the scale bar: a round length near this fraction of the assembly
@@ -521,8 +523,15 @@ class ViewerApp:
                 receive_shadow=False)
             h.on_click(self._on_pick(p))  # a click shows the part's contacts or its body
             self._part_handles.append(h)
-        self._points = sc.scene_points(parts, layout)
-        self._extent = (self._points.min(0), self._points.max(0))
+        pts = sc.scene_points(parts, layout)
+        self._extent = (pts.min(0), pts.max(0))
+        # the view frames the guides under the assembly too
+        lo, hi = self._extent
+        segs = sc.scale_bar(lo, hi, us.nice_length_m(float(np.linalg.norm(hi - lo)),
+                                                     fraction=SCALE_BAR_FRACTION))
+        corner, arm = _triad_at(segs, lo, hi)
+        self._points = np.concatenate([pts, segs.reshape(-1, 3), corner + arm * np.eye(3),
+                                       corner[None]])
         cam = self.server.initial_camera  # for browsers that connect later
         pos, look = sc.fit_camera(self._points, direction=CAMERA_DIRECTION, fov_y_rad=cam.fov,
                                   aspect=16 / 9, margin=FIT_MARGIN)
@@ -593,14 +602,14 @@ class ViewerApp:
         scene = self.server.scene
         lo, hi = self._extent
         size = float(np.linalg.norm(hi - lo))
-        corner, arm = sc.axes_triad(lo, hi)
+        length = us.nice_length_m(size, fraction=SCALE_BAR_FRACTION, system=self.view.units)
+        segs = sc.scale_bar(lo, hi, length)
+        corner, arm = _triad_at(segs, lo, hi)
         self._guide_handles.append(scene.add_frame(
             "/guides/axes", show_axes=True, axes_length=arm, axes_radius=0.03 * arm,
             origin_radius=0.06 * arm, position=tuple(corner)))
         # the arms read x red, y green, z blue (stated under the legend): no text labels, each
         # of which the browser lays out again at every frame
-        length = us.nice_length_m(size, fraction=SCALE_BAR_FRACTION, system=self.view.units)
-        segs = sc.scale_bar(lo, hi, length)
         self._guide_handles.append(scene.add_line_segments(
             "/guides/scale_bar", segs.astype(np.float32), (40, 40, 40), thickness=4.0,
             thickness_units="screen"))
@@ -839,6 +848,12 @@ class ViewerApp:
         x = 1e3 * (t - t[-1])
         self.h_load_chart.data = (x, lv)
         self.h_speed_chart.data = (x, sv)
+
+
+def _triad_at(segs: np.ndarray, lo, hi) -> tuple[np.ndarray, float]:
+    """The axes triad's origin (left of the scale bar ``segs``, on its line) and arm length."""
+    _, arm = sc.axes_triad(lo, hi)
+    return segs[0, 0] - np.array([1.6 * arm, 0.0, 0.0]), arm
 
 
 def _esc(s) -> str:

@@ -244,14 +244,15 @@ def _summary(lv=2.0, hours=4000.0):
 def test_group_table_interval_and_changes_against_a_baseline():
     base = rs.group_rows(_summary())
     rows = rs.group_rows(_summary(lv=2.2, hours=3000.0))
-    assert rows[0] == {"group": "liner_stops", "load_n": 1000.0, "v_mm_s": pytest.approx(2.2),
+    assert rows[0] == {"group": "liner_stops", "label": "Liner stops", "state": "closed",
+                       "load_n": 1000.0, "v_mm_s": pytest.approx(2.2),
                        "lv_w": 2.2, "depth_mm": 1.5, "hours_to_limit": None, "driver": "load"}
     ch = rs.changes(rows, base)
     assert ch["liner_stops"]["lv_w"] == pytest.approx(10.0)
     assert ch["floating_seal"]["hours_to_limit"] == pytest.approx(-25.0)
     assert ch["liner_stops"]["hours_to_limit"] is None
     html = rs.table_html(rows, baseline=base, service_hours=8000)
-    assert "depth at 8,000 h (mm)" in html and "+10.0 %" in html and "-25.0 %" in html
+    assert "depth at 8,000 service hours (mm)" in html and "+10.0 %" in html and "-25.0 %" in html
     assert "data-group='floating_seal'" in html and "3,000" in html
     assert rs.change_pct(1.0, 0.0) is None and rs.change_pct(None, 1.0) is None
     iv = rs.interval_html(_summary(hours=3000.0), baseline=_summary())
@@ -337,7 +338,10 @@ def test_contact_arrows_start_on_body_a_and_scale_with_force():
 
 def test_colormap_heatmap_and_map_points():
     c = sc.colormap(np.array([0.0, 1.0, 2.0, np.nan]))
-    assert c.dtype == np.uint8 and c[0].tolist() == [68, 1, 84] and c[1].tolist() == [253, 231, 37]
+    from combviz import colormap
+
+    lo, hi = colormap.rgb_uint8(0.0).tolist(), colormap.rgb_uint8(1.0).tolist()
+    assert c.dtype == np.uint8 and c[0].tolist() == lo and c[1].tolist() == hi
     assert c[2].tolist() == c[1].tolist() and c[3].tolist() == c[0].tolist()
     m = {"u_m": np.array([-0.01, 0.0, 0.01]), "v_m": np.array([-0.005, 0.005]),
          "depth_m": np.array([[0.0, 1e-4], [5e-4, 0.0], [0.0, 0.0]]), "body": "liner",
@@ -346,7 +350,7 @@ def test_colormap_heatmap_and_map_points():
     assert pts.shape == (3, 2, 3) and pts[2, 1] == pytest.approx([1.005, 0.01, 0.2])
     per_body, vmax = sc.heatmap({"f": m})
     p, col = per_body["liner"]
-    assert vmax == 5e-4 and len(p) == 2 and col[-1].tolist() == [253, 231, 37]
+    assert vmax == 5e-4 and len(p) == 2 and col[-1].tolist() == hi
     assert sc.heatmap({"f": {**m, "depth_m": np.zeros((3, 2))}}) == ({}, 0.0)
     cyl = {**m, "projection": "cylinder", "axis_point_m": [0.0, 0.0, 0.0],
            "origin_m": [0.0, 0.0, 0.2], "u_axis": [0.0, -1.0, 0.0]}
@@ -774,7 +778,7 @@ def test_group_table_in_us_units():
     rows = rs.group_rows(_summary())
     si = rs.table_html(rows, service_hours=8000)
     usc = rs.table_html(rows, service_hours=8000, system=us.US)
-    assert "L (N)" in si and "L (lbf)" in usc and "depth at 8,000 h (in)" in usc
+    assert "L (N)" in si and "L (lbf)" in usc and "depth at 8,000 service hours (in)" in usc
     r = rows[0]
     cells = re.findall(r"data-col='load_n'>([^<]+)<", usc)
     assert float(cells[0]) == pytest.approx(r["load_n"] / 4.4482216152605, abs=0.006)

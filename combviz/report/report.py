@@ -6,12 +6,16 @@ from pathlib import Path
 
 import numpy as np
 
+from combviz.figures import steady_max
 from combviz.fileio import atomic_save_figure, atomic_write_text
 
-from . import plots
+from . import plots, wearmaps
+from ._render import render
 from ._util import (
     DASH,
     DRIVER_MEANING,
+    KG_PER_LB,
+    M_PER_IN,
     MM_PER_IN,
     depth_dual,
     fmt,
@@ -32,6 +36,14 @@ FIGURES = {
     "series": "finger1_timeseries.png",
     "zoom": "finger1_timeseries_zoom.png",
 }
+HTML = "report.html"  # the self-contained copy of report.md (figures embedded)
+KG_M2_PER_LB_IN2 = KG_PER_LB * M_PER_IN ** 2
+OPEN = "open"  # a velocity of a group or contact that never closes
+# the maps shaped like the parts (written when the run has them: combviz.wear.partmaps)
+PART_FIGURES = {
+    "ring": "hula_ring_map.png",
+    "parts": "part_wear_maps.png",
+}
 ZOOM_CYCLES = 5  # the zoom shows the last cycles when the record holds many more
 
 
@@ -47,17 +59,20 @@ def _headline(summary: dict) -> list[str]:
     set_by = summary.get("interval_set_by")
     service = number((summary.get("settings") or {}).get("service_hours"))
     if interval is None:
-        line = ("**Inspection interval: not determined** — no component with a wear limit "
-                "reaches it in the results.")
+        line = ("**Inspection interval (computed): not determined** — no component with a wear "
+                "limit reaches it in the results.")
     else:
-        line = f"**Inspection interval: {fmt_hours(interval)}**, set by **{set_by or DASH}**."
+        line = (f"**Inspection interval (computed): {fmt_hours(interval)}**, set by "
+                f"**{set_by or DASH}**.")
         if service is not None:
             if interval < service:
-                line += (f" That is shorter than the {fmt_hours(service)} service period "
-                         "analysed: this component reaches its wear limit first.")
+                line += (f" That is less than the **service hours** ({fmt_hours(service)}, the "
+                         "assumed period the wear is extrapolated to): this component reaches its "
+                         "wear limit first.")
             else:
-                line += (f" No component reaches its wear limit within the "
-                         f"{fmt_hours(service)} service period analysed.")
+                line += (" No component reaches its wear limit within the **service hours** "
+                         f"({fmt_hours(service)}, the assumed period the wear is extrapolated "
+                         "to).")
     basis = summary.get("depth_basis")
     if basis:
         line += f" Depth basis: **{basis}** ({BASIS_MEANING.get(basis, basis)})."
@@ -128,7 +143,8 @@ def _design_section(summary: dict) -> list[str]:
         ["design", summary.get("design")],
         ["design file", summary.get("design_file")],
         ["session", summary.get("session")],
-        ["service hours (wear extrapolated to)", fmt_hours(st.get("service_hours"))],
+        ["service hours (assumed period the wear is extrapolated to)",
+         fmt_hours(st.get("service_hours"))],
         ["time step", fmt(st.get("dt_s"), unit="s")],
         ["simulated", fmt(st.get("simulated_s", st.get("duration_s")), unit="s")],
     ]
@@ -227,9 +243,8 @@ def _group_sections(summary: dict) -> list[str]:
     def name(g):
         return f"**{group_label(g)}** ◀" if g == setter else group_label(g)
 
-    loads = [[name(g), d.get("contacts"), load_dual(d.get("mean_load_n")),
-              velocity_dual(d.get("mean_rubbing_velocity_m_s")), lv_dual(d.get("mean_lv_w")),
-              d.get("driver") or DASH]
+    loads = [[name(g), _contacts_cell(d), load_dual(d.get("mean_load_n")),
+              _velocity_cell(d), lv_dual(d.get("mean_lv_w")), d.get("driver") or DASH]
              for g, d in groups.items()]
     hrs = fmt_hours(service) if service is not None else "service"
     wear = []
@@ -241,7 +256,10 @@ def _group_sections(summary: dict) -> list[str]:
                      fmt_hours(h) if h is not None else
                      (f"{DASH} (no limit given)" if number(d.get("limit_mm")) is None else DASH)])
     out = ["## Contact groups", "",
-           "Time means over the steady window. L·V is the wear driver under Archard's law "
+           "Time means over the steady window, per junction (a junction's load and L·V are the "
+           "sums over its sub-contacts, its V = L·V / L) and averaged over the group's junctions, "
+           "as in every other output of this run. A contact that never touches in the window is "
+           "*open*: it has no rubbing velocity. L·V is the wear driver under Archard's law "
            "(wear rate = K·L·V / 3H). ◀ marks the group that sets the inspection interval.", "",
            md_table(["group", "contacts", "mean load", "mean rubbing velocity", "L·V",
                      "driver"], [[c if c is not None else DASH for c in r] for r in loads]),
@@ -269,6 +287,80 @@ def _group_sections(summary: dict) -> list[str]:
             out += [f"- `{g}`: {t}" for g, t in details]
         out.append("")
     return out
+
+
+def _contacts_cell(d: dict) -> str:
+    n, k = d.get("contacts"), d.get("open_contacts")
+    if n is None:
+        return DASH
+    return f"{n} ({k} open)" if k else str(n)
+
+
+def _velocity_cell(d: dict) -> str:
+    v = d.get("mean_rubbing_velocity_m_s")
+    if v is None and d.get("state") == OPEN:
+        return f"{OPEN} (never closes)"
+    return velocity_dual(v)
+
+
+def _bodies_section(summary: dict) -> list[str]:
+    """Masses and inertias of every body of the design (SI and US customary)."""
+    bodies = summary.get("bodies_table") or []
+    if not bodies:
+        return []
+    rows = []
+    for b in bodies:
+        pm = b.get("principal_kg_m2") or []
+        tiny = 1e-12 * max([abs(x) for x in pm] or [1.0])  # rounding noise of the rotation
+        i = {k: (0.0 if abs(v) < tiny else v) for k, v in b["inertia_kg_m2"].items()}
+        rows.append([f"`{b['body']}`", fmt(b["mass_kg"], 4),
+                     fmt(b["mass_kg"] / KG_PER_LB, 4),
+                     ", ".join(fmt(x, 3) for x in b["com_m"]),
+                     *(fmt(i[k], 4) for k in ("xx", "yy", "zz", "xy", "xz", "yz")),
+                     ", ".join(fmt(x / KG_M2_PER_LB_IN2, 4) for x in pm)])
+    return ["## Bodies: masses and inertias", "",
+            "Inertia about the centre of mass in the assembly axes (kg·m², products I_xy = "
+            "−∫xy dm); principal moments in lb·in² (1 kg·m² = 3417 lb·in²).", "",
+            md_table(["body", "mass (kg)", "mass (lb)", "COM x, y, z (m)", "Ixx", "Iyy", "Izz",
+                      "Ixy", "Ixz", "Iyz", "principal moments (lb·in²)"], rows)]
+
+
+def _assumption_line(a) -> str:
+    if not isinstance(a, dict):
+        return f"- {a}"
+    reason = (a.get("reason") or DASH).replace(".;", ";").rstrip(". ")
+    cal = " *Calibrated*: the session's calibrated value replaces it." if a.get("calibrated") \
+        else ""
+    if a.get("key"):
+        return f"- `{a['key']}` = `{a.get('value')}`: {reason}.{cal}"
+    return f"- {reason} ({a.get('file') or 'combviz'})."
+
+
+def _assumptions_section(summary: dict) -> list[str]:
+    items = summary.get("assumptions") or []
+    if not items:
+        return []
+    src = {a.get("file") for a in items if isinstance(a, dict) and a.get("key")}
+    return (["## Assumptions", "",
+             "Every value the design file marks *assumed* (not given by the reference), with its "
+             "reason as the design file states it"
+             + (f" ({', '.join(sorted(s for s in src if s))})" if src else "")
+             + "; then what the template derived from them.", ""]
+            + [_assumption_line(a) for a in items] + [""])
+
+
+def _no_offsets(fig) -> None:
+    """Plain tick labels on every axis of a figure: no '+1.203e2' offset or 1e-3 multiplier."""
+    from matplotlib.ticker import ScalarFormatter
+
+    for ax in fig.get_axes():
+        for axis in (ax.xaxis, ax.yaxis, getattr(ax, "zaxis", None)):
+            if axis is None:
+                continue
+            f = axis.get_major_formatter()
+            if isinstance(f, ScalarFormatter):
+                f.set_useOffset(False)
+                f.set_scientific(False)
 
 
 def _band_cells(b: dict, dual, *, deciles: bool) -> list[str]:
@@ -350,7 +442,7 @@ def _finger_section(summary: dict, volumes: dict, worst: str, written: dict) -> 
         return out + ["No per-finger wear volumes in the results.", ""]
     vals = {k: number(v) for k, v in volumes.items()}
     finite = {k: v for k, v in vals.items() if v is not None}
-    out.append(f"{len(volumes)} fingers. Worn volume per finger over the service period"
+    out.append(f"{len(volumes)} fingers. Worn volume per finger over the service hours"
                + (f"; worst finger **`{worst}`** ({fmt(vals.get(worst))} mm³)." if worst
                   else "."))
     out.append("")
@@ -367,9 +459,61 @@ def _finger_section(summary: dict, volumes: dict, worst: str, written: dict) -> 
     return out
 
 
-def _map_section(summary: dict, worst: str, worst_map, written: dict) -> list[str]:
-    if worst_map is None:
+def _part_maps_lines(wear_maps: dict | None, written: dict) -> list[str]:
+    """The maps shaped like the parts: what each shows, its peak against the table's depth,
+    the limit as it reads and the sanity errors (a peak deeper than the part)."""
+    parts = {k: m["part"] for k, m in (wear_maps or {}).items() if m.get("part")}
+    if not parts:
         return []
+    out = []
+    if "ring" in written:
+        out += ["### The hula ring, unwrapped", "",
+                "Every finger to scale on its outline (angle around the seal against the axial "
+                "position); blue outline: the scar reaches the finger's edges (the limit).", "",
+                f"![Hula ring wear map]({written['ring']})", ""]
+    if "parts" in written:
+        out += ["### Fuel nozzle, liner stops, floating seals", "",
+                "Each junction's worn volume over its footprint, the depth the table gives.", "",
+                f"![Footprint wear maps]({written['parts']})", ""]
+    rows = []
+    for k, p in parts.items():
+        if p["kind"] == "crown" and k != max(
+                (kk for kk, pp in parts.items() if pp["kind"] == "crown"),
+                key=lambda kk: parts[kk]["peak_depth_m"]):
+            continue  # one finger row (the deepest); the ring shows them all
+        lim = p.get("limit_m")
+        rows.append([f"`{k}`", p["shows"], depth_dual(1e3 * p["peak_depth_m"]),
+                     depth_dual(None if p["table_depth_m"] is None else 1e3 * p["table_depth_m"]),
+                     depth_dual(None if lim is None else 1e3 * lim),
+                     "**reached**" if p["limit_reached"] else "not reached",
+                     "; ".join(p.get("errors") or []) or "ok"])
+    out += ["What each map shows (the deepest finger, the nozzle, stops and seals):", "",
+            md_table(["map", "shows", "map peak", "table depth", "limit", "limit reached", "check"],
+                     rows)]
+    errs = [e for p in parts.values() for e in p.get("errors") or []]
+    if errs:
+        out += ["**Wear-map errors** (a peak deeper than the part: the wear model does not hold "
+                "there):", ""] + [f"- {e}" for e in errs] + [""]
+    return out
+
+
+def _map_section(summary: dict, worst: str, worst_map, written: dict,
+                 wear_maps: dict | None = None) -> list[str]:
+    if worst_map is None:
+        return _part_maps_lines(wear_maps, written)
+    part = worst_map.get("part")
+    if part is not None and part["kind"] == "crown":
+        out = [f"## Wear maps: the worst finger (`{worst}`)", "",
+               part["shows"] + ". " + part["limit_criterion"] + ": "
+               + (f"the scar spans {100 * part['scar_share_of_width']:.0f} % of the finger's "
+                  "width, " + ("**past the limit**" if part["limit_reached"]
+                               else "within the limit") + ".")]
+        out += ["", "The 3D view shows the finger after wear: the flat land the TP bore cut "
+                "into the crown.", ""]
+        for key, alt in (("contour", "Wear map"), ("surface", "Worn crown")):
+            if key in written:
+                out += [f"![{alt} of {worst}]({written[key]})", ""]
+        return out + _part_maps_lines(wear_maps, written)
     d = np.asarray(worst_map["depth_m"], dtype=float)
     u = np.asarray(worst_map["u_m"], dtype=float)
     v = np.asarray(worst_map["v_m"], dtype=float)
@@ -393,10 +537,10 @@ def _map_section(summary: dict, worst: str, worst_map, written: dict) -> list[st
     for key, alt in (("contour", "Wear depth contour"), ("surface", "Worn surface")):
         if key in written:
             out += [f"![{alt} of {worst}]({written[key]})", ""]
-    return out
+    return out + _part_maps_lines(wear_maps, written)
 
 
-def _series_section(series, written: dict) -> list[str]:
+def _series_section(series, written: dict, window_s=None) -> list[str]:
     if series is None:
         return []
     name = series.get("name", "finger 1")
@@ -405,10 +549,19 @@ def _series_section(series, written: dict) -> list[str]:
     if vel.ndim == 2:
         vel = np.linalg.norm(vel, axis=1)
     out = [f"## Load and rubbing velocity of `{name}`", ""]
+    t = np.asarray(series.get("t_s", []), dtype=float)
     if load.size:
-        out += [f"Load {load_dual(np.min(load))} to {load_dual(np.max(load))}; rubbing "
-                f"velocity up to {velocity_dual(np.max(np.abs(vel)))}. Shaded: the steady "
-                "window the means are taken over.", ""]
+        sel = (np.ones(load.shape, bool) if window_s is None or t.size != load.size else
+               (t >= window_s[0] - 1e-12) & (t <= window_s[1] + 1e-12))
+        if not sel.any():
+            sel = np.ones(load.shape, bool)
+        vmax = steady_max(t, vel, window_s) if t.size == vel.size else None
+        where = "over the steady window" if window_s is not None else "over the run"
+        out += [f"{where.capitalize()}: load {load_dual(np.min(load[sel]))} to "
+                f"{load_dual(np.max(load[sel]))}; rubbing velocity up to "
+                f"{velocity_dual(vmax if vmax is not None else np.max(np.abs(vel)))} (the start-up "
+                "transient before the window is left out). Shaded: the steady window the means "
+                "are taken over.", ""]
     if "series" in written:
         out += [f"![Load and rubbing velocity of {name}]({written['series']})", ""]
     if "zoom" in written:
@@ -419,7 +572,8 @@ def _series_section(series, written: dict) -> list[str]:
 
 def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, float],
                  worst_finger: str, worst_map: dict | None,
-                 finger1_series: dict | None, title: str) -> Path:
+                 finger1_series: dict | None, title: str,
+                 wear_maps: dict | None = None) -> Path:
     """Write ``out_dir/report.md`` and its PNG figures beside it; return the report's path.
 
     ``summary``: a run summary (see combviz.report).  ``finger_volumes_mm3``: finger contact
@@ -437,47 +591,63 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     volumes = dict(finger_volumes_mm3 or {})
     written: dict[str, str] = {}
 
-    def save(key, fig):
-        atomic_save_figure(fig, out_dir / FIGURES[key])
-        written[key] = FIGURES[key]
+    names = {**FIGURES, **PART_FIGURES}
 
+    jobs: list[tuple[str, tuple]] = []
+
+    def save(key, draw, *args, **kwargs):  # drawn below, all together (in parallel if safe)
+        jobs.append((key, (out_dir / names[key], draw, args, kwargs, _no_offsets)))
+
+    if wear_maps:  # the maps shaped like the parts (combviz.wear.partmaps); the slowest first
+        parts = {k: m for k, m in wear_maps.items() if m.get("part")}
+        if any(m["part"]["kind"] == "crown" for m in parts.values()):
+            save("ring", wearmaps.ring_map,
+                 parts, groups={k: (contacts.get(k) or {}).get("group") for k in parts},
+                 title=f"{title}: hula ring wear, unwrapped")
+        save("parts", wearmaps.footprint_maps, parts,
+             title=f"{title}: nozzle, stop and seal wear (each junction's worn volume over its "
+                   "footprint)")
     if volumes:
-        save("bars", plots.finger_bars(
-            volumes, {k: (contacts.get(k) or {}).get("group") for k in volumes},
-            worst=worst_finger, title=f"{title}: hula seal worn volume per finger"))
+        save("bars", plots.finger_bars,
+             volumes, {k: (contacts.get(k) or {}).get("group") for k in volumes},
+             worst=worst_finger, title=f"{title}: hula seal worn volume per finger")
     if worst_map is not None and np.size(worst_map.get("depth_m", [])):
         group = (contacts.get(worst_finger) or {}).get("group")
         limit = number(((summary.get("groups") or {}).get(group) or {}).get("limit_mm"))
-        save("contour", plots.wear_map_contour(worst_map, name=worst_finger, limit_mm=limit,
-                                               title=f"{title}: wear depth of {worst_finger}"))
-        save("surface", plots.wear_map_surface(worst_map, name=worst_finger,
-                                               title=f"{title}: worn surface of {worst_finger}"))
+        save("contour", plots.wear_map_contour, worst_map, name=worst_finger, limit_mm=limit,
+             title=f"{title}: wear depth of {worst_finger}")
+        save("surface", plots.wear_map_surface, worst_map, name=worst_finger,
+             title=f"{title}: worn surface of {worst_finger}")
     else:
         worst_map = None
     if finger1_series is not None and np.size(finger1_series.get("t_s", [])):
         win = (number(settings.get("window_start_s")), number(settings.get("window_end_s")))
         name = finger1_series.get("name", "finger_01")
-        save("series", plots.contact_series(
-            finger1_series["t_s"], finger1_series["load_n"],
-            finger1_series["rubbing_velocity_m_s"], name=name,
-            window_s=None if None in win else win,
-            title=f"{title}: {name} load and rubbing velocity"))
+        save("series", plots.contact_series,
+             finger1_series["t_s"], finger1_series["load_n"],
+             finger1_series["rubbing_velocity_m_s"], name=name,
+             window_s=None if None in win else win,
+             title=f"{title}: {name} load and rubbing velocity")
         t = np.asarray(finger1_series["t_s"], dtype=float)
         cyc = number(settings.get("cycle_s"))
         if cyc and cyc > 0 and t.size > 1 and (t[-1] - t[0]) > 4 * ZOOM_CYCLES * cyc:
-            save("zoom", plots.contact_series(
-                t, finger1_series["load_n"], finger1_series["rubbing_velocity_m_s"], name=name,
-                t_range_s=(t[-1] - ZOOM_CYCLES * cyc, t[-1]),
-                title=f"{title}: {name}, last {ZOOM_CYCLES} cycles"))
+            save("zoom", plots.contact_series,
+                 t, finger1_series["load_n"], finger1_series["rubbing_velocity_m_s"], name=name,
+                 t_range_s=(t[-1] - ZOOM_CYCLES * cyc, t[-1]),
+                 title=f"{title}: {name}, last {ZOOM_CYCLES} cycles")
     else:
         finger1_series = None
-    for key, fname in FIGURES.items():  # an old figure that was not redrawn would mislead
+    for (key, _), ok in zip(jobs, render([job for _, job in jobs]), strict=True):
+        if ok:
+            written[key] = names[key]
+    for key, fname in names.items():  # an old figure that was not redrawn would mislead
         if key not in written:
             (out_dir / fname).unlink(missing_ok=True)
 
     lines = [f"# {title}", ""]
     lines += _headline(summary)
     lines += _design_section(summary)
+    lines += _bodies_section(summary)
     lines += _installed_section(summary)
     lines += _steady_section(summary)
     lines += _group_sections(summary)
@@ -485,10 +655,13 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     lines += _ensemble_section(summary)
     lines += _motion_section(summary)
     lines += _finger_section(summary, volumes, worst_finger, written)
-    lines += _map_section(summary, worst_finger, worst_map, written)
-    lines += _series_section(finger1_series, written)
-    assumptions = summary.get("assumptions") or []
-    if assumptions:
-        lines += ["## Assumptions", ""] + [f"- {a}" for a in assumptions] + [""]
+    lines += _map_section(summary, worst_finger, worst_map, written, wear_maps)
+    win = (number(settings.get("window_start_s")), number(settings.get("window_end_s")))
+    lines += _series_section(finger1_series, written, None if None in win else win)
+    lines += _assumptions_section(summary)
     text = "\n".join(lines).rstrip() + "\n"
-    return atomic_write_text(out_dir / "report.md", text)
+    path = atomic_write_text(out_dir / "report.md", text)
+    from .html import write_html
+
+    write_html(path, title=title)  # report.html: the same report, self-contained
+    return path

@@ -79,7 +79,7 @@ def _titles(system: str, service_hours) -> list[tuple[str, str]]:
     out = []
     for key, title, *_ in rs.COLUMNS:
         if key == "depth_mm" and service_hours:
-            title = f"depth at {service_hours:,.0f} h (mm)"
+            title = f"depth at {service_hours:,.0f} service hours (mm)"
         out.append((key, us.table_title(key, title, system)))
     return out
 

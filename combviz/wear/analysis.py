@@ -31,6 +31,11 @@ inspection interval.
   component without a limit or past its part gets a ``status`` warning.
 * **inspection interval**: the least hours-to-limit over the components under the selected
   basis, and which component / group / junction sets it; ``intervals`` holds both bases.
+* **maps**: each wear map's depth from the sampled contact points (combviz.wear.maps.deposit);
+  a map of a part the design describes (``meta["wear_parts"]``: the combustor's fingers,
+  nozzle, stops and seals) is then drawn as the part (combviz.wear.partmaps: a crown cut flat,
+  a footprint at the table's depth) and carries ``part`` (what it shows, the limit as it
+  reads, the rubbing direction and stroke, errors such as a peak deeper than the part).
 """
 
 from __future__ import annotations
@@ -42,12 +47,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from combviz.errors import InputError
+from combviz.figures import combine_junctions as group_figures
 from combviz.laws import registry
 from combviz.laws import wear as wear_laws
 from combviz.wear import driver as drv
 from combviz.wear import geometry as geo
 from combviz.wear.hardness import DEFAULT_HARDNESS_PA, DEFAULT_HARDNESS_SOURCE, resolve_hardness
 from combviz.wear.maps import deposit
+from combviz.wear.partmaps import build_part_maps
 
 if TYPE_CHECKING:
     from combviz.engine.sim import Results
@@ -466,6 +473,8 @@ def analyse(res: Results) -> WearResult:
             "map_body": map_body,
             "surf": surf,
             "map_points": map_pts,
+            "rub_uv": rub_uv,
+            "slip_uv": slip_uv,
         }
 
     # ------------------------------------------------------------------ junctions
@@ -563,8 +572,13 @@ def analyse(res: Results) -> WearResult:
         depths = [j["wear_depth_mm"] for j in js if j["wear_depth_mm"] is not None]
         worst = _worst_junction({n: jout[n] for n in jns})
         wj = jout[worst]
-        mean_load = float(np.mean([j["mean_load_n"] for j in js]))
-        mean_lv = float(np.mean([j["mean_lv_w"] for j in js]))
+        # L, V, L*V of the group: combviz.figures, the one reduction every output shows
+        fig = group_figures([{**j, "mean_rubbing_velocity_m_s": j["mean_rubbing_velocity_m_s"]
+                              if j["mean_load_n"] > 0 else None,
+                              "mean_slip_velocity_m_s": j["mean_slip_velocity_m_s"]
+                              if j["mean_load_n"] > 0 else None} for j in js])
+        mean_load = fig["mean_load_n"]
+        mean_lv = fig["mean_lv_w"]
         feat = drv.combine([j["_feat"] for j in js], [j["mean_load_n"] for j in js])
         d = drv.classify(
             mean_load,
@@ -590,9 +604,7 @@ def analyse(res: Results) -> WearResult:
         rd = _reading(basis, comp, mean_vol_m3, mean_rate_m3_h, wj)
         gout[g] = {
             "mean_load_n": mean_load,
-            "mean_rubbing_velocity_m_s": float(
-                np.mean([j["mean_rubbing_velocity_m_s"] for j in js])
-            ),
+            "mean_rubbing_velocity_m_s": fig["mean_rubbing_velocity_m_s"],
             "mean_lv_w": mean_lv,
             "wear_rate_mm3_per_h": float(np.mean([j["wear_rate_mm3_per_h"] for j in js])),
             "wear_depth_mm": rd["depth_mm"],
@@ -608,7 +620,9 @@ def analyse(res: Results) -> WearResult:
             "mean_wear_depth_mm": float(np.mean(depths)) if depths else None,
             "mean_basis_hours_to_limit": rd["mean_hours"],
             "worst_junction_hours_to_limit": wj["hours_to_limit"],
-            "mean_slip_velocity_m_s": float(np.mean([j["mean_slip_velocity_m_s"] for j in js])),
+            "mean_slip_velocity_m_s": fig["mean_slip_velocity_m_s"],
+            "state": fig["state"],
+            "open_junctions": fig["open_junctions"],
             "max_wear_depth_mm": max(depths) if depths else None,
             "worst_junction": worst,
             "junctions": len(js),
@@ -688,6 +702,8 @@ def analyse(res: Results) -> WearResult:
         if w.map is not None:
             key = w.map.surface or r["contact"]
             r["map"] = key
+    # the maps of the parts the design describes (combustor template): shaped like the parts
+    build_part_maps(design, rows, jout, out.maps, samples, t, service_h, out.warnings)
     for r in rows:  # the contact's junction and component readings beside its own depth
         c = cout.get(r["component"]) or {}
         r["junction_wear_depth_mm"] = jout[r["junction"]]["wear_depth_mm"]

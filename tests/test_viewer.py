@@ -780,9 +780,9 @@ def test_group_table_in_us_units():
     usc = rs.table_html(rows, service_hours=8000, system=us.US)
     assert "L (N)" in si and "L (lbf)" in usc and "depth at 8,000 service hours (in)" in usc
     r = rows[0]
-    cells = re.findall(r"data-col='load_n'>([^<]+)<", usc)
+    cells = re.findall(r"data-col='load_n'[^>]*>([^<]+)<", usc)
     assert float(cells[0]) == pytest.approx(r["load_n"] / 4.4482216152605, abs=0.006)
-    v = re.findall(r"data-col='v_mm_s'>([^<]+)<", usc)
+    v = re.findall(r"data-col='v_mm_s'[^>]*>([^<]+)<", usc)
     assert float(v[0]) == pytest.approx(r["v_mm_s"] / 25.4, abs=6e-6)
     iv = rs.interval_html(_summary(), system=us.US)
     assert " in)" in iv and " mm)" not in iv

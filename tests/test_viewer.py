@@ -637,6 +637,7 @@ def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
             page.wait_for_selector("#combviz-kind[data-kind='steady']", timeout=120_000)
             assert page.locator("text=Share").count() == 0  # no relay share link
             before = page.inner_text(ROW)
+            load_before = page.inner_text(f"{ROW} td[data-col='load_n']")
             interval_before = page.inner_text("#combviz-interval-h")
             # the rebound (fore-aft) face: closed to 0 the liner's axial vibration touches it (a
             # lateral face at 0 changes nothing: nothing moves the top can's liner sideways)
@@ -652,8 +653,9 @@ def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
             other.close()
             page.wait_for_selector("#combviz-kind[data-kind='steady']", timeout=120_000)
             after = page.inner_text(ROW)
+            load_after = page.inner_text(f"{ROW} td[data-col='load_n']")
             assert after != before
-            assert after.split()[1] != before.split()[1]  # the stops' load moved
+            assert load_after != load_before  # the stops' load moved
             latency = float(page.get_attribute("#combviz-latency", "data-s"))
             print(f"steady figures {latency:.2f} s after the change (server side)")
             # a misalignment: the bore offset moves the interval

@@ -78,6 +78,9 @@ class ViewerApp:
         self._inputs: dict[str, object] = {}  # control key -> GUI handle
         self._controls: dict[str, ctl.Control] = {}  # control key -> its Control
         self._shown: dict[str, ctl.Control] = {}  # control key -> as shown (the unit system)
+        # values queued from the fields since the simulation thread last published its values
+        # (a rebuild in other units shows them; published values replace them)
+        self._accepted: dict[str, object] = {}
         self._typed: dict[str, tuple] = {}  # control key -> (client, text, time) being typed
         self._typed_lock = threading.Lock()
         self._control_folders: list = []
@@ -317,6 +320,7 @@ class ViewerApp:
                 handle.value = text
             return True
         self.queue.put(cmd)
+        self._accepted[control.key] = cmd.value[1]
         # "0.2 mm" typed: the field reads 200 (µm) or 0.007874 (in)
         shown = us.display_text(control, as_shown, cmd.value[1])
         if control.kind == "number" and handle.value != shown:
@@ -456,11 +460,14 @@ class ViewerApp:
         with self.server.atomic():
             keys = tuple(c.key for c in snap["controls"])
             units_changed, self._units_changed = self._units_changed, False
+            values_changed = self._changed("values", snap["values_v"])
+            if values_changed:
+                self._accepted = {}  # the simulation thread's values are the truth again
             if self._changed("controls", hash(keys)) or units_changed:
-                self._build_controls(snap["controls"], snap["values"])
-                self._seen["values"] = snap["values_v"]
+                self._build_controls(snap["controls"], {**snap["values"], **self._accepted})
+                values_changed = False  # the fields were built with them
                 self._chart_options(snap["layout"])
-            if self._changed("values", snap["values_v"]):
+            if values_changed:
                 for k, v in snap["values"].items():
                     h, c = self._inputs.get(k), self._controls.get(k)
                     if k in self._typed:  # being typed: not overwritten under the cursor

@@ -371,7 +371,6 @@ class SimThread:
                 self._notice("error", str(exc))
                 self._publish_values()
                 return
-            self._publish_values()  # the fields show it (a rebuild in other units too)
             self._restart = self._restart or "change"
             self._t_change = c.t_wall
         elif k == "reset":

@@ -151,11 +151,6 @@ class Recorder:
         if recording_name:
             self.rec.send_recording_name(recording_name)
         self._static(raw_design, properties or {})
-        # a first blueprint at the head of the file (its layout and camera, before any data: a
-        # viewer streaming the file lays its views out with it); close() sends the full one
-        from combviz.record.blueprint import default_blueprint
-
-        self.rec.send_blueprint(default_blueprint(self))
         self.init_s = time.perf_counter() - t0  # importing rerun and trimesh, static content
         self.record_s += self.init_s
 

@@ -41,10 +41,12 @@ def group_rows(summary: dict) -> list[dict[str, Any]]:
     return rows
 
 
-def _cell(r: dict, key: str) -> str:
+def _cell(r: dict, key: str, system: str = "SI") -> str:
     if key == "v_mm_s" and r[key] is None and r.get("state") == OPEN:
         return OPEN
-    return fmt(r[key], key)
+    from combviz.viewer import unitsys as us
+
+    return us.table_cell(r[key], key, system, fmt)
 
 
 def interval(summary: dict) -> dict[str, Any]:
@@ -107,12 +109,16 @@ def _pct_html(p: float | None, lower_is_better: bool) -> str:
 
 
 def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
-               service_hours: float | None = None) -> str:
-    """The group table as HTML (a change line under each figure when a baseline is pinned)."""
+               service_hours: float | None = None, system: str = "SI") -> str:
+    """The group table as HTML (a change line under each figure when a baseline is pinned),
+    its figures in the unit ``system`` (combviz.viewer.unitsys: "SI" or "US customary")."""
+    from combviz.viewer import unitsys as us
+
     ch = changes(rows, baseline) if baseline else {}
     depth_title = (f"depth at {service_hours:,.0f} service hours (mm)" if service_hours
                    else "wear depth (mm)")
-    heads = ["group", *(depth_title if k == "depth_mm" else t for k, t, *_ in COLUMNS), "driver"]
+    heads = ["group", *(us.table_title(k, depth_title if k == "depth_mm" else t, system)
+                        for k, t, *_ in COLUMNS), "driver"]
     th = "".join(f"<th style='padding:2px 4px;text-align:{'left' if i == 0 else 'right'}'>"
                  f"{html.escape(h)}</th>" for i, h in enumerate(heads))
     body = []
@@ -122,9 +128,9 @@ def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
                  f"{html.escape(label)}</td>"]
         for key, _, _, _, lower in COLUMNS:
             p = ch.get(r["group"], {}).get(key) if ch else None
-            val = "" if r[key] is None else f"{r[key]:.9g}"
+            val = "" if r[key] is None else f"{r[key]:.9g}"  # SI, whatever is shown
             cells.append(f"<td style='padding:2px 4px;text-align:right' data-col='{key}' "
-                         f"data-value='{val}'>{_cell(r, key)}{_pct_html(p, lower)}</td>")
+                         f"data-value='{val}'>{_cell(r, key, system)}{_pct_html(p, lower)}</td>")
         driver = html.escape(r["driver"] or "–")
         cells.append(f"<td style='padding:2px 4px;text-align:right'>{driver}</td>")
         body.append(f"<tr data-group='{html.escape(r['group'])}'>{''.join(cells)}</tr>")
@@ -133,9 +139,10 @@ def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
             f"<tbody>{''.join(body)}</tbody></table>")
 
 
-def interval_html(summary: dict, *, baseline: dict | None = None) -> str:
+def interval_html(summary: dict, *, baseline: dict | None = None, system: str = "SI") -> str:
     """'Inspection interval (computed): 3,898 h, set by junction inner_seal_tp (...)', and the
-    service hours (the assumed period the wear depths are given at) beside it."""
+    service hours (the assumed period the wear depths are given at) beside it; the limit in
+    the unit ``system``."""
     iv = interval(summary)
     sh = (summary.get("settings") or {}).get("service_hours")
     service = ("" if sh is None else
@@ -153,7 +160,13 @@ def interval_html(summary: dict, *, baseline: dict | None = None) -> str:
             f"<span id='combviz-interval-h'>{iv['hours']:,.0f} h</span></b>{pct}<br>"
             f"<span style='font-size:11px'>set by {html.escape(str(iv['component']))} at junction "
             f"<b>{html.escape(str(iv['junction']))}</b> (group {html.escape(str(iv['group']))}, "
-            f"limit {iv['limit_mm']:.3g} mm)</span>{service}</div>")
+            f"limit {_limit(iv['limit_mm'], system)})</span>{service}</div>")
+
+
+def _limit(limit_mm, system: str) -> str:
+    from combviz.viewer import unitsys as us
+
+    return "–" if limit_mm is None else us.length(1e-3 * limit_mm, system)
 
 
 def table_csv(rows: list[dict], *, baseline: list[dict] | None = None,

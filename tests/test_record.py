@@ -121,6 +121,8 @@ def test_contact_scalars_and_force():
 
     co = np.zeros((2, K.NCO))
     co[:, K.CO_FN] = [100.0, 0.0]
+    co[1, K.CO_V:K.CO_V + 3] = [1e-3, 2e-3, 0.0]  # apart: the points move, nothing rubs
+    co[1, K.CO_S:K.CO_S + 3] = [1e-3, 0.0, 0.0]
     co[0, K.CO_V:K.CO_V + 3] = [3e-3, 4e-3, 0.0]
     co[0, K.CO_S:K.CO_S + 3] = [0.0, 1e-3, 0.0]
     co[0, K.CO_N:K.CO_N + 3] = [0.0, 0.0, 1.0]

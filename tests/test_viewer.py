@@ -1049,3 +1049,24 @@ def test_browser_force_arrows_state_their_scale(live):
     assert f"{100 * sc.ARROW_FRACTION:.0f} % of the assembly" in note.inner_text()
     # the arrows drawn in the scene use that scale
     assert app._arrows is not None and app._arrow_key[1] == pytest.approx(m_per_n, rel=1e-5)
+
+
+def test_charts_follow_the_unit_switch():
+    """The load and velocity charts convert with the unit switch (1 lbf = 4.4482216152605 N,
+    1 in = 25.4 mm exactly: answers the code did not produce); their caption reads in the
+    system shown and keeps the SI values as data attributes."""
+    from combviz.viewer import unitsys as us
+    from combviz.viewer.app import chart_caption, chart_units
+
+    lf, vf, lt, vt = chart_units(us.US)
+    assert lf == pytest.approx(1 / 4.4482216152605, rel=1e-12)
+    assert vf == pytest.approx(1 / 25.4, rel=1e-12)
+    assert "(lbf)" in lt and "(in/s)" in vt
+    assert chart_units(us.SI) == (1.0, 1.0, "load (N)", vt.replace("(in/s)", "(mm/s)"))
+    x = np.linspace(-40.0, 0.0, 5)
+    cap = chart_caption(("group", "hula_top"), x, np.full(5, 444.82216152605), np.full(5, 25.4),
+                        system=us.US)
+    assert "L = 100 lbf" in cap and "V = 1 in/s" in cap
+    assert "data-load-n='444.822162'" in cap and "data-v-mm-s='25.4'" in cap
+    si = chart_caption(("group", "hula_top"), x, np.full(5, 444.82216152605), np.full(5, 25.4))
+    assert "L = 444.8 N" in si and "V = 25.4 mm/s" in si

@@ -140,10 +140,14 @@ def window_start_s(run) -> float:
 
 def contact_scalars(contacts: np.ndarray) -> np.ndarray:
     """Kernel contact outputs (..., nc, NCO) -> (..., nc, 4): normal load N, rubbing and slip
-    speed mm/s (norms of the tangential velocity vectors), L·V W (load x rubbing speed)."""
+    speed mm/s (norms of the tangential velocity vectors), L·V W (load x rubbing speed).  A
+    contact that does not touch at an instant (no load) does not rub: its speeds are 0 there,
+    not the relative velocity of two points apart (the stops that never close showed 1-2.5 mm/s
+    in the replay while the table said "open")."""
     load = contacts[..., K.CO_FN]
-    v = np.linalg.norm(contacts[..., K.CO_V:K.CO_V + 3], axis=-1)
-    s = np.linalg.norm(contacts[..., K.CO_S:K.CO_S + 3], axis=-1)
+    touching = load > 0.0
+    v = np.where(touching, np.linalg.norm(contacts[..., K.CO_V:K.CO_V + 3], axis=-1), 0.0)
+    s = np.where(touching, np.linalg.norm(contacts[..., K.CO_S:K.CO_S + 3], axis=-1), 0.0)
     return np.stack([load, 1e3 * v, 1e3 * s, load * v], axis=-1)
 
 

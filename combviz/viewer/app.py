@@ -42,6 +42,16 @@ CHART_HZ = 2.0
 # the velocity chart of a group: per junction L(t)·V(t) / mean L, so its mean is the table's V
 SPEED_TITLE = "rubbing velocity, load-weighted per junction (mm/s)"
 SPEED_TITLE_OPEN = "rubbing velocity: open (never closes), no velocity"
+LOAD_TITLE = "load (N)"
+
+
+def chart_units(system: str) -> tuple[float, float, str, str]:
+    """(load factor from N, velocity factor from mm/s, load title, velocity title) of the
+    charts in a unit system: the charts follow the unit switch like every other figure."""
+    if system == us.US:
+        return (1.0 / us.N_PER_LBF, 1e-3 / us.M_PER_IN, "load (lbf)",
+                SPEED_TITLE.replace("(mm/s)", "(in/s)"))
+    return 1.0, 1.0, LOAD_TITLE, SPEED_TITLE
 MAGNIFICATION_LOG10 = 3.0  # 1000x: microns show as millimetres
 # a three-quarter view from the head end, above: the long, thin assembly in the portrait canvas
 # between the panels spans 93 % of its width and 48 % of its height (a side view: 18 %)
@@ -155,7 +165,7 @@ class ViewerApp:
                                        "color:#777'>click a part in the 3D view to see its "
                                        "figures</div>")
             self.h_chart_pick = gui.add_dropdown("chart of", ("(waiting)",))
-            self.h_load_chart = self._chart("load (N)", "#c0392b")
+            self.h_load_chart = self._chart(LOAD_TITLE, "#c0392b")
             self.h_speed_chart = self._chart(SPEED_TITLE, "#2471a3")
             self.h_chart_mean = gui.add_html("<div id='combviz-chart-mean'></div>")
             self.h_message = gui.add_html("")
@@ -364,6 +374,7 @@ class ViewerApp:
             return
         self.view.units = system
         self._units_changed = True  # the GUI thread rebuilds the fields in the new units
+        self._last_chart = 0.0  # and redraws the charts in them
         self.view.dirty = True
 
     def _on_fit(self, ev) -> None:
@@ -863,12 +874,16 @@ class ViewerApp:
             return
         x, lv, sv = data
         is_open = not np.isfinite(sv).any()
-        title = SPEED_TITLE_OPEN if is_open else SPEED_TITLE
+        lf, vf, load_title, speed_title = chart_units(self.view.units)
+        title = SPEED_TITLE_OPEN if is_open else speed_title
         if self.h_speed_chart.title != title:
             self.h_speed_chart.title = title
-        self.h_load_chart.data = (x, lv)
-        self.h_speed_chart.data = (x, np.zeros_like(x) * np.nan if is_open else sv)
-        caption = chart_caption(self._chart_picks.get(self.view.chart or ""), x, lv, sv)
+        if self.h_load_chart.title != load_title:
+            self.h_load_chart.title = load_title
+        self.h_load_chart.data = (x, lv * lf)
+        self.h_speed_chart.data = (x, np.zeros_like(x) * np.nan if is_open else sv * vf)
+        caption = chart_caption(self._chart_picks.get(self.view.chart or ""), x, lv, sv,
+                                system=self.view.units)
         if self.h_chart_mean.content != caption:
             self.h_chart_mean.content = caption
 
@@ -893,20 +908,21 @@ class ViewerApp:
                 h.visible = visible
 
 
-def chart_caption(pick, x, load_n, v_mm_s) -> str:
+def chart_caption(pick, x, load_n, v_mm_s, *, system: str = us.SI) -> str:
     """The charts' means over the samples shown (for a group: the table's L and V over those
-    samples), with the values as data attributes."""
+    samples), in the unit system shown, with the SI values as data attributes."""
     kind, key = pick or ("", "")
     span_ms = float(x[-1] - x[0]) if len(x) > 1 else 0.0
     lm = float(np.mean(load_n)) if len(load_n) else math.nan
     finite = np.asarray(v_mm_s)[np.isfinite(v_mm_s)]
     vm = float(np.mean(v_mm_s)) if finite.size == len(v_mm_s) and finite.size else \
         (float(finite.mean()) if finite.size and kind == "contact" else None)
-    vt = "open (never closes): no rubbing velocity" if vm is None else f"V = {vm:.4g} mm/s"
+    vt = ("open (never closes): no rubbing velocity" if vm is None
+          else f"V = {us.velocity(1e-3 * vm, system)}")
     return (f"<div id='combviz-chart-mean' data-kind='{_esc(kind)}' data-key='{_esc(key)}' "
             f"data-load-n='{lm:.9g}' data-v-mm-s='{'' if vm is None else f'{vm:.9g}'}' "
             f"style='font-size:11px;color:#555'>means over the {span_ms:.0f} ms shown: "
-            f"L = {lm:.4g} N, {vt}</div>")
+            f"L = {us.force(lm, system)}, {vt}</div>")
 
 
 def chart_picks(layout) -> dict[str, tuple[str, str]]:

@@ -280,7 +280,9 @@ def test_cans_cover_the_ring_with_gravity_turning(tmp_path, cluster, capsys):
     assert "severe < S" in rep["severity_rule"] and rep["service_hours"] == 8000
     assert (out / "can_ring.png").stat().st_size > 0
     assert "Which cans wear most, and why" in (out / "cans.md").read_text()
-    assert "most hula wear at cans" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "most hula wear at cans" in printed
+    assert "stops mm" in printed  # every component that can set the interval is printed
 
 
 def test_optimize_writes_the_best_session_and_resumes(tmp_path, cluster):

@@ -78,7 +78,7 @@ def cmd_cans(args) -> int:
     print(_done_line(rep, f"{rep['cans']} can positions"))
     print(f"  {'can':>3} {'clock':>5} {'hula mm':>8} {'hula h':>9} {'hula':>7} {'seal mm':>8} "
           f"{'seal h':>9} {'seal':>7} {'nozzle mm':>9} {'nozzle h':>9} {'nozzle':>7} "
-          f"{'interval h':>10}  set by")
+          f"{'stops mm':>8} {'stops h':>9} {'stops':>7} {'interval h':>10}  set by")
     for r in rep["cans_table"]:
         if r["error"]:
             print(f"  {r['position']:>3} {r['clock']:>5}  failed: {r['error']}")
@@ -88,7 +88,9 @@ def cmd_cans(args) -> int:
               f"{_mm(r['floating_seal_wear_depth_mm']):>8} "
               f"{_h(r['floating_seal_hours_to_limit']):>9} {r['floating_seal_severity']:>7} "
               f"{_mm(r['nozzle_wear_depth_mm']):>9} {_h(r['nozzle_hours_to_limit']):>9} "
-              f"{r['nozzle_severity']:>7} {_h(r['inspection_interval_h']):>10}  "
+              f"{r['nozzle_severity']:>7} {_mm(r['liner_stop_wear_depth_mm']):>8} "
+              f"{_h(r['liner_stop_hours_to_limit']):>9} {r['liner_stop_severity']:>7} "
+              f"{_h(r['inspection_interval_h']):>10}  "
               f"{r['interval_set_by'] or '-'}")
     print("  " + rep["severity_rule"].replace("\n", " "))
     print(f"  most hula wear at cans {rep['by_hula_hours'][:3]}, most floating-seal wear at cans "

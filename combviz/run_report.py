@@ -15,7 +15,7 @@ def interval_text(set_by) -> str | None:
     group = set_by.get("group") or set_by.get("junction") or "?"
     if set_by.get("applied") == "component":  # the component's depth over its footprint
         n = len(set_by.get("junctions") or [])
-        extra = [f"component {set_by.get('component')} over its {n} junctions",
+        extra = [f"component {set_by.get('component')} over its {n} junction{'s' * (n != 1)}",
                  f"worst junction {set_by.get('junction')}"]
     else:
         extra = [f"{k} {set_by[k]}" for k in ("component", "junction") if set_by.get(k)]

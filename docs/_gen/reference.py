@@ -382,17 +382,12 @@ def ms9e_values(path: Path | None = None) -> dict[str, dict[str, str]]:
 
 
 def _split_comment(rest: str) -> tuple[str, str]:
-    """``value  # note`` -> (value, note), ignoring # inside strings."""
-    in_str = None
-    for i, ch in enumerate(rest):
-        if in_str:
-            if ch == in_str:
-                in_str = None
-        elif ch in "\"'":
-            in_str = ch
-        elif ch == "#":
-            return rest[:i].strip(), rest[i + 1:].strip()
-    return rest.strip(), ""
+    """``value  # note`` -> (value, note), ignoring # inside strings: the report's own reader of
+    design-file comments (one reading of the file's notes for the report and the docs)."""
+    from combviz.run_report import _split_value_comment
+
+    value, note = _split_value_comment(rest)
+    return value, note or ""
 
 
 # --------------------------------------------------------------------------- the CLI

@@ -127,6 +127,74 @@ def test_typed_text_that_is_not_a_value_is_refused(ms9e, typed, expect):
     assert c.label in str(e.value)
 
 
+class _Handle:
+    def __init__(self, value):
+        self.value = value
+
+
+def _typing_app(control, monkeypatch):
+    """A ViewerApp without a server: the field-typing logic (keystrokes, rests, commits)."""
+    from combviz.viewer import app as va
+    from combviz.viewer import unitsys as us
+
+    clock = [100.0]
+    monkeypatch.setattr(va.time, "monotonic", lambda: clock[0])
+    app = va.ViewerApp.__new__(va.ViewerApp)
+    app.queue, app.shared = CommandQueue(), type("S", (), {})()
+    app.shared.lock, app.shared.values = threading.Lock(), {control.key: 250.0}
+    app._typed, app._typed_lock, app._accepted, app.toasts = {}, threading.Lock(), {}, []
+    app._controls = {control.key: control}
+    app._shown = {control.key: us.control_in(control, us.SI)}
+    handle = _Handle("250")
+    app._inputs = {control.key: handle}
+    app._notify = lambda client, title, body, error=False: app.toasts.append(body)
+    cb = app._on_control(control)
+
+    def key(text):  # a keystroke as the browser reports it: the field's whole text
+        handle.value = text
+        cb(type("E", (), {"client": "browser"})())
+
+    def wait(s):
+        clock[0] += s
+        app._commit_typed()
+
+    return app, handle, key, wait
+
+
+def test_a_field_is_not_rewritten_between_bursts_of_keystrokes(ms9e, monkeypatch):
+    """On a loaded machine keystrokes reach the server in bursts: "0." rests past the typing
+    pause, then "2 mm" arrives.  The server may queue 0 but must not write "0" into the field
+    then (the browser would go on typing after it: "02 mm", 2 µm, was CI's failure); once the
+    field has rested it reads 200 and the value applied last is 200 µm."""
+    c = _control(ms9e[2], "stops.fore_aft_clearance_m[0]")
+    app, handle, key, wait = _typing_app(c, monkeypatch)
+    for text in ("", "0", "0."):
+        key(text)
+    wait(1.0)  # a burst's gap: past TYPING_PAUSE_S, short of REFUSE_PAUSE_S
+    assert handle.value == "0."  # not rewritten under the cursor
+    for text in ("0.2", "0.2 ", "0.2 m", "0.2 mm"):
+        key(text)
+    wait(1.0)
+    wait(1.5)
+    assert handle.value == "200"
+    applied = [cmd.value for cmd in app.queue.drain()]
+    assert applied[-1][1] == pytest.approx(200.0) and app.toasts == []
+    assert not app._typed  # settled: published values may show in the field again
+
+
+def test_a_refused_text_is_told_once_after_the_field_rests(ms9e, monkeypatch):
+    c = _control(ms9e[2], "stops.fore_aft_clearance_m[0]")
+    app, handle, key, wait = _typing_app(c, monkeypatch)
+    key("0x10")
+    wait(1.0)
+    assert app.toasts == [] and handle.value == "0x10"  # a pause mid-way is not told off
+    wait(1.5)
+    assert len(app.toasts) == 1 and "'0x10' is not a number in µm" in app.toasts[0]
+    assert "restored 250" in app.toasts[0] and handle.value == "250"
+    wait(5.0)
+    assert len(app.toasts) == 1 and len(app.queue) == 0
+
+
 @pytest.mark.parametrize("key, typed, value", [
     ("stops.lateral_clearance_m[0]", "250", 250.0),
     ("stops.lateral_clearance_m[0]", " 2.5e2 ", 250.0),
@@ -614,6 +682,16 @@ FIELD_IS = ("([l, v]) => { const lab = [...document.querySelectorAll('label')].f
             "return !!e && e.value === v; }")
 
 
+# every notification the page shows, kept as it appears: a toast closes after 15 s, and on a
+# loaded machine a single Playwright action (a fill) can take longer than that
+WATCH_TOASTS = ("() => { window.__toasts = new Set(); const keep = () => { for (const e of "
+                "document.querySelectorAll('.mantine-Notification-root')) "
+                "window.__toasts.add(e.textContent); }; new MutationObserver(keep).observe("
+                "document.body, {childList: true, subtree: true, characterData: true}); }")
+TOASTS = "() => [...window.__toasts]"
+TOAST_SAYS = "([a, b]) => [...window.__toasts].some(t => t.includes(a) && t.includes(b))"
+
+
 def _field(page, label: str):
     """The input of the control labelled ``label``."""
     return page.locator(f"xpath=//label[normalize-space(.)='{label}']"
@@ -701,6 +779,7 @@ def test_browser_hostile_typed_values_are_refused_and_the_field_restored(served)
             box.wait_for(timeout=120_000)
             page.set_default_timeout(90_000)  # software WebGL on a busy machine: slow actions
             assert box.input_value() == "250"
+            page.evaluate(WATCH_TOASTS)
             for typed, says in (("1e309", "'1e309' is beyond the largest number"),
                                 ("1e300", "1e+300 is above the maximum 10000"),
                                 ("0x10", "'0x10' is not a number in µm"),
@@ -709,17 +788,27 @@ def test_browser_hostile_typed_values_are_refused_and_the_field_restored(served)
                                 ("", "the field is empty")):
                 box.fill(typed)
                 box.press("Tab")
-                toast = page.get_by_text(f"{label}: {says}", exact=False)
-                toast.first.wait_for(timeout=90_000)
-                assert "restored 250" in toast.first.inner_text()
-                page.wait_for_function(FIELD_IS, arg=[label, "250"], timeout=90_000)
+                # the toasts the page kept (WATCH_TOASTS): a toast may close before fill returns
+                try:
+                    page.wait_for_function(TOAST_SAYS, arg=[f"{label}: {says}", "restored 250"],
+                                           timeout=90_000)
+                    page.wait_for_function(FIELD_IS, arg=[label, "250"], timeout=90_000)
+                except Exception as exc:  # say what the page showed instead
+                    texts = page.evaluate(TOASTS)
+                    pytest.fail(f"typed {typed!r}: the field reads {box.input_value()!r}, "
+                                f"the toasts say {texts} ({type(exc).__name__})")
             # typed key by key (the browser sends every keystroke: "0.2 m" on the way is not
             # refused), a value with its unit is what a person typed: applied, in µm
-            n_toasts = page.get_by_text("Value not accepted").count()
+            refused = "() => [...window.__toasts].filter(t => t.includes('not accepted')).length"
+            n_refused = page.evaluate(refused)
             box.select_text()  # as a person replaces a value: select it, type over it
             box.press_sequentially("0.2 mm", delay=60)
-            page.wait_for_function(FIELD_IS, arg=[label, "200"], timeout=30_000)
-            assert page.get_by_text("Value not accepted").count() <= n_toasts
+            try:
+                page.wait_for_function(FIELD_IS, arg=[label, "200"], timeout=90_000)
+            except Exception as exc:
+                pytest.fail(f"typed '0.2 mm': the field reads {box.input_value()!r}, the toasts "
+                            f"say {page.evaluate(TOASTS)} ({type(exc).__name__})")
+            assert page.evaluate(refused) == n_refused, page.evaluate(TOASTS)
         finally:
             browser.close()
 

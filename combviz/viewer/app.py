@@ -91,7 +91,7 @@ class ViewerApp:
         # values queued from the fields since the simulation thread last published its values
         # (a rebuild in other units shows them; published values replace them)
         self._accepted: dict[str, object] = {}
-        self._typed: dict[str, tuple] = {}  # control key -> (client, text, time) being typed
+        self._typed: dict[str, tuple] = {}  # control key -> (client, text, time, queued) being typed
         self._typed_lock = threading.Lock()
         self._control_folders: list = []
         self._body_frames: dict[str, object] = {}
@@ -304,53 +304,79 @@ class ViewerApp:
                 self._take(control, handle, ev.client, handle.value)
                 return
             with self._typed_lock:  # read when the field rests (_commit_typed)
-                self._typed[control.key] = (ev.client, handle.value, time.monotonic())
+                self._typed[control.key] = (ev.client, handle.value, time.monotonic(), False)
         return cb
 
-    def _take(self, control: ctl.Control, handle, client, value, *, rest_s: float = math.inf
-              ) -> bool:
-        """Queue the value, or (once the field has rested REFUSE_PAUSE_S) refuse it with a toast
-        and show the last good value again; False: not yet decided.  A number field reads in
-        the unit it shows (the unit system's), the command carries the SI display value."""
+    def _command(self, control: ctl.Control, value):
+        """The command for a value as typed or chosen; raises ControlError.  A number field
+        reads in the unit it shows (the unit system's), the command carries the SI value."""
         as_shown = self._shown.get(control.key, control)
-        try:
-            if control.kind == "number":
-                cmd = ctl.command_for(control, us.parse_typed(control, as_shown, value))
-            else:
-                cmd = ctl.command_for(control, ctl.parse_typed(control, value))
-        except ctl.ControlError as exc:
-            if rest_s < REFUSE_PAUSE_S:
-                return False
-            with self.shared.lock:
-                good = self.shared.values.get(control.key)
-            text = None if good is None else us.display_text(control, as_shown, good)
-            shown = "" if good is None else f"; restored {text}"
-            self._notify(client, "Value not accepted", f"{exc}{shown}", error=True)
-            if good is not None:
-                handle.value = text
-            return True
+        if control.kind == "number":
+            return ctl.command_for(control, us.parse_typed(control, as_shown, value))
+        return ctl.command_for(control, ctl.parse_typed(control, value))
+
+    def _refuse(self, control: ctl.Control, handle, client, exc: Exception) -> None:
+        """Say why a value was refused and show the last good value again."""
+        as_shown = self._shown.get(control.key, control)
+        with self.shared.lock:
+            good = self.shared.values.get(control.key)
+        text = None if good is None else us.display_text(control, as_shown, good)
+        shown = "" if good is None else f"; restored {text}"
+        self._notify(client, "Value not accepted", f"{exc}{shown}", error=True)
+        if good is not None:
+            handle.value = text
+
+    def _queue(self, control: ctl.Control, cmd: Command) -> None:
         self.queue.put(cmd)
         self._accepted[control.key] = cmd.value[1]
-        # "0.2 mm" typed: the field reads 200 (µm) or 0.007874 (in)
-        shown = us.display_text(control, as_shown, cmd.value[1])
-        if control.kind == "number" and handle.value != shown:
-            handle.value = shown
-        return True
+
+    def _take(self, control: ctl.Control, handle, client, value) -> None:
+        """A slider or dropdown: its value, at once (or refused with a toast)."""
+        try:
+            cmd = self._command(control, value)
+        except ctl.ControlError as exc:
+            self._refuse(control, handle, client, exc)
+            return
+        self._queue(control, cmd)
 
     def _commit_typed(self) -> None:
-        """Read every number field that has rested TYPING_PAUSE_S since its last keystroke."""
+        """Read every number field that has rested TYPING_PAUSE_S since its last keystroke: a
+        value is queued then; the field's text is rewritten (the value in its unit: "0.2 mm"
+        reads 200 µm) or the text refused only once it has rested REFUSE_PAUSE_S.  The server
+        never writes into a field sooner: on a loaded machine keystrokes reach it in bursts,
+        and a field rewritten between two of them ("0." shown as "0") garbles what follows."""
         now = time.monotonic()
         with self._typed_lock:
             due = [(k, v) for k, v in self._typed.items() if now - v[2] >= TYPING_PAUSE_S]
-        for k, (client, text, t) in due:
+        for k, (client, text, t, queued) in due:
             c, h = self._controls.get(k), self._inputs.get(k)
-            done = True
-            if c is not None and h is not None and h.value == text:
-                done = self._take(c, h, client, text, rest_s=now - t)
-            if done:
-                with self._typed_lock:
-                    if self._typed.get(k, (None, None, None))[2] == t:  # no keystroke since
+            rest_s = now - t
+            settled = rest_s >= REFUSE_PAUSE_S
+            done = False
+            if c is None or h is None or h.value != text:  # rebuilt or changed since: not ours
+                done = True
+            else:
+                try:
+                    cmd = self._command(c, text)
+                except ctl.ControlError as exc:
+                    if settled:
+                        self._refuse(c, h, client, exc)
+                        done = True
+                else:
+                    if not queued:
+                        self._queue(c, cmd)
+                        queued = True
+                    if settled:
+                        shown = us.display_text(c, self._shown.get(k, c), cmd.value[1])
+                        if h.value != shown:
+                            h.value = shown
+                        done = True
+            with self._typed_lock:
+                if self._typed.get(k, (None, None, None, None))[2] == t:  # no keystroke since
+                    if done:
                         del self._typed[k]
+                    else:
+                        self._typed[k] = (client, text, t, queued)
 
     def _run_button(self, which: str) -> None:
         self.queue.put(Command(which, value=1 if which == "step" else None))

@@ -185,17 +185,17 @@ def excitation_frequency(design, cycle_s: float | None) -> tuple[float | None, s
 
 
 def _exact_rate(law: str, params: dict, mean_lv: float, mean_ls: float) -> float | None:
-    """Rate from the exact every-step window means, for built-in laws linear in L*V."""
+    """Rate from the exact every-step window means, for built-in laws linear in L*V: the law's
+    own function (one code path per formula) with a unit load and the mean products as speeds,
+    K <L V> / (3 H) for Archard.  None for an orthotropic Archard law (K depends on direction)."""
     if law not in ("archard", "abrasive", "friction_energy"):
         return None
-    if law == "friction_energy":
-        return params["alpha_m3_per_j"] * params["mu"] * mean_ls
-    lv = mean_ls if params.get("velocity", "rubbing") == "slip" else mean_lv
-    if law == "archard":
-        if params.get("k_v") is not None and params["k_v"] != params["k"]:
-            return None
-        return params["k"] * lv / (3.0 * params["hardness_pa"])
-    return wear_laws.abrasive_coefficient(params) * lv / params["hardness_pa"]
+    if law == "archard" and params.get("k_v") is not None and params["k_v"] != params["k"]:
+        return None
+    fn = {"archard": wear_laws.archard, "abrasive": wear_laws.abrasive,
+          "friction_energy": wear_laws.friction_energy}[law]
+    one = np.ones(1)
+    return float(fn(one, np.array([mean_lv]), np.array([mean_ls]), params)[0])
 
 
 def _first_line(doc: str | None) -> str:

@@ -3,6 +3,7 @@
 study files.  Every run is the calibrated MS9E shortened to 0.12 s."""
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -329,6 +330,27 @@ def test_uq_gives_probabilities_of_exceeding_each_limit(tmp_path, cluster):
         "overrides"]["misalignment.fuel_nozzle_offset_m.1"]
     assert all(abs(o - calibrated) < 1.5e-4 for o in offs)  # drawn about the calibrated value
     assert (tmp_path / "out" / "uq_hist.png").stat().st_size > 0
+
+
+def test_uq_probability_known_answers():
+    """P(hours to limit < I) on hours whose answer is known by counting, and the Wilson score
+    interval against its textbook values (0 of 10: upper bound z^2 / (n + z^2) = 0.2775; 5 of
+    10: 0.2366 to 0.7634).  A limit never reached (inf) is never an exceedance."""
+    from combviz.studies.uq import distribution, wilson
+
+    hours = [1000.0, 2000.0, 3000.0, math.inf]
+    assert distribution(hours, 2500.0)["exceed"] == 2  # 1000 and 2000 come before 2500 h
+    assert distribution(hours, 2500.0)["p_exceed"] == 0.5
+    assert distribution(hours, 500.0)["p_exceed"] == 0.0  # the interval before every sample
+    assert distribution(hours[:3], 1e9)["p_exceed"] == 1.0  # after every sample
+    d = distribution(hours, 1e9)
+    assert d["exceed"] == 3 and d["never"] == 1 and d["min_h"] == 1000.0
+    assert d["p50_h"] == 2000.0  # percentiles over the finite hours
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.27753, abs=5e-5)
+    lo, hi = wilson(5, 10)
+    assert (lo, hi) == (pytest.approx(0.23659, abs=5e-5), pytest.approx(0.76341, abs=5e-5))
+    assert wilson(10, 10)[1] == pytest.approx(1.0) and wilson(10, 10)[0] == pytest.approx(1 - 0.27753, abs=5e-5)
 
 
 # ------------------------------------------------------------------------- a local cluster

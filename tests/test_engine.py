@@ -121,7 +121,10 @@ def test_window_means_match_sampled_series(design_raw):
     raw["run"].update(duration_s=0.06, ramp_s=0.02, steady_window_s=0.02, dt_s=1e-4,
                       sample_rate_hz=1e4)
     res = simulate(load_design_dict(raw, file=Path("t")))
-    m = res.window_mask()
+    # the window from the design's own numbers (the last 0.02 s of 0.06), not from the run's
+    # own mask: a window started at the end of the ramp (0.02 s) would average the transient
+    m = res.t_s >= 0.06 - 0.02 - 0.5e-4
+    assert res.window_start_s == pytest.approx(0.04, abs=1e-4)
     np.testing.assert_allclose(res.load_n[m].mean(0), res.means()["mean_load_n"], rtol=1e-3, atol=1e-6)
     lv = (res.load_n * res.rubbing_speed_m_s)[m].mean(0)
     np.testing.assert_allclose(lv, res.means()["mean_lv_w"], rtol=1e-3, atol=1e-9)
@@ -202,3 +205,28 @@ def test_kernel_interpolation_is_numpys():
             assert got in (win_y[win_x == 0.5].tolist() + [want])
         else:
             assert got == pytest.approx(want, rel=1e-12, abs=1e-12), x
+
+
+@pytest.mark.parametrize("periods, steady", [(4, False), (14, True)])
+def test_a_run_too_short_for_its_transient_is_not_steady(design_raw, periods, steady):
+    """Den Hartog's block started from rest: friction (no damping) takes the start-up transient
+    away over about 5 forcing periods, so after 4 the last two periods' L*V still differ by
+    about 9 % (tolerance 2 %): not steady, and the check names the contact; after 14 they
+    agree within 0.1 %.  (A steady check that always says yes passes the second case only.)"""
+    raw = design_raw("den_hartog")
+    period_s = 1.0 / raw["loads"]["drive"]["harmonics"][0]["frequency_hz"]
+    res = simulate(_short(raw, duration_s=periods * period_s, steady_window_s=2 * period_s))
+    st = res.steady()
+    assert st["cycles_in_window"] == 2 and st["steady"] is steady
+    if steady:
+        assert st["max_change"] < 0.002
+    else:
+        assert st["max_change"] > 2 * st["tolerance"] and st["worst_contact"] == "pad (L*V)"
+
+
+def test_a_window_of_one_cycle_cannot_say_it_is_steady(design_raw):
+    raw = design_raw("den_hartog")
+    period_s = 1.0 / raw["loads"]["drive"]["harmonics"][0]["frequency_hz"]
+    st = simulate(_short(raw, duration_s=3 * period_s, steady_window_s=1.5 * period_s)).steady()
+    assert st["steady"] is False and st["cycles_in_window"] == 1
+    assert "fewer than 2 complete cycles" in st["note"]

@@ -310,6 +310,27 @@ def test_optimize_writes_the_best_session_and_resumes(tmp_path, cluster):
     assert again["computed"] == 0 and again["best"]["params"] == best["params"]
 
 
+def test_optimize_strictly_beats_a_baseline_at_the_wrong_end(tmp_path, cluster):
+    """A known answer: a side finger's mean load is its preload less the lost preload (the
+    pulsation only modulates it), so over lost preload in [baseline, 60 N] every other design
+    carries less load, by one newton per newton.  The optimizer must find one strictly better
+    than the baseline (which sits at the bound), and its load must fall by its lost preload's
+    rise (within 5 %: the dynamic part of the load moves a little with the preload)."""
+    from combviz.studies.optimize import run_optimize
+
+    lost = tomllib.loads(BASELINE.read_text())["overrides"]["hula.lost_preload_n"]
+    study = _study(tmp_path, "opt_known", parameters={"hula.lost_preload_n": {"min": lost,
+                                                                              "max": 60.0}},
+                   objective={"quantity": "groups.hula_side.load_n", "sense": "minimize"},
+                   optimizer={"popsize": 2, "maxiter": 1, "seed": 1})
+    rep = run_optimize(study, tmp_path / "out", scheduler=cluster.address, quiet=True)
+    base, best = rep["baseline"], rep["best"]
+    assert best["params"]["hula.lost_preload_n"] > lost + 1.0
+    assert best["objective"] < base["objective"] - 1.0
+    drop = base["objective"] - best["objective"]
+    assert drop == pytest.approx(best["params"]["hula.lost_preload_n"] - lost, rel=0.05)
+
+
 def test_uq_gives_probabilities_of_exceeding_each_limit(tmp_path, cluster):
     from combviz.studies.uq import run_uq
 

@@ -266,6 +266,17 @@ def test_cans_cover_the_ring_with_gravity_turning(tmp_path, cluster, capsys):
                  "--quiet"]) == 0
     rows = list(csv.DictReader((out / "cans.csv").read_text().splitlines()))
     assert [int(r["position"]) for r in rows] == list(range(1, 15))
+    # each can ran with gravity turned exactly to its position: theta = (k - 1) 360/14, the
+    # 13 deg cant; axial g sin(c) cos(theta), across g sqrt(sin^2 theta + cos^2 c cos^2 theta)
+    # (the CSV keeps 8 significant digits)
+    g, c = 9.80665, math.radians(13.0)
+    for r in rows:
+        theta = 2 * math.pi * (int(r["position"]) - 1) / 14
+        assert float(r["clock_angle_deg"]) == pytest.approx(math.degrees(theta), rel=1e-7)
+        assert float(r["gravity_axial_m_s2"]) == pytest.approx(
+            g * math.sin(c) * math.cos(theta), rel=1e-7, abs=1e-7)
+        assert float(r["gravity_across_m_s2"]) == pytest.approx(
+            g * math.hypot(math.sin(theta), math.cos(c) * math.cos(theta)), rel=1e-7)
     assert float(rows[3]["clock_angle_deg"]) == pytest.approx(360 * 3 / 14)
     assert rows[7]["clock"] == "6:00"
     for r in rows:

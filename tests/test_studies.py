@@ -442,12 +442,20 @@ def test_bad_study_file_no_traceback(tmp_path):
 # ------------------------------------------------------------------------- benchmark
 
 
-@pytest.mark.skipif(not os.environ.get("COMBVIZ_BENCH"),
-                    reason="benchmark: set COMBVIZ_BENCH=1 (about a minute)")
-def test_bench_studies_reports_throughput():
+def test_bench_studies_runs_every_point_on_both_clusters():
+    """`combviz bench-studies` at a toy size (CI runs it: no test is left to an environment
+    variable): every point runs on each cluster, the clusters have the workers asked for, the
+    throughput is points over the best batch's wall time, and each point's CPU time is its own
+    (a worker's share of a core cannot exceed 1)."""
     from combviz.studies.bench import bench_studies
 
-    rep = bench_studies(points=12, duration_s=0.4, repeat=2)
-    print(json.dumps(rep, indent=1))
-    assert all(not r["errors"] for r in rep["runs"])
-    assert rep["speedup_2_vs_1"] > 0
+    rep = bench_studies(points=2, duration_s=0.05, repeat=1)
+    runs = {r["requested_workers"]: r for r in rep["runs"]}
+    assert set(runs) == {1, 2} and runs[2]["workers"] == 2
+    for r in runs.values():
+        assert not r["errors"] and len(r["wall_s"]) == 1
+        assert r["points_per_s"] == pytest.approx(2 / min(r["wall_s"]))
+        assert r["cpu_s_per_point"] > 0
+        assert all(0 < share <= 1.05 for share in r["core_share_per_worker"])
+    assert rep["speedup_2_vs_1"] == pytest.approx(runs[2]["points_per_s"]
+                                                  / runs[1]["points_per_s"])

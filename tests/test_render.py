@@ -4,6 +4,7 @@ the same error where a job fails, and no fork where it is not safe."""
 from __future__ import annotations
 
 import errno
+import signal
 import threading
 
 import numpy as np
@@ -52,12 +53,12 @@ def test_parallel_figures_are_the_sequential_ones(tmp_path, monkeypatch, no_othe
     forked = []
     real_pool = _render.multiprocessing.get_context("fork").Pool
 
-    def counting_pool(n):  # the parallel path really is taken
+    def counting_pool(n, **kw):  # the parallel path really is taken
         forked.append(n)
-        return real_pool(n)
+        return real_pool(n, **kw)
 
     ctx = _render.multiprocessing.get_context("fork")
-    monkeypatch.setattr(type(ctx), "Pool", lambda self, n: counting_pool(n))
+    monkeypatch.setattr(type(ctx), "Pool", lambda self, n, **kw: counting_pool(n, **kw))
     par = _render.render(_jobs(tmp_path, "par"))
     assert forked == [2]
     assert seq == par == [True, True, True, True, False]
@@ -94,3 +95,22 @@ def test_no_fork_while_other_threads_run(monkeypatch):
         t.join()
     monkeypatch.setenv("COMBVIZ_FIGURE_WORKERS", "zero")
     assert _render.workers(7) == 1
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def test_workers_leave_no_traceback_under_a_commands_signal_handlers(
+        tmp_path, monkeypatch, no_other_threads, capfd):
+    """A command turns SIGTERM into KeyboardInterrupt (combviz.cli); the forked workers inherit
+    that, and stopping the pool with SIGTERM printed 'Process ForkPoolWorker-2: Traceback ...'
+    at the end of every `combviz run`."""
+    monkeypatch.setenv("COMBVIZ_FIGURE_WORKERS", "2")
+    old = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        assert _render.render(_jobs(tmp_path, "q")) == [True, True, True, True, False]
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err

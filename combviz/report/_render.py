@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -58,6 +59,14 @@ def _draw(job) -> bool:
     return True
 
 
+def _worker_signals() -> None:
+    """A worker leaves Ctrl-C to the command (which stops the pool) and dies quietly when the
+    pool is terminated: the handlers a command installs (SIGTERM raising KeyboardInterrupt) are
+    inherited through the fork and printed a worker's traceback at every `combviz run`."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _worker(i: int) -> tuple[int, bool, bool]:
     """(index, written, failed) of job i, drawn in a forked worker."""
     try:
@@ -76,10 +85,15 @@ def render(jobs: list[tuple[Path, Callable, tuple, dict, Callable | None]]) -> l
     if n <= 1:
         return [_draw(j) for j in jobs]
     _JOBS = list(jobs)
+    pool = multiprocessing.get_context("fork").Pool(n, initializer=_worker_signals)
     try:
-        with multiprocessing.get_context("fork").Pool(n) as pool:
-            results = pool.map(_worker, range(len(jobs)), chunksize=1)
+        results = pool.map(_worker, range(len(jobs)), chunksize=1)
+        pool.close()  # done: the workers exit by themselves (no SIGTERM)
+    except BaseException:
+        pool.terminate()
+        raise
     finally:
+        pool.join()
         _JOBS = []
     out = [False] * len(jobs)
     for i, ok, failed in results:

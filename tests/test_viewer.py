@@ -3,6 +3,7 @@ saving and the simulation thread without a server; then the app end to end in a 
 Chromium (skipped with the reason when no browser is installed, a failure when CI=true)."""
 
 import importlib.util
+import json
 import math
 import os
 import re
@@ -716,7 +717,6 @@ def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
             assert page.locator("text=Share").count() == 0  # no relay share link
             before = page.inner_text(ROW)
             load_before = page.inner_text(f"{ROW} td[data-col='load_n']")
-            interval_before = page.inner_text("#combviz-interval-h")
             # the rebound (fore-aft) face: closed to 0 the liner's axial vibration touches it (a
             # lateral face at 0 changes nothing: nothing moves the top can's liner sideways)
             box = _field(page, "fore-aft clearance, stop 1 (µm)")
@@ -736,7 +736,9 @@ def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
             assert load_after != load_before  # the stops' load moved
             latency = float(page.get_attribute("#combviz-latency", "data-s"))
             print(f"steady figures {latency:.2f} s after the change (server side)")
-            # a misalignment: the bore offset moves the interval
+            # a misalignment: the bore offset moves the interval (read right before the change:
+            # a control that does nothing must not pass on the stop change's effect)
+            interval_before = page.inner_text("#combviz-interval-h")
             box = _field(page, "TP bore offset z (µm)")
             box.fill("250")
             box.press("Tab")
@@ -752,8 +754,35 @@ def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
             time.sleep(1.0)
             shot = tmp_path / "viewer.png"
             page.screenshot(path=str(shot))
+            # the design as changed, saved from the browser (its folder opened first)
+            page.get_by_text("Session", exact=True).first.click()
+            name = _field(page, "session name")
+            name.fill("stop_and_bore")
+            name.press("Tab")
+            time.sleep(1.0)  # the field's value reaches the server before the click
+            page.get_by_role("button", name="Save session").click()
+            saved = tmp_path / "sessions" / "stop_and_bore.toml"
+            _wait(saved.exists, 60)
         finally:
             browser.close()
+    # the browser's table is what `combviz run` of the saved session gives (the same model from
+    # the same installed state: within the steady check's 2 %)
+    import csv
+
+    from combviz.cli import main
+
+    assert main(["run", str(saved), "--out", str(tmp_path / "run"), "--no-record",
+                 "--quiet"]) == 0
+    summ = json.loads((tmp_path / "run" / "summary.json").read_text())
+    rows = list(csv.reader(csv_text.splitlines()))
+    table = {r[0]: r for r in rows[1:] if r and r[0] in summ["groups"]}
+    assert set(table) == set(summ["groups"]), (set(table), set(summ["groups"]))
+    for g, r in table.items():
+        want = summ["groups"][g]
+        assert float(r[1]) == pytest.approx(want["mean_load_n"], rel=0.02, abs=0.5), g
+        assert float(r[3]) == pytest.approx(want["mean_lv_w"], rel=0.02, abs=1e-4), g
+    interval = next(float(r[1]) for r in rows if r and r[0] == "inspection_interval_h")
+    assert interval == pytest.approx(summ["inspection_interval_h"], rel=0.02)
     img = np.asarray(Image.open(shot).convert("RGB"), float)
     assert img.std() > 20  # not a blank page
     h, w, _ = img.shape

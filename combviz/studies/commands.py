@@ -19,6 +19,21 @@ def positive_int(text: str) -> int:
     return n
 
 
+def _int(text: str):
+    """An argparse type that keeps a bad value for the command to refuse in one line."""
+    try:
+        return int(text)
+    except ValueError:
+        return text
+
+
+def _float(text: str):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def _common(p: argparse.ArgumentParser, *, out_help: str) -> None:
     p.add_argument("--out", help=out_help)
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
@@ -175,6 +190,29 @@ def cmd_uq(args) -> int:
     return _interrupted(rep)
 
 
+def cmd_frequency_sweep(args) -> int:
+    from combviz.studies.fsweep import run_frequency_sweep
+
+    rep = run_frequency_sweep(args.session, args.out, f_from=args.f_from, f_to=args.f_to,
+                              points=args.points, refine=args.refine, band_pct=args.band,
+                              cycles=args.cycles, harmonics=args.harmonics,
+                              scheduler=args.scheduler, workers=args.workers,
+                              resume=args.resume, quiet=args.quiet)
+    print(_done_line(rep, f"frequency sweep of {rep['points']} frequencies "
+                          f"({rep['from_hz']:g}-{rep['to_hz']:g} Hz)"))
+    print("  " + rep["verdict_text"])
+    for p in rep["peaks"][:8]:
+        q = {"rubbing_velocity_m_s": "V", "lv_w": "L*V"}[p["quantity"]]
+        print(f"  peak of {q:<3} {p['group']:<14} at {p['frequency_hz']:8.4g} Hz "
+              f"({p['offset_pct']:+6.1f} % from {rep['operating_hz']:g} Hz)"
+              + (f", {p['ratio_to_f0']:.3g}x its value there" if p.get("ratio_to_f0") else ""))
+    for e in rep["errors"][:5]:
+        print(f"  failed at {e['frequency_hz']:g} Hz: {e['error']}")
+    print(f"  wrote {rep['out']}/frequency_sweep.md, .html, .csv, .json, "
+          f"{len(rep['figures'])} figures")
+    return _interrupted(rep)
+
+
 def cmd_bench_studies(args) -> int:
     from combviz.studies.bench import bench_studies
 
@@ -225,6 +263,29 @@ def register(sub) -> None:
                    help="study file with design = \"mc\" (e.g. sessions/tolerance_uq.toml)")
     _common(u, out_help="output folder (default runs/<study name>)")
     u.set_defaults(func=cmd_uq)
+    fs = sub.add_parser("frequency-sweep",
+                        help="drive the session at each frequency of a range: L, V, L*V per "
+                             "group and body amplitudes against frequency, and whether the "
+                             "operating frequency sits near a resonance")
+    fs.add_argument("session", help="session or design (e.g. sessions/ms9e_baseline.toml)")
+    fs.add_argument("--from", dest="f_from", default="50", metavar="HZ",
+                    help="lowest drive frequency (default 50 Hz; '50 Hz' also)")
+    fs.add_argument("--to", dest="f_to", default="400", metavar="HZ",
+                    help="highest drive frequency (default 400 Hz)")
+    fs.add_argument("--points", type=_int, default=36,
+                    help="evenly spaced frequencies before refinement (default 36)")
+    fs.add_argument("--refine", type=_int, default=3,
+                    help="rounds halving the spacing beside each peak (default 3)")
+    fs.add_argument("--band", type=_float, default=10.0, metavar="PCT",
+                    help="a peak within this %% of the operating frequency is 'near' it "
+                         "(default 10)")
+    fs.add_argument("--cycles", type=_int, default=None,
+                    help="steady cycles per point (default: the session's)")
+    fs.add_argument("--harmonics", default="scale", metavar="scale|fundamental",
+                    help="scale: every harmonic moves with the fundamental (default); "
+                         "fundamental: only the harmonics at the operating frequency move")
+    _common(fs, out_help="output folder (default runs/<session>_fsweep)")
+    fs.set_defaults(func=cmd_frequency_sweep)
     b = sub.add_parser("bench-studies", help="study throughput on 1 and 2 local Dask workers")
     b.add_argument("--points", type=positive_int, default=12, help="points per run (default 12)")
     b.add_argument("--duration", type=float, default=0.4, help="simulated seconds per point")

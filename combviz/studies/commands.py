@@ -205,7 +205,8 @@ def cmd_frequency_sweep(args) -> int:
         q = {"rubbing_velocity_m_s": "V", "lv_w": "L*V"}[p["quantity"]]
         print(f"  peak of {q:<3} {p['group']:<14} at {p['frequency_hz']:8.4g} Hz "
               f"({p['offset_pct']:+6.1f} % from {rep['operating_hz']:g} Hz)"
-              + (f", {p['ratio_to_f0']:.3g}x its value there" if p.get("ratio_to_f0") else ""))
+              + (f", {p['ratio_to_f0']:.3g}x its value at {rep['operating_hz']:g} Hz"
+                 if p.get("ratio_to_f0") else ""))
     for e in rep["errors"][:5]:
         print(f"  failed at {e['frequency_hz']:g} Hz: {e['error']}")
     print(f"  wrote {rep['out']}/frequency_sweep.md, .html, .csv, .json, "

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from combviz.studies.fsweep import (
+    MIN_STEPS_PER_CYCLE,
     PEAK_PROMINENCE,
     bodies_ranked,
     find_peaks,
@@ -68,6 +69,9 @@ def group_figure(rows: list[dict], group: str, *, f0: float, band_pct: float,
                 ax.annotate(f"{p['frequency_hz']:.4g} Hz", (p["frequency_hz"], p["value"] * scale),
                             textcoords="offset points", xytext=(6, 4), fontsize=8)
         ax.set_ylabel(ylabel)
+        ax.set_ylim(bottom=0.0, top=max(1.08 * float(np.nanmax(y * scale)), 1e-30)
+                    if np.isfinite(y).any() else None)
+        ax.ticklabel_format(axis="y", useOffset=False)
         ax.grid(alpha=0.3)
         f_si = scale
         sec = ax.secondary_yaxis("right", functions=(
@@ -256,9 +260,10 @@ def markdown(sw, records, rows, peaks, v, stats, modes, figures) -> str:
            if st else "")
         + f"; the highest harmonic at {sw.f_to:g} Hz gets "
         f"{1 / (sw.dt_s * max(r['highest_harmonic_hz'] or 1 for r in rows)):.3g} steps per cycle "
-        f"(at least {20} required).",
+        f"(at least {MIN_STEPS_PER_CYCLE} required).",
         f"- Duration: steady window of {_window_text(sw)}; start-up never shorter than the "
-        f"session's in seconds or cycles (at f0: {run0['duration_s']:.3g} s at most).",
+        f"session's in seconds or cycles (the run at f0: {run0['duration_s']:.3g} s"
+        + (" at most" if sw.run.stop_when_steady else "") + ").",
         f"- Points: {sw.points} evenly spaced plus f0, then up to {sw.refine} refinement "
         f"rounds halving the spacing beside every group's highest V and L·V and its local "
         f"maximum nearest f0 (finest spacing {sw.min_step_hz:.3g} Hz).",

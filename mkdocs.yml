@@ -65,6 +65,7 @@ nav:
       - The browser app (combviz serve): viewer.md
       - Recordings and replay: replay.md
       - Studies on Dask: studies.md
+      - Frequency sweeps of wear: frequency-sweep.md
       - Prediction bands (--ensemble): ensemble.md
       - Design-change attribution: attribution.md
       - Speed: speed.md

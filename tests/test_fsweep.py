@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 import tomli_w
 
 from combviz.cli import main
 
+REPO = Path(__file__).resolve().parents[1]
 M = 2.5  # kg
 P0 = 4.0  # N
 DT = 5e-5
@@ -205,8 +207,8 @@ def test_harmonics_rules_and_the_combustor_drive():
     """scale moves every harmonic with the fundamental, fundamental only those at f0;
     amplitudes and phases are kept.  The MS9E's drive is its dynamic pressure: at 350 Hz
     F1-F3 pulsate at 350 Hz with the same amplitude and the acoustic delays doubled."""
-    from combviz.spec.load import load_session
-    from combviz.studies.evaluate import session_from_raw
+    from combviz.spec.load import load_session, read_toml
+    from combviz.studies.evaluate import absolute_session, session_from_raw
     from combviz.studies.fsweep import find_drive, moved_harmonics
 
     hs = [{"amplitude": "2 N", "frequency_hz": 100.0, "phase_rad": 0.3},
@@ -217,15 +219,12 @@ def test_harmonics_rules_and_the_combustor_drive():
     fu = moved_harmonics(hs, 150.0, 50.0, "fundamental")
     assert [float(str(h["frequency_hz"]).split()[0]) for h in fu] == [100.0, 200.0, 150.0]
 
-    base = "sessions/ms9e_baseline.toml"
+    base = str(REPO / "sessions" / "ms9e_baseline.toml")
     sess = load_session(base, install=False)
     drive = find_drive(sess.raw_design, sess.design, file=base)
     assert list(drive.lists) == ["operating_point.dynamic_pressure.harmonics"]
     assert drive.f0_hz == 175.0
     moved = {k: moved_harmonics(v, 350.0, 175.0, "scale") for k, v in drive.lists.items()}
-    from combviz.spec.load import read_toml
-    from combviz.studies.evaluate import absolute_session
-
     raw = absolute_session(read_toml(base), sess.path.parent)
     at350 = session_from_raw(raw, moved, install=False).design
     for name in ("F1", "F2", "F3"):
@@ -269,3 +268,41 @@ def test_a_design_without_pulsation_is_refused(tmp_path, capsys):
     assert main(["frequency-sweep", str(sess), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no load of the design pulsates" in err[0]
+
+
+# ------------------------------------------------------------------------- peaks and modes
+
+
+def test_peaks_bands_and_modes_on_given_points():
+    """Pure functions on hand-made points: a resonance at 190 Hz (8.6 % above f0 = 175 Hz) is
+    a peak near f0 with a 10 % band and not with 5 %; a 10 % bump is no peak; the nearest of
+    the given modes is named (pairs or an object with frequencies_hz and dominant) and every
+    mode is drawn on the group's figure."""
+    from types import SimpleNamespace
+
+    from combviz.studies.fsweep import find_peaks, mode_marks
+    from combviz.studies.fsweep_report import group_figure
+
+    def rec(f):
+        v = 1e-3 / math.sqrt((1 - (f / 190) ** 2) ** 2 + (0.1 * f / 190) ** 2)
+        bump = 1.0 + (0.1 if abs(f - 300) < 1 else 0.0)
+        return {"id": f"f{f}", "params": {"frequency_hz": f},
+                "result": {"error": None, "groups": {"g": {
+                    "load_n": 100.0, "rubbing_velocity_m_s": v * bump,
+                    "lv_w": 100.0 * v * bump}}}}
+
+    recs = [rec(float(f)) for f in range(100, 401, 5)]
+    modes = SimpleNamespace(frequencies_hz=[120.0, 188.0], dominant=["liner pitch", "tp bounce"])
+    assert mode_marks(modes) == [(120.0, "mode 1 liner pitch"), (188.0, "mode 2 tp bounce")]
+    peaks = find_peaks(recs, 175.0, 10.0, modes)
+    assert {(p["quantity"], p["frequency_hz"]) for p in peaks} == {
+        ("rubbing_velocity_m_s", 190.0), ("lv_w", 190.0)}
+    assert all(p["near_f0"] and p["nearest_mode"]["label"] == "mode 2 tp bounce" for p in peaks)
+    assert not any(p["near_f0"] for p in find_peaks(recs, 175.0, 5.0, [(120.0, "m")]))
+    rows = [{"frequency_hz": r["params"]["frequency_hz"],
+             **{f"groups.g.{q}": v for q, v in r["result"]["groups"]["g"].items()}}
+            for r in recs]
+    fig = group_figure(rows, "g", f0=175.0, band_pct=10.0, peaks=peaks,
+                       modes=[(120.0, "a"), (188.0, "b")])
+    dotted = [ln for ln in fig.axes[0].get_lines() if ln.get_linestyle() == ":"]
+    assert sorted(ln.get_xdata()[0] for ln in dotted) == [120.0, 188.0]

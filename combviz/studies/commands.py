@@ -278,8 +278,8 @@ def register(sub) -> None:
     fs.add_argument("--refine", type=_int, default=3,
                     help="rounds halving the spacing beside each peak (default 3)")
     fs.add_argument("--band", type=_float, default=10.0, metavar="PCT",
-                    help="a peak within this %% of the operating frequency is 'near' it "
-                         "(default 10)")
+                    help="a peak within this many percent of the operating frequency is near "
+                         "it (default 10)")
     fs.add_argument("--cycles", type=_int, default=None,
                     help="steady cycles per point (default: the session's)")
     fs.add_argument("--harmonics", default="scale", metavar="scale|fundamental",

@@ -31,7 +31,8 @@ vibration amplitude (half the peak-to-peak of its COM displacement along its mai
 motion over the steady window, and the same of its rotation), per accelerometer its amplitude.
 
 **Resonance.** A peak is a local maximum of a group's V or L*V standing out by at least
-``PEAK_PROMINENCE`` of its value on both sides (scipy.signal.find_peaks prominence); the
+``PEAK_PROMINENCE`` of its value on both sides (scipy.signal.find_peaks prominence) and either
+above its value at f0 or at least ``MINOR_PEAK`` of the curve's largest value; the
 operating frequency sits near a resonance when a peak lies within +-band (``--band``, default
 10 %, a common separation margin) of f0.  Modes (frequency, label) given to
 ``run_frequency_sweep`` / the figures are marked and the nearest is named beside each peak.
@@ -54,6 +55,7 @@ from combviz.errors import InputError
 MIN_STEPS_PER_CYCLE = 20  # omega dt <= 0.31 at the highest harmonic
 SAMPLES_PER_CYCLE = 32  # of the highest harmonic: half peak-to-peak within 0.5 %
 PEAK_PROMINENCE = 0.2
+MINOR_PEAK = 0.25
 DEFAULT_POINTS = 36
 DEFAULT_REFINE = 3
 DEFAULT_BAND_PCT = 10.0
@@ -327,12 +329,16 @@ def find_peaks(records: list[dict], f0: float, band_pct: float, modes=None) -> l
         if top <= 0:
             continue
         idx, props = scipy_peaks(y, prominence=0.0)
+        at_f0 = float(np.interp(f0, f, y)) if f[0] <= f0 <= f[-1] else None
         for i, prom in zip(idx, props["prominences"], strict=True):
             if prom < PEAK_PROMINENCE * y[i]:
                 continue
+            # a peak that matters for the wear: above the value at f0 or within MINOR of the
+            # curve's largest (a ripple far below both is no resonance of concern)
+            if y[i] < MINOR_PEAK * top and (at_f0 is None or y[i] < at_f0):
+                continue
             fi = float(f[i])
             step = 0.5 * min(f[i] - f[i - 1], f[i + 1] - f[i])
-            at_f0 = float(np.interp(f0, f, y)) if f[0] <= f0 <= f[-1] else None
             near = min(marks, key=lambda m: abs(m[0] - fi), default=None)
             peaks.append({
                 "group": g, "quantity": q, "frequency_hz": fi, "resolution_hz": float(step),

@@ -124,6 +124,11 @@ def _g(x, fmt=".4g", unit=""):
     return f"{x:{fmt}}{(' ' + unit) if unit else ''}"
 
 
+def _um(a: float) -> str:
+    """A displacement in µm and mil."""
+    return f"{1e6 * a:.3g} ({a / M_PER_IN * 1e3:.3g})"
+
+
 def _groups(rows):
     return list(dict.fromkeys(k.split(".")[1] for r in rows for k in r
                               if k.startswith("groups.") and k.endswith(".lv_w")))
@@ -183,8 +188,10 @@ def markdown(sw, records, rows, peaks, v, stats, modes, figures) -> str:
     lines += ["## Wear driver against frequency", "",
               "Per contact group: L·V at the operating frequency, its least and largest over the "
               "sweep and where; the peaks found (a local maximum standing "
-              f"{100 * PEAK_PROMINENCE:.0f} % or more above both sides).", "",
-              "| group | L·V at f0 W | V at f0 mm/s | least L·V W (at Hz) | largest L·V W (at Hz) "
+              f"{100 * PEAK_PROMINENCE:.0f} % or more above both sides, above the value at f0 "
+              "or at least a quarter of the curve's largest).", "",
+              "| group | L·V at f0 W | V at f0 mm/s | least L·V W (at Hz) "
+              "| largest L·V W (at Hz) "
               "| peaks of V / L·V (Hz) |", "|---|---|---|---|---|---|"]
     rec0 = record_at(records, f0)
     for g in _groups(rows):
@@ -200,21 +207,24 @@ def markdown(sw, records, rows, peaks, v, stats, modes, figures) -> str:
         g0 = ((rec0 or {}).get("result", {}).get("groups") or {}).get(g) or {}
         pk = sorted({(QUANTITY_LABEL[p["quantity"]], round(p["frequency_hz"], 2))
                      for p in peaks if p["group"] == g}, key=lambda x: x[1])
+        v0 = g0.get("rubbing_velocity_m_s")
         lines.append(f"| `{g}` | {_g(g0.get('lv_w'))} | "
-                     f"{_g(None if g0.get('rubbing_velocity_m_s') is None else 1e3 * g0['rubbing_velocity_m_s'])} | "
+                     f"{_g(None if v0 is None else 1e3 * v0)} | "
                      f"{_g(y[i_lo])} ({f[i_lo]:.4g}) | {_g(y[i_hi])} ({f[i_hi]:.4g}) | "
                      + (", ".join(f"{q} {fr:g}" for q, fr in pk) or "none") + " |")
     lines += [""]
     if peaks:
         lines += ["## Peaks", "", "| group | quantity | frequency Hz | ± Hz | off f0 | value | "
-                  "× value at f0 | within band | nearest mode |", "|---|---|---|---|---|---|---|---|---|"]
+                  "× value at f0 | within band | nearest mode |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for p in peaks:
             unit = 1e3 if p["quantity"] == "rubbing_velocity_m_s" else 1.0
             u = " mm/s" if unit == 1e3 else " W"
             nm = p.get("nearest_mode")
             lines.append(
                 f"| `{p['group']}` | {QUANTITY_LABEL[p['quantity']]} | {p['frequency_hz']:.4g} | "
-                f"{p['resolution_hz']:.2g} | {p['offset_pct']:+.1f} % | {p['value'] * unit:.4g}{u} | "
+                f"{p['resolution_hz']:.2g} | {p['offset_pct']:+.1f} % | "
+                f"{p['value'] * unit:.4g}{u} | "
                 f"{_g(p.get('ratio_to_f0'), '.3g')} | {'yes' if p['near_f0'] else 'no'} | "
                 + (f"{nm['label']} {nm['frequency_hz']:.4g} Hz" if nm else "-") + " |")
         lines += [""]
@@ -231,10 +241,10 @@ def markdown(sw, records, rows, peaks, v, stats, modes, figures) -> str:
     lines += [head, sep]
     at_p = {n: (a, r) for n, a, r in bodies_ranked(rec_p)}
     for n, a, r in bodies_ranked(rec0):
-        cells = f"| {n} | {1e6 * a:.3g} ({a / M_PER_IN * 1e3:.3g}) | {_g(None if r is None else 1e6 * r, '.3g')} |"
+        cells = f"| {n} | {_um(a)} | {_g(None if r is None else 1e6 * r, '.3g')} |"
         if rec_p and n in at_p:
             a2, r2 = at_p[n]
-            cells += f" {1e6 * a2:.3g} ({a2 / M_PER_IN * 1e3:.3g}) | {_g(None if r2 is None else 1e6 * r2, '.3g')} |"
+            cells += f" {_um(a2)} | {_g(None if r2 is None else 1e6 * r2, '.3g')} |"
         lines.append(cells)
     lines += [""]
     marks = mode_marks(modes)

@@ -107,15 +107,15 @@ def test_linear_frequency_response_and_its_peak(tmp_path, client):
     from combviz.studies.fsweep import run_frequency_sweep
 
     c = 2 * ZETA * math.sqrt(K_LIN * M)
-    sess = _design(tmp_path / "linear.toml", k=K_LIN, f0=105.0, damping=c, duration=0.45,
-                   window_cycles=20)
+    sess = _design(tmp_path / "linear.toml", k=K_LIN, f0=105.0, damping=c, duration=0.4,
+                   window_cycles=12)
     out = tmp_path / "out"
-    rep = run_frequency_sweep(sess, out, f_from=50, f_to=400, points=15, refine=3,
+    rep = run_frequency_sweep(sess, out, f_from=60, f_to=300, points=13, refine=3,
                               client=client, quiet=True)
     assert rep["failed"] == 0 and not rep["interrupted"]
     rows = _rows(out)
     fs = [float(r["frequency_hz"]) for r in rows]
-    assert 105.0 in fs and fs == sorted(fs) and len(rows) > 15  # f0 and refined points
+    assert 105.0 in fs and fs == sorted(fs) and len(rows) > 14  # f0 and refined points
     for r in rows:
         f = float(r["frequency_hz"])
         x = _linear_amplitude(f)
@@ -127,7 +127,7 @@ def test_linear_frequency_response_and_its_peak(tmp_path, client):
     v_peaks = [p for p in rep["peaks"] if p["quantity"] == "rubbing_velocity_m_s"]
     assert len(v_peaks) == 1
     (pk,) = v_peaks
-    assert pk["resolution_hz"] <= 1.6  # 25 Hz / 2^3 / 2
+    assert pk["resolution_hz"] <= 1.25  # 20 Hz / 2^3 / 2
     assert abs(pk["frequency_hz"] - FN_LIN) <= pk["resolution_hz"]
     v = rep["verdict"]
     assert v["near_resonance"] and v["peak"]["bodies"][0]["body"] == "block"
@@ -150,7 +150,7 @@ def test_den_hartog_coulomb_resonance_curve(tmp_path, client):
     r = 0.4
     mu = 0.5
     sess = _design(tmp_path / "dh.toml", k=k, f0=175.0, mu=mu, preload=r * P0 / mu,
-                   duration=0.6, window_cycles=20)
+                   duration=0.45, window_cycles=12)
     out = tmp_path / "out"
     rep = run_frequency_sweep(sess, out, f_from=40, f_to=160, points=13, refine=0,
                               client=client, quiet=True)

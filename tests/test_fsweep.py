@@ -124,6 +124,13 @@ def test_linear_frequency_response_and_its_peak(tmp_path, client):
                                                                             rel=0.02), f
         assert float(r["groups.pad.load_n"]) == pytest.approx(10.0, rel=1e-6)
         assert float(r["groups.pad.lv_w"]) == pytest.approx(40.0 * f * x, rel=0.02), f
+    # the point at the operating frequency is the session's own run (same figures)
+    from combviz.studies.evaluate import evaluate_point
+
+    own = evaluate_point({"session": {"design": str(sess)}, "overrides": {}, "run": {}})
+    (at_f0,) = [r for r in rows if float(r["frequency_hz"]) == 105.0]
+    assert float(at_f0["groups.pad.lv_w"]) == pytest.approx(own["groups"]["pad"]["lv_w"],
+                                                            rel=1e-7)
     v_peaks = [p for p in rep["peaks"] if p["quantity"] == "rubbing_velocity_m_s"]
     assert len(v_peaks) == 1
     (pk,) = v_peaks

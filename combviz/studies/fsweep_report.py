@@ -19,6 +19,7 @@ from combviz.studies.fsweep import (
     PEAK_PROMINENCE,
     bodies_ranked,
     find_peaks,
+    highest_harmonic_hz,
     mode_marks,
     record_at,
     sweep_rows,
@@ -184,6 +185,7 @@ def markdown(sw, records, rows, peaks, v, stats, modes, figures) -> str:
              f"The time-domain model driven at {len(records)} frequencies from {sw.f_from:g} to "
              f"{sw.f_to:g} Hz; operating frequency {f0:g} Hz (the design's fundamental).", "",
              "## Verdict", "", _verdict_text(v, f0), ""]
+    lines += _interval_lines(records, f0)
     # wear against frequency: per group, L*V at f0 against the sweep's range
     lines += ["## Wear driver against frequency", "",
               "Per contact group: L·V at the operating frequency, its least and largest over the "
@@ -269,7 +271,8 @@ def markdown(sw, records, rows, peaks, v, stats, modes, figures) -> str:
         + (f" (the design's own check: stiffest element {st[0]}, dt·ω = {st[1]:.3g}, limit 2)"
            if st else "")
         + f"; the highest harmonic at {sw.f_to:g} Hz gets "
-        f"{1 / (sw.dt_s * max(r['highest_harmonic_hz'] or 1 for r in rows)):.3g} steps per cycle "
+        f"{1 / (sw.dt_s * highest_harmonic_hz(sw.drive, sw.f_to, sw.harmonics)):.3g} steps per "
+        "cycle "
         f"(at least {MIN_STEPS_PER_CYCLE} required).",
         f"- Duration: steady window of {_window_text(sw)}; start-up never shorter than the "
         f"session's in seconds or cycles (the run at f0: {run0['duration_s']:.3g} s"
@@ -288,6 +291,25 @@ def markdown(sw, records, rows, peaks, v, stats, modes, figures) -> str:
     for r in failed[:10]:
         lines.append(f"- failed at {r['params']['frequency_hz']:g} Hz: {r['result']['error']}")
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _interval_lines(records: list[dict], f0: float) -> list[str]:
+    """The computed inspection interval at f0 and its shortest over the sweep."""
+    ok = [r for r in records if not r["result"].get("error")
+          and isinstance(r["result"].get("inspection_interval_h"), int | float)]
+    if not ok:
+        return []
+    rec0 = record_at(records, f0)
+    worst = min(ok, key=lambda r: r["result"]["inspection_interval_h"])
+
+    def one(r):
+        h = r["result"]["inspection_interval_h"]
+        by = (r["result"].get("set_by") or {}).get("component") or "-"
+        return ("no wear limit reached" if math.isinf(h) else f"{h:,.0f} h") + f" (set by {by})"
+
+    at0 = one(rec0) if rec0 and rec0 in ok else "-"
+    return [f"Computed inspection interval: {at0} at {f0:g} Hz; shortest over the sweep "
+            f"{one(worst)} at {worst['params']['frequency_hz']:.4g} Hz.", ""]
 
 
 def _window_text(sw) -> str:

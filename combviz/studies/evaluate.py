@@ -150,8 +150,10 @@ def point_figures(res, wear) -> dict:
 def evaluate_point(task: dict) -> dict:
     """Run one point.  ``task``: {"session": raw session dict (absolute paths), "label": str,
     "name": str, "overrides": {key path: value}, "run": {run settings}, optionally
-    "rubbing_motion": true}.  Returns the point's figures (see ``point_figures``; with
-    "rubbing_motion", also ``combviz.motion.group_rubbing_motion`` with each body's own parts)
+    "rubbing_motion": true, "motion_amplitudes": true}.  Returns the point's figures (see
+    ``point_figures``; with "rubbing_motion", also ``combviz.motion.group_rubbing_motion`` with
+    each body's own parts; with "motion_amplitudes", the bodies' and accelerometers' amplitudes
+    and the run's settings, ``combviz.studies.fsweep``)
     with "error" None, or {"error": message}; never raises for a failing simulation."""
     from combviz.engine.sim import simulate
     from combviz.errors import CombvizError
@@ -169,6 +171,11 @@ def evaluate_point(task: dict) -> dict:
             from combviz.motion import group_rubbing_motion
 
             figs["rubbing_motion"] = group_rubbing_motion(res, own_parts=True)
+        if task.get("motion_amplitudes"):  # a frequency sweep's point
+            from combviz.studies.fsweep import motion_amplitudes, run_settings
+
+            figs.update(motion_amplitudes(res))
+            figs["run"] = run_settings(res)
         figs["error"] = None
     except CombvizError as exc:
         figs = {"error": str(exc)}

@@ -44,7 +44,6 @@ import copy
 import hashlib
 import json
 import math
-import os
 import time
 from pathlib import Path
 
@@ -217,33 +216,10 @@ def motion_amplitudes(res) -> dict:
     return {"bodies": bodies, "accelerometers": acc}
 
 
-def evaluate_frequency_point(task: dict) -> dict:
-    """One Dask task: ``combviz.studies.evaluate.evaluate_point`` (same task dict) plus the
-    bodies' and accelerometers' amplitudes.  Never raises for a failing point."""
-    from combviz.engine.sim import simulate
-    from combviz.errors import CombvizError
-    from combviz.outputs import wear_result
-    from combviz.studies.evaluate import _SIM_LOCK, point_figures, session_from_raw
-
-    t0, c0 = time.perf_counter(), time.process_time()
-    info = {"worker_pid": os.getpid(), "host": os.uname().nodename}
-    try:
-        with _SIM_LOCK:
-            sess = session_from_raw(task["session"], task.get("overrides"), task.get("run"),
-                                    name=task.get("name", ""), label=task.get("label", ""))
-            res = simulate(sess.design, design_file=str(sess.design_path))
-        figs = point_figures(res, wear_result(res))
-        figs.update(motion_amplitudes(res))
-        figs["run"] = {"duration_s": float(res.t_end_s), "dt_s": float(res.dt_s),
-                       "window_s": float(res.t_end_s - res.window_start_s),
-                       "cycle_s": float(res.cycle_s)}
-        figs["error"] = None
-    except CombvizError as exc:
-        figs = {"error": str(exc)}
-    except Exception as exc:  # recorded, the sweep goes on
-        figs = {"error": f"{type(exc).__name__}: {exc}"}
-    figs.update(info, wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0)
-    return figs
+def run_settings(res) -> dict:
+    """What a point actually ran: its duration, step, steady window and cycle."""
+    return {"duration_s": float(res.t_end_s), "dt_s": float(res.dt_s),
+            "window_s": float(res.t_end_s - res.window_start_s), "cycle_s": float(res.cycle_s)}
 
 
 # ------------------------------------------------------------------------------ points
@@ -502,7 +478,7 @@ class FrequencySweep:
         task = {"session": self.session_raw, "overrides": drive_overrides(self.drive, f_hz,
                                                                           self.harmonics),
                 "run": self.run_of(f_hz), "name": self.session_path.stem,
-                "label": f"{self.session_path} (at {f_hz:g} Hz)"}
+                "label": f"{self.session_path} (at {f_hz:g} Hz)", "motion_amplitudes": True}
         return Job(pt, task, extra={"round": round_, "highest_harmonic_hz": highest_harmonic_hz(
             self.drive, f_hz, self.harmonics)})
 
@@ -548,8 +524,7 @@ def run_frequency_sweep(session_path: str | Path, out_dir: str | Path | None = N
                     ctx = ctx or study_client(scheduler, workers, quiet=quiet)
                     cl = ctx.__enter__()
                 label = f"frequency sweep {sw.name}" + (f", refinement {rnd}" if rnd else "")
-                st = run_points(cl, jobs, store, label=label, progress=not quiet,
-                                fn=evaluate_frequency_point)
+                st = run_points(cl, jobs, store, label=label, progress=not quiet)
                 total.total += st.total
                 total.skipped += st.skipped
                 total.done += st.done

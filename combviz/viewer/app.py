@@ -91,7 +91,8 @@ class ViewerApp:
         # values queued from the fields since the simulation thread last published its values
         # (a rebuild in other units shows them; published values replace them)
         self._accepted: dict[str, object] = {}
-        self._typed: dict[str, tuple] = {}  # control key -> (client, text, time, queued) being typed
+        # control key -> (client, text, time, queued) of a field being typed
+        self._typed: dict[str, tuple] = {}
         self._typed_lock = threading.Lock()
         self._control_folders: list = []
         self._body_frames: dict[str, object] = {}

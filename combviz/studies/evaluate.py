@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import tomli_w
 
 from combviz.spec.load import builtin_designs, load_session, read_toml

@@ -84,6 +84,41 @@ def _out_dir(args, sess) -> Path:
     return out
 
 
+def cmd_modes(args) -> int:
+    import math
+
+    from combviz.engine.sim import Simulation
+    from combviz.modes import compute_modes
+    from combviz.modes.outputs import summary_lines, write_modes
+    from combviz.outdir import check_dir, clean_debris, default_dir
+    from combviz.spec.load import load_session
+
+    t0 = time.perf_counter()
+    if not (args.max_hz > 0 and math.isfinite(args.max_hz)):
+        raise InputError("the frequency limit must be a positive number of Hz", key="--max-hz",
+                  value=args.max_hz)
+    sess = load_session(args.session)
+    out = Path(args.out) if args.out else default_dir(f"{sess.name}_modes",
+                                                       file=sess.path or sess.design_path)
+    out = check_dir(out, "modes")
+    clean_debris(out.parent if str(out.parent) else Path("."))
+    print(f"combviz: {sess.name}: modes of design '{sess.design.name or sess.design_path.stem}' "
+          f"below {args.max_hz:g} Hz", file=sys.stderr)
+    sim = Simulation(sess.design, dt_s=sess.run.dt_s, design_file=str(sess.design_path))
+    try:
+        res = compute_modes(sess.design, max_hz=args.max_hz, sim=sim,
+                            design_file=str(sess.design_path))
+        files = write_modes(res, out, session=sess.name, design_file=str(sess.design_path),
+                            sim=None if args.no_record else sim,
+                            wall_s=time.perf_counter() - t0)
+    finally:
+        sim.close()
+    print(f"wrote {out}/ ({', '.join(files)}) in {time.perf_counter() - t0:.1f} s")
+    for line in summary_lines(res):
+        print(line)
+    return 0
+
+
 def cmd_run(args) -> int:
     from combviz.engine.sim import Simulation
     from combviz.outputs import write_outputs
@@ -519,6 +554,14 @@ def build_parser() -> argparse.ArgumentParser:
     _ensemble_args(r, "after the run, evaluate the session's calibration ensemble and report "
                       "each group's band (median, spread) beside the best fit")
     r.set_defaults(func=cmd_run)
+    mo = sub.add_parser("modes", help="linearized modes of the installed assembly: frequencies, "
+                        "mode shapes, body participation, where the operating frequency sits")
+    mo.add_argument("session", help="session file (sessions/*.toml) or a design file")
+    mo.add_argument("--out", help="output folder (default runs/<session name>_modes)")
+    mo.add_argument("--max-hz", type=float, default=500.0, metavar="HZ",
+                    help="report the modes below this frequency (default 500)")
+    mo.add_argument("--no-record", action="store_true", help="do not write DIR/recording.rrd")
+    mo.set_defaults(func=cmd_modes)
     c = sub.add_parser("check", help="validate a session or design file")
     c.add_argument("session")
     c.set_defaults(func=cmd_check)

@@ -309,6 +309,7 @@ class _Model:
                     xa = bs[ia, :3] + rot[ia] @ self.pl[i, 0]
                     xb = bs[ib, :3] + rot[ib] @ self.pl[i, 1]
                     du = xa - xb
+                    du = du - (du @ n) * n  # tangential, as the kernel's rubbing velocity
                 else:
                     du = np.zeros(3)
                 kt = K._stick_stiffness(cp, i, fn)

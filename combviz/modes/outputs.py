@@ -116,13 +116,14 @@ def modes_md(res, *, session: str, design_file: str, wall_s: float) -> str:
     return "\n".join(L)
 
 
-def mode_figure(res, path: Path, *, max_modes: int = 12) -> Path:
+def mode_figure(res, path: Path, *, max_modes: int = 9) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = min(len(res.frequencies_hz), max_modes)
+    shown = [k for k in range(len(res.frequencies_hz)) if not res.rigid[k]][:max_modes]
+    n = len(shown)
     nb = len(res.body_names)
     cols = 3
     rows = 1 + max(1, math.ceil(n / cols))
@@ -131,8 +132,8 @@ def mode_figure(res, path: Path, *, max_modes: int = 12) -> Path:
     ax = fig.add_subplot(gs[0, :])
     fr = res.frequencies_hz
     ax.vlines(fr, 0, 1, color="tab:blue")
-    for k, f in enumerate(fr[:n]):
-        ax.text(f, 1.02, str(k + 1), ha="center", fontsize=8)
+    for k in shown:
+        ax.text(fr[k], 1.02, str(k + 1), ha="center", fontsize=8)
     if res.operating_hz:
         ax.axvline(res.operating_hz, color="tab:red", ls="--", label=f"operating {res.operating_hz:g} Hz")
         ax.legend(loc="upper right", fontsize=8)
@@ -143,8 +144,8 @@ def mode_figure(res, path: Path, *, max_modes: int = 12) -> Path:
     ax.set_title(f"{res.design_name}: modes below {res.max_hz:g} Hz")
     x = np.arange(6)
     width = 0.8 / max(nb, 1)
-    for k in range(n):
-        a = fig.add_subplot(gs[1 + k // cols, k % cols])
+    for panel, k in enumerate(shown):
+        a = fig.add_subplot(gs[1 + panel // cols, panel % cols])
         for b in range(nb):
             sh = res.body_shapes[k, b]
             a.bar(x + (b - (nb - 1) / 2) * width, np.concatenate([sh[:3], sh[3:] * 0.1]), width,
@@ -157,7 +158,7 @@ def mode_figure(res, path: Path, *, max_modes: int = 12) -> Path:
     if n == 0:
         a = fig.add_subplot(gs[1, :])
         a.axis("off")
-        a.text(0.5, 0.5, f"no mode below {res.max_hz:g} Hz", ha="center")
+        a.text(0.5, 0.5, f"no elastic mode below {res.max_hz:g} Hz", ha="center")
     try:
         return atomic_save_figure(fig, path)
     finally:

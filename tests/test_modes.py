@@ -266,7 +266,9 @@ def test_free_vibration_chain_matches_modes():
 def test_free_vibration_stuck_contact_matches_modes():
     """The ball on its stuck bristle contact, struck with the tangential and normal modal
     velocities: the engine's implicit friction solve rings at the linearized frequencies."""
-    for f, meas in _release(_ball(), displacement=False, amp=2e-8):
+    rings = _release(_ball(), displacement=False, amp=2e-8)
+    assert len(rings) == 3  # two tangential (stick) modes and the normal one
+    for f, meas in rings:
         assert meas == pytest.approx(f, rel=1e-2), (f, meas)
 
 

@@ -289,3 +289,36 @@ def test_modes_command_writes_its_outputs(tmp_path):
                           str(tmp_path / "n")], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
     assert not (tmp_path / "n").exists()
+
+
+# ------------------------------------------------------------------------------ viewer
+def test_viewer_modes_folder_animates_a_mode_without_touching_the_simulation():
+    import time
+
+    from combviz.viewer.app import serve
+
+    app, sim = serve("assets/designs/spring_elements.toml", port=0, block=False)
+    try:
+        t0 = time.monotonic()
+        while (sim.design is None or sim.shared.frame is None) and time.monotonic() - t0 < 60:
+            time.sleep(0.1)
+        panel = app.modes
+        with sim.shared.lock:
+            live = sim.shared.frame
+        assert panel.frame(live) is live  # nothing computed: the live frame
+        panel._compute(sim.design, 500.0)  # what the button runs on its thread
+        opts = panel.h_mode.options
+        assert len(opts) == 12 and opts[panel.h_mode.options.index(panel.h_mode.value)][0] == "9"
+        panel.h_anim.value = True
+        panel._t0 = time.monotonic() - 0.25 * 1.5  # a quarter swing: the full amplitude
+        shown = panel.frame(live)
+        k = panel.mode_index()
+        b = int(np.argmax(panel.result.participation[k]))
+        disp = shown[1][b + 1, :3] - panel.result.equilibrium_bs[b + 1, :3]
+        assert np.linalg.norm(disp) == pytest.approx(1e-6 * panel.h_amp.value, rel=0.02)
+        assert not np.shares_memory(shown[1], live[1])
+        panel.h_anim.value = False
+        assert panel.frame(live) is live
+    finally:
+        app.stop()
+        sim.stop()

@@ -216,6 +216,9 @@ class ViewerApp:
         self.h_arrows.on_update(self._on_view)
         self.h_arrow_scale.on_update(self._on_view)
         self.h_heat.on_update(self._on_view)
+        from combviz.viewer.modes import ModesPanel
+
+        self.modes = ModesPanel(self)  # the "Modes" folder: combviz modes, animated
         with gui.add_folder("Design"):
             presets = tuple(self.sim.presets) or ("(loaded session)",)
             self.h_preset = gui.add_dropdown("design preset", presets)
@@ -538,9 +541,11 @@ class ViewerApp:
             if snap["figures"] is not None and (fig_changed or self._changed(
                     "notes", id(self._control_notes))):
                 self._show_control_notes(snap["figures"])
-            if snap["layout"] is not None and snap["frame"] is not None and (
-                    self._changed("frame", snap["frame_v"]) or view_dirty):
-                self._show_frame(snap["layout"], snap["frame"])
+            frame = self.modes.frame(snap["frame"])  # a mode shape while it is animated
+            if snap["layout"] is not None and frame is not None and (
+                    self._changed("frame", snap["frame_v"]) or view_dirty
+                    or self.modes.animating):
+                self._show_frame(snap["layout"], frame)
             self._show_status(snap)
             if self._pick_dirty or ((fig_changed or units_changed) and self._pick is not None):
                 self._pick_dirty = False

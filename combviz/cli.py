@@ -98,6 +98,14 @@ def cmd_modes(args) -> int:
         raise InputError("the frequency limit must be a positive number of Hz", key="--max-hz",
                   value=args.max_hz)
     sess = load_session(args.session)
+    release = tuple(n.strip() for n in args.release.split(",") if n.strip())
+    known = set(sess.design.contacts) | {c.group for c in sess.design.contacts.values() if c.group}
+    for n in release:
+        if n not in known:
+            raise InputError(f"no contact or contact group '{n}' in the design", key="--release",
+                             value=n, expected="names from: " + ", ".join(sorted(
+                                 {c.group for c in sess.design.contacts.values() if c.group})
+                                 or sorted(sess.design.contacts)[:8]))
     out = Path(args.out) if args.out else default_dir(f"{sess.name}_modes",
                                                        file=sess.path or sess.design_path)
     out = check_dir(out, "modes")
@@ -106,7 +114,7 @@ def cmd_modes(args) -> int:
           f"below {args.max_hz:g} Hz", file=sys.stderr)
     sim = Simulation(sess.design, dt_s=sess.run.dt_s, design_file=str(sess.design_path))
     try:
-        res = compute_modes(sess.design, max_hz=args.max_hz, sim=sim,
+        res = compute_modes(sess.design, max_hz=args.max_hz, sim=sim, released=release,
                             design_file=str(sess.design_path))
         files = write_modes(res, out, session=sess.name, design_file=str(sess.design_path),
                             sim=None if args.no_record else sim,
@@ -560,6 +568,10 @@ def build_parser() -> argparse.ArgumentParser:
     mo.add_argument("--out", help="output folder (default runs/<session name>_modes)")
     mo.add_argument("--max-hz", type=float, default=500.0, metavar="HZ",
                     help="report the modes below this frequency (default 500)")
+    mo.add_argument("--release", default="", metavar="NAMES",
+                    help="contacts or contact groups (comma-separated) linearized as sliding "
+                         "whatever their equilibrium, e.g. hula_top,hula_side (the modes with "
+                         "those junctions slipping)")
     mo.add_argument("--no-record", action="store_true", help="do not write DIR/recording.rrd")
     mo.set_defaults(func=cmd_modes)
     c = sub.add_parser("check", help="validate a session or design file")

@@ -64,6 +64,7 @@ nav:
       - Wear maps: wear-maps.md
       - The browser app (combviz serve): viewer.md
       - Recordings and replay: replay.md
+      - Modes (combviz modes): modes.md
       - Studies on Dask: studies.md
       - Prediction bands (--ensemble): ensemble.md
       - Design-change attribution: attribution.md

@@ -715,6 +715,10 @@ class ViewerApp:
                                                 head_radius=0.008 * size,
                                                 head_length=0.016 * size)
                 self._arrow_key = key
+            elif self._arrows is not None:  # no contact loaded (a mode shape): no arrows
+                self._arrows.remove()
+                self._arrows = None
+                self._arrow_key = ()
         elif self._arrows is not None:
             self._arrows.remove()
             self._arrows = None

@@ -273,22 +273,41 @@ def test_free_vibration_stuck_contact_matches_modes():
 
 
 # ------------------------------------------------------------------------------ command
-def test_modes_command_writes_its_outputs(tmp_path):
+def test_modes_outputs_and_recording(tmp_path):
+    from combviz.engine.sim import Simulation
+    from combviz.modes.outputs import write_modes
+
+    design = _chain()
+    sim = Simulation(design)
+    try:
+        res = compute_modes(design, sim=sim)
+        files = write_modes(res, tmp_path / "m", session="chain3", design_file="<test>", sim=sim)
+    finally:
+        sim.close()
+    assert files == ["modes.csv", "modes.md", "modes.png", "recording.rrd"]
+    assert (tmp_path / "m" / "recording.rrd").stat().st_size > 1000
+    rows = (tmp_path / "m" / "modes.csv").read_text().splitlines()
+    assert rows[0].startswith("mode,frequency_hz,dominant_body,dominant_dof,dominant,"
+                              "participation_m1,participation_m2")
+    assert len(rows) == 1 + len(res.frequencies_hz)
+    md = (tmp_path / "m" / "modes.md").read_text()
+    assert "no harmonic load" in md and "| m1 | springs" not in md
+
+
+def test_modes_command_and_bad_input(tmp_path):
     out = tmp_path / "m"
     p = subprocess.run([sys.executable, "-m", "combviz.cli", "modes",
-                        "assets/designs/spring_elements.toml", "--out", str(out)],
+                        "assets/designs/free_two_mass.toml", "--out", str(out), "--no-record"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
-    for name in ("modes.md", "modes.csv", "modes.png", "recording.rrd"):
-        assert (out / name).is_file(), name
-    rows = (out / "modes.csv").read_text().splitlines()
-    assert rows[0].startswith("mode,frequency_hz,dominant_body")
-    assert "no harmonic load" in p.stdout
-    bad = subprocess.run([sys.executable, "-m", "combviz.cli", "modes",
-                          "assets/designs/spring_elements.toml", "--max-hz", "-3", "--out",
-                          str(tmp_path / "n")], capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and "Traceback" not in bad.stderr
-    assert not (tmp_path / "n").exists()
+    assert "10.1 Hz" in p.stdout and (out / "modes.md").is_file()
+    assert not (out / "recording.rrd").exists()
+    for bad in (["--max-hz", "-3"], ["--release", "no_such_contact"]):
+        r = subprocess.run([sys.executable, "-m", "combviz.cli", "modes",
+                            "assets/designs/spring_elements.toml", *bad, "--out",
+                            str(tmp_path / "n")], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        assert r.stderr.count("\n") == 1 and not (tmp_path / "n").exists()
 
 
 # ------------------------------------------------------------------------------ viewer

@@ -19,10 +19,6 @@ ANIM_AMPLITUDE_M = 1e-5  # the largest body-point displacement, true (the record
 _DOF = ("x", "y", "z", "rx", "ry", "rz")
 
 
-def _hz(f: float) -> str:
-    return f"{f:.1f}"
-
-
 def summary_lines(res) -> list[str]:
     """The lines the command prints: each mode, and where the operating frequency sits."""
     out = []

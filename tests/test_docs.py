@@ -150,7 +150,7 @@ def test_cli_reference_lists_every_command_and_option(site):
 def test_verification_page_lists_every_verification_test():
     page = (DOCS / "verification.md").read_text(encoding="utf-8")
     files = ["test_verification.py", "test_verification_friction.py", "test_hertz.py",
-             "test_regime.py"]
+             "test_regime.py", "test_modes.py", "test_fsweep.py"]
     for f in files:
         assert f"tests/{f}" in page
         for name in re.findall(r"^def (test_\w+)", (REPO / "tests" / f).read_text(), re.M):

@@ -111,8 +111,13 @@ def test_linear_frequency_response_and_its_peak(tmp_path, client):
                    window_cycles=12)
     out = tmp_path / "out"
     rep = run_frequency_sweep(sess, out, f_from=60, f_to=300, points=13, refine=3,
-                              client=client, quiet=True)
+                              client=client, quiet=True, modes="installed")
     assert rep["failed"] == 0 and not rep["interrupted"]
+    # the installed assembly's own mode (combviz modes): sqrt(k/m)/2pi = 100 Hz, marked and
+    # named beside the peak it causes
+    (mode,) = rep["modes"]
+    assert mode["frequency_hz"] == pytest.approx(FN_LIN, rel=5e-3)
+    assert "junctions stuck" in mode["label"] and "junctions stuck" in rep["modes_note"]
     rows = _rows(out)
     fs = [float(r["frequency_hz"]) for r in rows]
     assert 105.0 in fs and fs == sorted(fs) and len(rows) > 14  # f0 and refined points
@@ -136,6 +141,7 @@ def test_linear_frequency_response_and_its_peak(tmp_path, client):
     (pk,) = v_peaks
     assert pk["resolution_hz"] <= 1.25  # 20 Hz / 2^3 / 2
     assert abs(pk["frequency_hz"] - FN_LIN) <= pk["resolution_hz"]
+    assert pk["nearest_mode"]["frequency_hz"] == pytest.approx(FN_LIN, rel=5e-3)
     v = rep["verdict"]
     assert v["near_resonance"] and v["peak"]["bodies"][0]["body"] == "block"
     md = (out / "frequency_sweep.md").read_text()

@@ -197,10 +197,17 @@ def cmd_frequency_sweep(args) -> int:
                               points=args.points, refine=args.refine, band_pct=args.band,
                               cycles=args.cycles, harmonics=args.harmonics,
                               scheduler=args.scheduler, workers=args.workers,
-                              resume=args.resume, quiet=args.quiet)
+                              resume=args.resume, quiet=args.quiet,
+                              modes=None if args.no_modes else "installed")
     print(_done_line(rep, f"frequency sweep of {rep['points']} frequencies "
                           f"({rep['from_hz']:g}-{rep['to_hz']:g} Hz)"))
     print("  " + rep["verdict_text"])
+    if rep.get("modes"):
+        print("  modes of the installed assembly (junctions stuck): " + "; ".join(
+            f"{m['frequency_hz']:.4g} Hz {m['label'].replace(' (junctions stuck)', '')}"
+            for m in rep["modes"][:6]))
+    elif rep.get("modes_note"):
+        print("  " + rep["modes_note"])
     for p in rep["peaks"][:8]:
         q = {"rubbing_velocity_m_s": "V", "lv_w": "L*V"}[p["quantity"]]
         print(f"  peak of {q:<3} {p['group']:<14} at {p['frequency_hz']:8.4g} Hz "
@@ -285,6 +292,9 @@ def register(sub) -> None:
     fs.add_argument("--harmonics", default="scale", metavar="scale|fundamental",
                     help="scale: every harmonic moves with the fundamental (default); "
                          "fundamental: only the harmonics at the operating frequency move")
+    fs.add_argument("--no-modes", action="store_true",
+                    help="do not compute the installed assembly's modes to mark on the curves "
+                         "(combviz modes, junctions stuck; a few seconds)")
     _common(fs, out_help="output folder (default runs/<session>_fsweep)")
     fs.set_defaults(func=cmd_frequency_sweep)
     b = sub.add_parser("bench-studies", help="study throughput on 1 and 2 local Dask workers")

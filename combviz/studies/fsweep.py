@@ -44,6 +44,7 @@ import copy
 import hashlib
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -483,6 +484,31 @@ class FrequencySweep:
             self.drive, f_hz, self.harmonics)})
 
 
+def installed_modes(sw: "FrequencySweep", *, quiet: bool = False):
+    """(modes, note): the linearized modes of the session's installed assembly up to the sweep's
+    highest frequency, junctions stuck as at rest (``combviz modes``), to mark on the curves; in
+    service the junctions micro-slip, so a resonance peak sits at or below its stuck mode.
+    (None, why) where they cannot be computed (the sweep goes on without them)."""
+    from combviz.errors import CombvizError
+    from combviz.modes import compute_modes
+    from combviz.spec.load import load_session
+
+    try:
+        sess = load_session(sw.session_path)
+        res = compute_modes(sess.design, max_hz=1.25 * sw.f_to, design_file=str(sess.design_path))
+    except CombvizError as exc:
+        why = f"modes not computed: {exc}"
+        if not quiet:
+            print(f"combviz: {why}", file=sys.stderr)
+        return None, why
+    marks = [(float(f), f"{lab} (junctions stuck)")
+             for f, lab in zip(res.frequencies_hz, res.dominant, strict=True) if f > 1.0]
+    n = len(marks)
+    return marks, (f"{n} mode{'' if n == 1 else 's'} of the installed assembly up to "
+                   f"{1.25 * sw.f_to:g} Hz, "
+                   "junctions stuck as at rest (combviz modes)")
+
+
 def run_frequency_sweep(session_path: str | Path, out_dir: str | Path | None = None, *,
                         f_from, f_to, points: int = DEFAULT_POINTS,
                         refine: int = DEFAULT_REFINE, band_pct: float = DEFAULT_BAND_PCT,
@@ -492,7 +518,8 @@ def run_frequency_sweep(session_path: str | Path, out_dir: str | Path | None = N
                         client=None) -> dict:
     """Run the sweep and write its outputs to ``out_dir`` (default runs/<session>_fsweep).
     ``client``: an existing distributed.Client to use (else one from ``study_client``).
-    ``modes``: optional modes to mark (see ``mode_marks``).  Returns the report dict."""
+    ``modes``: optional modes to mark (see ``mode_marks``), or "installed": the installed
+    assembly's own (``installed_modes``).  Returns the report dict."""
     import contextlib
 
     from combviz.outdir import check_dir, default_dir, study_dir
@@ -501,6 +528,10 @@ def run_frequency_sweep(session_path: str | Path, out_dir: str | Path | None = N
 
     sw = FrequencySweep(session_path, f_from=f_from, f_to=f_to, points=points, refine=refine,
                         band_pct=band_pct, cycles=cycles, harmonics=harmonics)
+    modes_note = None
+    if isinstance(modes, str) and modes == "installed":
+        modes, modes_note = installed_modes(sw, quiet=quiet)
+    sw.modes_note = modes_note
     out = Path(out_dir) if out_dir else default_dir(sw.name, file=sw.file, fmt="{}_fsweep")
     out = check_dir(out, KIND)
     total = RunStats()
@@ -547,4 +578,5 @@ def run_frequency_sweep(session_path: str | Path, out_dir: str | Path | None = N
     rep = write_outputs(sw, records, out, total, modes=modes)
     rep["out"] = str(out)
     rep["stats"] = total
+    rep["modes_note"] = modes_note
     return rep

@@ -250,11 +250,20 @@ def markdown(sw, records, rows, peaks, v, stats, modes, figures) -> str:
         lines.append(cells)
     lines += [""]
     marks = mode_marks(modes)
+    note = getattr(sw, "modes_note", None)
     if marks:
-        lines += ["## Modes marked", "", "| mode | frequency Hz | off f0 |", "|---|---|---|"]
+        lines += ["## Modes marked", ""]
+        if note:
+            lines += [f"{note[0].upper()}{note[1:]}. In service the junctions micro-slip, which "
+                      "softens the assembly: a resonance peak of the sweep sits at or below "
+                      "the stuck mode it belongs to (`combviz modes --release` gives the "
+                      "sliding bound).", ""]
+        lines += ["| mode | frequency Hz | off f0 |", "|---|---|---|"]
         for f, lab in marks:
             lines.append(f"| {lab} | {f:.4g} | {100 * (f - f0) / f0:+.1f} % |")
         lines += [""]
+    elif note:
+        lines += [f"{note[0].upper()}{note[1:]}.", ""]
     lines += ["## Figures", ""]
     for name, cap in figures:
         lines += [f"![{cap}]({name})", ""]

@@ -162,6 +162,9 @@ def _typing_app(control, monkeypatch):
     return app, handle, key, wait
 
 
+from combviz.viewer.app import REFUSE_PAUSE_S  # noqa: E402 - beside the tests that use it
+
+
 def test_a_field_is_not_rewritten_between_bursts_of_keystrokes(ms9e, monkeypatch):
     """On a loaded machine keystrokes reach the server in bursts: "0." rests past the typing
     pause, then "2 mm" arrives.  The server may queue 0 but must not write "0" into the field
@@ -171,12 +174,12 @@ def test_a_field_is_not_rewritten_between_bursts_of_keystrokes(ms9e, monkeypatch
     app, handle, key, wait = _typing_app(c, monkeypatch)
     for text in ("", "0", "0."):
         key(text)
-    wait(1.0)  # a burst's gap: past TYPING_PAUSE_S, short of REFUSE_PAUSE_S
+    wait(1.0)  # a burst's gap: past TYPING_PAUSE_S (0.8 s), short of REFUSE_PAUSE_S
     assert handle.value == "0."  # not rewritten under the cursor
     for text in ("0.2", "0.2 ", "0.2 m", "0.2 mm"):
         key(text)
     wait(1.0)
-    wait(1.5)
+    wait(REFUSE_PAUSE_S)
     assert handle.value == "200"
     applied = [cmd.value for cmd in app.queue.drain()]
     assert applied[-1][1] == pytest.approx(200.0) and app.toasts == []
@@ -189,7 +192,7 @@ def test_a_refused_text_is_told_once_after_the_field_rests(ms9e, monkeypatch):
     key("0x10")
     wait(1.0)
     assert app.toasts == [] and handle.value == "0x10"  # a pause mid-way is not told off
-    wait(1.5)
+    wait(REFUSE_PAUSE_S)
     assert len(app.toasts) == 1 and "'0x10' is not a number in µm" in app.toasts[0]
     assert "restored 250" in app.toasts[0] and handle.value == "250"
     wait(5.0)

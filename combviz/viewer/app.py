@@ -35,9 +35,10 @@ GUI_HZ = 10.0  # scene poses and panels (software WebGL in a busy browser falls 
 # a number field is read once it has rested this long: the browser sends every keystroke, and
 # "0.25 m" on the way to "0.25 mm" (or "1e" on the way to "1e2") is not a value to refuse
 TYPING_PAUSE_S = 0.8
-# and a text that is no value is refused only after a longer rest (a person clearing a field
-# before typing, or pausing mid-way, is not told off)
-REFUSE_PAUSE_S = 2.0
+# and a text that is no value is refused (or a value's text rewritten in the field's unit) only
+# after a longer rest: a person clearing a field before typing, or pausing mid-way, is not told
+# off, and on a loaded machine keystrokes typed 60 ms apart reached the server 2 s apart
+REFUSE_PAUSE_S = 3.0
 CHART_HZ = 2.0
 # the velocity chart of a group: per junction L(t)·V(t) / mean L, so its mean is the table's V
 SPEED_TITLE = "rubbing velocity, load-weighted per junction (mm/s)"

@@ -512,7 +512,8 @@ def build_design(spec: CombustorSpec) -> dict:
                      "a3_ratio": a3_area / op.a1_m2, "psi_rad": psi, "xi_rad": xi,
                      "sound_speed_liner_m_s": c_liner, "sound_speed_tp_m_s": c_tp}
 
-    accelerometers = spec.accelerometers or _default_accelerometers(L, x_tp0, x_tp1, r_liner)
+    accelerometers = spec.accelerometers or _default_accelerometers(L, T, st, hula, x_tp0, x_tp1,
+                                                                    r_out)
 
     # the wearing parts' shapes, for wear maps shaped like the parts (combviz.wear.partmaps)
     wear_parts = {
@@ -561,14 +562,35 @@ def build_design(spec: CombustorSpec) -> dict:
     return design
 
 
-def _default_accelerometers(L, x_tp0, x_tp1, r_liner) -> dict:
+def _default_accelerometers(L, T, st, hula, x_tp0, x_tp1, r_out) -> dict:
+    """The test's twelve accelerometers where a combustor design names none: the three axes
+    (x axial, y lateral, z radial) at four stations on the outer surface at 12 o'clock, where
+    a test engineer mounts them (the built-in designs list the same entries explicitly,
+    assets/designs/ms9e.toml):
+
+    * liner head: 40 mm ahead of the stop ring, clear of its brackets (the liner's fore-aft
+      and lateral motion on its stops and collar);
+    * liner aft: 50 mm ahead of the TP inlet, the last station outside the TP (the antinode
+      of the liner rocking on its stops);
+    * TP inlet: 50 mm aft of the liner overlap, on the TP skin (the antinode of the TP
+      rocking on its aft mount, farthest from the hinge);
+    * TP aft frame: the frame's top edge, 30 mm ahead of the exit plane (the aft mount's
+      motion, the floating seals' drive)."""
+    r_tp = r_out + hula.finger_height_m + hula.sphere_radius_m + 0.003  # TP bore + an assumed 3 mm wall
+    stations = (
+        ("liner_head", "liner", [st.x_m - 0.04, 0.0, r_out], "the liner's fore-aft and lateral "
+         "motion on its stops and the fuel-nozzle collar"),
+        ("liner_aft", "liner", [x_tp0 - 0.05, 0.0, r_out], "the antinode of the liner rocking on "
+         "its stops (the last station outside the TP)"),
+        ("tp_inlet", "tp", [x_tp0 + T.overlap_m + 0.05, 0.0, r_tp], "the antinode of the TP "
+         "rocking on its aft mount (farthest from the hinge)"),
+        ("tp_aft", "tp", [x_tp1 - 0.03, 0.0, 0.5 * T.aft_frame_height_m], "the aft mount's "
+         "motion and the floating seals' drive"),
+    )
     out = {}
-    for where, x in (("head", 0.05), ("aft", L.length_m - 0.05)):
+    for where, body, point, why in stations:
         for axis, d in (("x", [1.0, 0.0, 0.0]), ("y", [0.0, 1.0, 0.0]), ("z", [0.0, 0.0, 1.0])):
-            out[f"liner_{where}_{axis}"] = {"body": "liner", "point_m": [x, 0.0, r_liner], "direction": d,
-                                            "note": "assumed location (the reference's are not given)"}
-    for where, x in (("inlet", x_tp0 + 0.1), ("aft", x_tp1 - 0.05)):
-        for axis, d in (("x", [1.0, 0.0, 0.0]), ("y", [0.0, 1.0, 0.0]), ("z", [0.0, 0.0, 1.0])):
-            out[f"tp_{where}_{axis}"] = {"body": "tp", "point_m": [x, 0.0, 0.1], "direction": d,
-                                         "note": "assumed location (the reference's are not given)"}
+            out[f"{where}_{axis}"] = {"body": body, "point_m": [float(v) for v in point],
+                                      "direction": d,
+                                      "note": f"assumed location (the reference gives none): {why}"}
     return out

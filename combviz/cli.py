@@ -385,7 +385,7 @@ def cmd_bench_workflows(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from combviz.studies.calibrate import calibrate
+    from combviz.studies.calibrate import DISPLAY, calibrate
 
     def say(msg: str) -> None:
         if not args.quiet:
@@ -399,7 +399,7 @@ def cmd_calibrate(args) -> int:
     print(f"wrote {args.out} ({rep['evaluations']} runs, {rep['wall_s']:.0f} s; {rep['optimizer']})")
     print(f"  {'group':<16} {'quantity':<26} {'target':>11} {'model':>11} {'residual':>9}")
     for r in rep["residuals"]:
-        scale, unit = (1.0, "N") if r["quantity"] == "mean_load_n" else (1e3, "mm/s")
+        scale, unit = DISPLAY.get(r["quantity"], (1.0, ""))
         model = "-" if r["model"] is None else f"{scale * r['model']:.4g} {unit}"
         print(f"  {r['group']:<16} {r['quantity']:<26} {scale * r['target']:>8.4g} {unit:<3}"
               f"{model:>12} {100 * r['residual']:>8.2f}%")

@@ -38,6 +38,8 @@ TOLERANCE = 0.10  # RMS ratio and peak amplitude ratio within 1 +- 10 %
 FREQUENCY_TOLERANCE = 0.02  # a peak's frequency within 2 %
 PHASE_TOLERANCE_DEG = 10.0
 AGREE_CYCLE_FRACTION = 1.0 / 180.0  # channels agreeing on the offset: within 2 deg
+REL_FLOOR = 1e-3  # a channel with both RMS below this x the largest channel's is not excited
+ABS_FLOOR_M_S2 = 1e-6
 AMBIGUOUS = 0.995  # second peak of the summed correlation above this x the best: ambiguous
 
 
@@ -47,6 +49,9 @@ class Options:
     reference: str | None = None  # transfer ratios against this channel (default: the first)
     tolerance: float = TOLERANCE
     min_assurance: float = MIN_ASSURANCE
+    # low-pass the finer record before resampling (a test's DAQ filters against aliasing); off
+    # for a combviz recording, decimated unfiltered: the model is then decimated the same way
+    antialias: bool = True
 
 
 @dataclass
@@ -227,13 +232,17 @@ def correlate_signals(t_x: np.ndarray, model: dict[str, np.ndarray], window: tup
     mod, mea = {}, {}
     for nm in names:
         x, m = np.asarray(model[nm], float), np.asarray(measured[nm], float)
-        if dt > dt_x * 1.01:
+        if opt.antialias and dt > dt_x * 1.01:
             x = _lowpass(x, 1.0 / dt_x, 0.8 * 0.5 * fs)
-        if dt > dt_m * 1.01:
+        if opt.antialias and dt > dt_m * 1.01:
             m = _lowpass(m, 1.0 / dt_m, 0.8 * 0.5 * fs)
         mod[nm] = np.interp(tc, t_x, x)
         mea[nm] = np.interp(tc + off, t_m, m)
+    top = max(max(S.rms(mod[nm]), S.rms(mea[nm])) for nm in names)
+    floor = max(ABS_FLOOR_M_S2, REL_FLOOR * top)
     ref = opt.reference or names[0]
+    if opt.reference is None:  # the first channel the model excites
+        ref = next((nm for nm in names if S.rms(mod[nm]) > floor), names[0])
     chans, spectra = [], {}
     for nm in names:
         x, m = mod[nm], mea[nm]
@@ -262,6 +271,19 @@ def correlate_signals(t_x: np.ndarray, model: dict[str, np.ndarray], window: tup
         tr, fr = S.trac(x, m), S.frac(x, m)
         ratio = rx / rm if rm > 0 else math.inf
         why = []
+        quiet = rx <= floor and rm <= floor
+        if quiet:  # neither signal above the floor: nothing to compare (reported, not judged)
+            chans.append({
+                "channel": nm, "rms_model_m_s2": rx, "rms_measured_m_s2": rm,
+                "rms_error_m_s2": S.rms(diff), "rms_error_relative": S.rms(diff) / rm if rm > 0
+                else math.inf, "rms_ratio": ratio, "correlation": r, "trac": tr, "frac": fr,
+                "phase_deg": None, "lag_s": al["channel_lag_s"][nm], "peaks": [],
+                "flagged": False, "quiet": True,
+                "why": [], "note": f"not excited: both RMS below the floor {floor:.3g} m/s² "
+                                  "(1e-3 of the largest channel's): not judged"})
+            continue
+        if rx <= floor:
+            why.append("the model does not excite this channel")
         if not tr >= opt.min_assurance:
             why.append(f"TRAC {tr:.3f} < {opt.min_assurance:g}")
         if not fr >= opt.min_assurance:
@@ -289,7 +311,7 @@ def correlate_signals(t_x: np.ndarray, model: dict[str, np.ndarray], window: tup
             "rms_error_relative": S.rms(diff) / rm if rm > 0 else math.inf,
             "rms_ratio": ratio, "correlation": r, "trac": tr, "frac": fr,
             "phase_deg": phase, "lag_s": al["channel_lag_s"][nm], "peaks": peaks,
-            "flagged": bool(why), "why": why})
+            "flagged": bool(why), "quiet": False, "why": why, "note": ""})
     transfer = _transfer(mod, mea, ref, fs, names, chans)
     return Correlation(offset_s=off, offset=al, t_s=tc, model=mod, measured=mea, fs_hz=fs,
                        channels=chans, missing=missing, reference=ref, transfer=transfer,

@@ -50,6 +50,10 @@ def run_correlate(session: str | Path, measured: str | Path, out: str | Path | N
     opt = options or Options()
     sess = load_session(session)
     meas = read_measured(measured)
+    if meas.kind == "rrd":  # decimated unfiltered: decimate the model the same way
+        import dataclasses
+
+        opt = dataclasses.replace(opt, antialias=False)
     names = list(sess.design.accelerometers)
     map_channels(list(meas.channels), names, file=str(meas.path))
     if not set(meas.channels) & set(names):
@@ -76,6 +80,15 @@ def run_correlate(session: str | Path, measured: str | Path, out: str | Path | N
     out = check_dir(out, KIND)
     clean_debris(out.parent if str(out.parent) else Path("."))
     run = sess.run
+    # the model sampled at least as finely as the measurement (interpolating a coarse model
+    # record onto the measured instants loses its upper harmonics); a combviz recording's
+    # samples fall on time steps: the model is then sampled on the same steps
+    from combviz.engine.sim import _default_sample_rate
+
+    rate_m = 1.0 / float(np.median(np.diff(meas.t_s)))
+    rate = run.sample_rate_hz or _default_sample_rate(sess.design, run.dt_s)
+    rate = rate_m if meas.kind == "rrd" else max(rate, rate_m)
+    run = run.model_copy(update={"sample_rate_hz": min(rate, 1.0 / run.dt_s)})
     say(f"{sess.name}: running the model ({run.duration_s:g} s at dt {run.dt_s:g} s)")
     sim = Simulation(sess.design, dt_s=run.dt_s, design_file=str(sess.design_path))
     rec = None
@@ -154,6 +167,7 @@ def print_summary(rep: dict, file=sys.stdout) -> None:
         ph = "-" if ch["phase_deg"] is None else f"{ch['phase_deg']:+.1f}"
         print(f"  {ch['channel']:<16} {ch['rms_model_m_s2']:>10.4g} {ch['rms_measured_m_s2']:>10.4g} "
               f"{ch['trac']:>6.3f} {ch['frac']:>6.3f} {ph:>7}  "
-              f"{'; '.join(ch['why']) or 'ok'}", file=file)
+              f"{'; '.join(ch['why']) or ('not excited' if ch.get('quiet') else 'ok')}",
+              file=file)
     print(f"  {len(c.flagged)} of {len(c.channels)} channels flagged; "
           f"{rep['wall_s']:.1f} s (model run {rep['model_run_s']:.1f} s)", file=file)

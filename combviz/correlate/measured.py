@@ -29,7 +29,7 @@ from combviz.outdir import RRD_MAGIC
 from combviz.units import to_si
 
 _HEADER = re.compile(r"^\s*(?P<name>[^()\[\]]+?)\s*[(\[]\s*(?P<unit>[^()\[\]]+?)\s*[)\]]\s*$")
-_G = re.compile(r"(?<![A-Za-z_])(g|gn|g0|G)(?![A-Za-z_])")
+G_WORD = re.compile(r"(?<![A-Za-z_])(g|gn|g0|G)(?![A-Za-z_])")  # standard gravity
 TIME_NAMES = ("time", "t")
 MAX_BYTES = 512 * 10**6
 
@@ -51,7 +51,7 @@ class Measured:
 
 def accel_factor(unit: str, *, file: Path, column: str) -> float:
     """m/s^2 per ``unit`` (``g`` is standard gravity)."""
-    text = _G.sub("standard_gravity", unit.replace("^", "**"))
+    text = G_WORD.sub("standard_gravity", unit.replace("^", "**"))
     try:
         return to_si(f"1 {text}", "m/s**2")
     except ValueError as exc:

@@ -67,7 +67,8 @@ def rows(c: Correlation) -> list[dict]:
             "peak_measured_amplitude_m_s2": p.get("measured_amplitude_m_s2"),
             "peak_amplitude_ratio": p.get("amplitude_ratio"),
             "transfer_reference": t.get("reference"), "transfer_model_ratio": t.get("model_ratio"),
-            "transfer_measured_ratio": t.get("measured_ratio"), "why": "; ".join(ch["why"])})
+            "transfer_measured_ratio": t.get("measured_ratio"),
+            "why": "; ".join(ch["why"]) or ch.get("note", "")})
     return out
 
 
@@ -179,7 +180,9 @@ def markdown(c: Correlation, *, session: str, measured: str, meta: dict) -> str:
               f"measured, within 1 ± {meta['tolerance']:g}; peak frequency within "
               f"{100 * FREQUENCY_TOLERANCE:g} %; phase at the main peak within "
               f"±{PHASE_TOLERANCE_DEG:g}°. All measures are of the fluctuation (mean removed: "
-              "test accelerometers are AC-coupled, the model's read a − g).", "",
+              "test accelerometers are AC-coupled, the model's read a − g). A channel whose "
+              "model and measured RMS are both below 1e-3 of the largest channel's is not "
+              "excited (a lateral channel of a symmetric can): reported, not judged.", "",
               "## Channels", ""]
     hdr = ["channel", "RMS model", "RMS measured", "RMS error", "model/measured", "r", "TRAC",
            "FRAC", "phase (°)", "flag"]
@@ -189,7 +192,7 @@ def markdown(c: Correlation, *, session: str, measured: str, meta: dict) -> str:
                     f"{_acc(ch['rms_error_m_s2'])}, {100 * ch['rms_error_relative']:.1f} %",
                     _g(ch["rms_ratio"], 3), _g(ch["correlation"], 3), _g(ch["trac"], 3),
                     _g(ch["frac"], 3), "-" if ch["phase_deg"] is None else f"{ch['phase_deg']:+.1f}",
-                    "; ".join(ch["why"]) or "ok"])
+                    "; ".join(ch["why"]) or ch.get("note") or "ok"])
     lines += [md_table(hdr, tab), "", "## Spectral peaks", "",
               "The model's peaks (Welch PSD, up to five, each refined on the record's tone) and "
               "the measured peak within ±max(2 bins, 5 %) of each.", ""]
@@ -219,7 +222,8 @@ def markdown(c: Correlation, *, session: str, measured: str, meta: dict) -> str:
     if c.transfer:
         lines += [f"![transfer ratios]({FIGURES['transfer']})", ""]
     lines += ["Files: correlation.csv (one row per channel, SI), correlation_peaks.csv (one row "
-              "per peak), model/ (the model's run: summary.json, contacts.csv, timeseries.npz"
+              "per peak), correlation_targets.toml (the measured figures as accelerometer targets "
+              "of combviz calibrate), model/ (the model's run: summary.json, contacts.csv, timeseries.npz"
               + (", recording.rrd with both signals under correlation/<channel>"
                  if meta.get("recorded") else "") + ").", ""]
     return "\n".join(lines)
@@ -240,10 +244,32 @@ def write_files(folder: Path, c: Correlation, *, session: str, measured: str, me
     if c.transfer:
         atomic_save_figure(figure_transfer(c), folder / FIGURES["transfer"])
         names.append(FIGURES["transfer"])
+    atomic_write_text(folder / "correlation_targets.toml", targets_toml(c, measured=measured))
+    names.append("correlation_targets.toml")
     md = folder / "correlation.md"
     atomic_write_text(md, markdown(c, session=session, measured=measured, meta=meta))
     write_html(md, title=f"combviz correlation: {session}")
     return [*names, "correlation.md", "correlation.html"]
+
+
+def targets_toml(c: Correlation, *, measured: str) -> str:
+    """The measured channels' figures over the compared window as accelerometer targets of
+    ``combviz calibrate`` (add [parameters] and, if wanted, the group targets)."""
+    import tomli_w
+
+    from combviz.correlate.signals import features
+
+    acc = {}
+    for nm in c.measured:
+        f = features(c.t_s, c.measured[nm])
+        acc[nm] = {k: float(v) for k, v in f.items() if v is not None}
+    head = (f"# Accelerometer targets measured in {measured} over model time "
+            f"{c.window[0]:.4g}-{c.window[1]:.4g} s (written by combviz correlate): RMS of the\n"
+            "# fluctuation, the largest spectral peak's frequency and amplitude, SI. Add the\n"
+            "# [parameters.\"key.path\"] to fit and run: combviz calibrate SESSION --targets "
+            "THIS --out FITTED.toml\n")
+    return head + tomli_w.dumps({"source": f"combviz correlate of {measured}",
+                                 "accelerometers": acc})
 
 
 def as_json(c: Correlation) -> dict:

@@ -10,6 +10,12 @@ Targets file (TOML)::
     mean_rubbing_velocity_m_s = "0.091 in/s"
     weights = { mean_rubbing_velocity_m_s = 2.0 }   # optional, default 1
 
+    [accelerometers.liner_aft_z]      # an accelerometer of the design: a test's channel
+    rms_m_s2 = "0.8 g"                  # RMS of its fluctuation over the steady window
+    peak_frequency_hz = 175.0           # its largest spectral peak (Welch, refined on the tone)
+    peak_amplitude_m_s2 = "9.5 m/s^2"   # ... and that peak's amplitude (0-to-peak)
+    weights = { rms_m_s2 = 2.0 }        # optional, default 1 (g = standard gravity)
+
     [parameters."hula.lost_preload_n"]     # any design key path (list items: ".1")
     min = 0.0                           # hard bounds of the search
     max = 100.0
@@ -46,6 +52,9 @@ Targets file (TOML)::
     fd_step = 0.03                      # finite-difference step in the unit box
     run = { duration_s = 0.3, ramp_s = 0.08, steady_window_s = 0.1 }   # runs during the fit
 
+Accelerometer values are those of ``combviz correlate`` (combviz.correlate.signals.features):
+the mean removed, over the steady window; their residuals are relative like the others and
+they are weighted, reported and written the same way (``group`` = the accelerometer's name).
 Group values are those of the run summary: a junction's load is the sum over its
 sub-contacts, its rubbing velocity L*V / L; a group's value is the mean over its junctions.
 Residuals are relative: (model - target) / target.  The least-squares residual vector is the
@@ -94,6 +103,13 @@ from combviz.studies.study import get_by_path
 from combviz.units import to_si
 
 QUANTITIES = {"mean_load_n": "N", "mean_rubbing_velocity_m_s": "m/s"}
+# of an accelerometer ([accelerometers.NAME] in a targets file): combviz.correlate.signals
+ACCEL_QUANTITIES = {"rms_m_s2": "m/s**2", "peak_frequency_hz": "Hz",
+                    "peak_amplitude_m_s2": "m/s**2"}
+# how the command prints each quantity: (factor from SI, unit)
+DISPLAY = {"mean_load_n": (1.0, "N"), "mean_rubbing_velocity_m_s": (1e3, "mm/s"),
+           "rms_m_s2": (1.0, "m/s²"), "peak_frequency_hz": (1.0, "Hz"),
+           "peak_amplitude_m_s2": (1.0, "m/s²")}
 PARAMETER_KEYS = ("min", "max", "initial", "log", "unit", "keys", "prior", "prior_min",
                   "prior_max", "reason", "note")
 SETTINGS = ("max_evaluations", "regularization", "tolerance", "allow_at_bound",
@@ -245,45 +261,76 @@ def _read_parameter(key: str, spec, path: Path, session_raw: dict | None) -> Par
                      reason.strip())
 
 
+def _target_si(value, unit: str) -> float:
+    """A target in SI; an acceleration may be given in g (standard gravity)."""
+    if unit == "m/s**2" and isinstance(value, str):
+        from combviz.correlate.measured import G_WORD
+
+        value = G_WORD.sub("standard_gravity", value.replace("^", "**"))
+    return to_si(value, unit)
+
+
+def accelerometer_values(res) -> dict[str, dict]:
+    """Per accelerometer, its figures over the steady window (combviz.correlate.signals)."""
+    from combviz.correlate.signals import features
+
+    w = res.window_mask()
+    return {n: features(res.t_s[w], res.accel_m_s2[w, j])
+            for j, n in enumerate(res.accel_names)}
+
+
+def model_value(result: dict, group: str, quantity: str) -> float | None:
+    """A run's value of a target: an accelerometer's or a contact group's."""
+    if quantity in ACCEL_QUANTITIES:
+        return (result.get("accelerometers") or {}).get(group, {}).get(quantity)
+    return (result.get("groups") or {}).get(group, {}).get(quantity)
+
+
 def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
     path = Path(path)
     raw = read_toml(path)
-    unknown = set(raw) - {"targets", "parameters", "settings", "name", "description", "source"}
+    unknown = set(raw) - {"targets", "accelerometers", "parameters", "settings", "name",
+                          "description", "source"}
     if unknown:
         raise InputError("unknown key", file=str(path), key=sorted(unknown)[0],
-                         expected="targets, parameters, settings, name, description, source")
+                         expected="targets, accelerometers, parameters, settings, name, "
+                                  "description, source")
     values = {}
     weights = {}
-    for group, qs in (raw.get("targets") or {}).items():
-        if not isinstance(qs, dict):
-            raise InputError("expected a table of quantities", file=str(path),
-                             key=f"targets.{group}")
-        qs = dict(qs)
-        for q, w in (qs.pop("weights", None) or {}).items():
-            if (q not in QUANTITIES or not isinstance(w, int | float) or isinstance(w, bool)
-                    or not math.isfinite(w) or w <= 0):
-                raise InputError("a weight is a positive number per target quantity",
-                                 file=str(path),
-                                 key=f"targets.{group}.weights.{q}", value=w)
-            weights[(group, q)] = float(w)
-        for q, v in qs.items():
-            if q not in QUANTITIES:
-                raise InputError("unknown target quantity", file=str(path),
-                                 key=f"targets.{group}.{q}",
-                                 expected=f"one of {sorted(QUANTITIES)}")
-            try:
-                val = to_si(v, QUANTITIES[q])
-            except ValueError as exc:
-                raise InputError(str(exc), file=str(path), key=f"targets.{group}.{q}",
-                                 value=v) from None
-            if val <= 0:
-                raise InputError("a target must be positive", file=str(path),
-                                 key=f"targets.{group}.{q}",
-                                 value=v)
-            values[(group, q)] = val
+    for table, quantities in (("targets", QUANTITIES), ("accelerometers", ACCEL_QUANTITIES)):
+        for group, qs in (raw.get(table) or {}).items():
+            if not isinstance(qs, dict):
+                raise InputError("expected a table of quantities", file=str(path),
+                                 key=f"{table}.{group}")
+            qs = dict(qs)
+            for q, w in (qs.pop("weights", None) or {}).items():
+                if (q not in quantities or not isinstance(w, int | float)
+                        or isinstance(w, bool) or not math.isfinite(w) or w <= 0):
+                    raise InputError("a weight is a positive number per target quantity",
+                                     file=str(path),
+                                     key=f"{table}.{group}.weights.{q}", value=w)
+                weights[(group, q)] = float(w)
+            for q, v in qs.items():
+                if q not in quantities:
+                    raise InputError("unknown target quantity", file=str(path),
+                                     key=f"{table}.{group}.{q}",
+                                     expected=f"one of {sorted(quantities)}")
+                try:
+                    val = _target_si(v, quantities[q])
+                except ValueError as exc:
+                    raise InputError(str(exc), file=str(path), key=f"{table}.{group}.{q}",
+                                     value=v) from None
+                if val <= 0:
+                    raise InputError("a target must be positive", file=str(path),
+                                     key=f"{table}.{group}.{q}",
+                                     value=v)
+                if (group, q) in values:
+                    raise InputError("a name is both a contact group and an accelerometer",
+                                     file=str(path), key=f"{table}.{group}")
+                values[(group, q)] = val
     if not values:
         raise InputError("no targets", file=str(path), key="targets",
-                         expected="[targets.GROUP] tables")
+                         expected="[targets.GROUP] or [accelerometers.NAME] tables")
     params = [_read_parameter(key, spec, path, session_raw)
               for key, spec in (raw.get("parameters") or {}).items()]
     if not params:
@@ -408,7 +455,8 @@ def _evaluate(args) -> dict:
     try:
         sess = _session_with(session_path, overrides, run)
         res = simulate(sess.design, design_file=str(sess.design_path))
-        return {"groups": group_values(res), "steady": res.steady()}
+        return {"groups": group_values(res), "accelerometers": accelerometer_values(res),
+                "steady": res.steady()}
     except CombvizError as exc:
         return {"error": str(exc)}
 
@@ -438,6 +486,12 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
     tg = read_targets(targets_path, sess.raw_design)
     if not isinstance(ensemble, int) or ensemble < 0:
         raise InputError("expected a whole number >= 0", key="--ensemble", value=ensemble)
+    have = list(sess.design.accelerometers)
+    for grp, q in tg.values:  # an accelerometer target names one of the design's
+        if q in ACCEL_QUANTITIES and grp not in have:
+            raise InputError("no accelerometer of that name in the session's design",
+                             file=str(targets_path), key=f"accelerometers.{grp}", value=grp,
+                             expected=f"one of {', '.join(have) or '(none)'}")
     for p in tg.parameters:  # every table on each key path must exist in the session's design
         for key in p.keys:
             set_by_path(copy.deepcopy(sess.raw_design), key, p.initial, file=Path(targets_path))
@@ -484,8 +538,7 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
     def residual_of(result) -> np.ndarray:
         if "error" in result:
             return np.full(len(keys), 10.0)
-        g = result["groups"]
-        model = np.array([g.get(grp, {}).get(q) or 0.0 for grp, q in keys])  # open: no V
+        model = np.array([model_value(result, grp, q) or 0.0 for grp, q in keys])  # open: no V
         return (model - target) / target
 
     def prior_terms(u) -> np.ndarray:
@@ -665,7 +718,7 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
     fitted = free_of(u_best)
     table = []
     for (grp, q), r in zip(keys, res, strict=True):
-        model = final.get("groups", {}).get(grp, {}).get(q)
+        model = model_value(final, grp, q)
         table.append({"group": grp, "quantity": q, "target": tg.values[(grp, q)], "model": model,
                       "residual": float(r)})
     pt = prior_terms(u_best)

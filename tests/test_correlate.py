@@ -156,6 +156,12 @@ def test_trac_frac_and_features_on_known_signals():
     y = 3.0 * np.sin(2 * np.pi * f0 * t - math.radians(30))
     assert S.trac(x, y) == pytest.approx(math.cos(math.radians(30)) ** 2, abs=5e-3)
     assert S.frac(x, 0.5 * x) == pytest.approx(1.0, abs=1e-12)
+    # FRAC compares spectral shapes: |sum conj(X) M|^2 / (sum |X|^2 sum |M|^2) of two tones
+    w3 = 2 * np.pi * 3 * f0 * t
+    two = x / 3.0 + np.sin(w3)
+    assert S.frac(two, x / 3.0 + 2 * np.sin(w3)) == pytest.approx(9 / 10, abs=0.01)
+    assert S.frac(two, x / 3.0 + np.sin(w3 - math.pi / 2)) == pytest.approx(0.5, abs=0.01)
+    assert S.frac(x, y) == pytest.approx(1.0, abs=1e-3)  # one tone: a phase shift is global
     assert S.frac(x, 3.0 * np.sin(2 * np.pi * 3 * f0 * t)) < 0.01
     f = S.features(t, 2.0 + x + 0.5 * np.sin(2 * np.pi * 36.0 * t))
     assert f["rms_m_s2"] == pytest.approx(math.sqrt(4.5 + 0.125), rel=2e-3)
@@ -176,6 +182,26 @@ def test_align_recovers_a_clock_offset_of_either_sign():
         al = align(t, {"a": sig(t)}, tm, {"a": sig(tm - off)}, cycle_s=1 / 12,
                    window_start_s=0.5)
         assert al["offset_s"] == pytest.approx(off, abs=2e-4), off
+
+
+def test_a_channel_neither_signal_excites_is_reported_not_judged():
+    from combviz.correlate.analysis import correlate_signals
+
+    rng = np.random.default_rng(2)
+    t = np.arange(0, 1.0, 1 / 2000.0)
+    x = np.sin(2 * np.pi * 12 * t)
+    model = {"a": x, "lateral": 1e-7 * rng.standard_normal(t.size)}
+    meas = {"a": x + 0.01 * rng.standard_normal(t.size),
+            "lateral": 1e-7 * rng.standard_normal(t.size)}
+    c = correlate_signals(t, model, (0.5, 1.0), t, meas, cycle_s=1 / 12)
+    ch = {d["channel"]: d for d in c.channels}
+    assert ch["lateral"]["quiet"] and not ch["lateral"]["flagged"]  # noise against noise
+    assert not ch["a"]["flagged"] and c.flagged == []
+    # the measurement excites it, the model does not: flagged
+    meas["lateral"] = 0.1 * np.sin(2 * np.pi * 36 * t)
+    c = correlate_signals(t, model, (0.5, 1.0), t, meas, cycle_s=1 / 12)
+    assert c.flagged == ["lateral"]
+    assert "does not excite" in c.channels[1]["why"][0]
 
 
 # --------------------------------------------------------------------------- 2. correlate

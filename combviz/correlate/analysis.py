@@ -104,14 +104,15 @@ def _parabola(y: np.ndarray, k: int) -> float:
     if 0 < k < len(y) - 1:
         a, b, c = y[k - 1], y[k], y[k + 1]
         den = a - 2 * b + c
-        if den < 0:
+        if np.isfinite(den) and den < 0:
             return k + 0.5 * (a - c) / den
     return float(k)
 
 
-def _ncc(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+def _ncc(x: np.ndarray, m: np.ndarray, min_overlap: int = 1) -> np.ndarray:
     """Normalized cross-correlation of ``m`` against ``x`` at every lag (index l + len(x) - 1:
-    m[j + l] ~ x[j]), each lag's value a correlation coefficient over its overlap."""
+    m[j + l] ~ x[j]), each lag's value a correlation coefficient over its overlap; lags that
+    overlap by fewer than ``min_overlap`` samples get 0 (a few samples correlate by chance)."""
     from scipy.signal import correlate
 
     nx, nm = len(x), len(m)
@@ -122,7 +123,7 @@ def _ncc(x: np.ndarray, m: np.ndarray) -> np.ndarray:
     em = np.concatenate([[0.0], np.cumsum(m * m)])
     den = np.sqrt((ex[j1] - ex[j0]) * (em[j1 + lags] - em[j0 + lags]))
     num = correlate(m, x, mode="full", method="fft")
-    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    return np.where((den > 0) & (j1 - j0 >= min_overlap), num / np.where(den > 0, den, 1.0), 0.0)
 
 
 def align(t_x: np.ndarray, model: dict[str, np.ndarray], t_m: np.ndarray,
@@ -152,7 +153,8 @@ def align(t_x: np.ndarray, model: dict[str, np.ndarray], t_m: np.ndarray,
         m = S.fluctuation(_uniform(t_m, measured[n], dt, t_m[0], nm))
         whole.append(_ncc(x, m))
         xs = S.fluctuation(x[s0:])
-        c = _ncc(xs, m)  # index l' + len(xs) - 1 with l' = lag + s0
+        # index l' + len(xs) - 1 with l' = lag + s0; at least a cycle or half the window
+        c = _ncc(xs, m, min_overlap=max(int(cycle_s / dt), len(xs) // 2))
         # on the lags of the whole record: lag = l' - s0, index lag + nx - 1
         st = np.full(len(lags), -np.inf)
         lo = max(0, -(len(xs) - 1) - s0 + nx - 1)
@@ -162,7 +164,10 @@ def align(t_x: np.ndarray, model: dict[str, np.ndarray], t_m: np.ndarray,
         steady.append(st)
     whole, steady = np.array(whole), np.array(steady)
     total = whole.sum(axis=0)
-    k0 = int(np.argmax(np.where(inside, total, -np.inf)))
+    # among lags equally good (a record without its start-up repeats every cycle) the smallest
+    # offset: a preference of 1e-3 per channel over the whole search range
+    prefer = 1e-3 * len(names) * np.abs(offsets) / max(most, dt)
+    k0 = int(np.argmax(np.where(inside, total - prefer, -np.inf)))
     half = max(1, int(0.5 * cycle_s / dt))
     lo, hi = max(0, k0 - half), min(len(lags), k0 + half + 1)
     ok = inside[lo:hi]
@@ -213,8 +218,15 @@ def correlate_signals(t_x: np.ndarray, model: dict[str, np.ndarray], window: tup
         raise InputError(f"the measured record is {t_m[-1] - t_m[0]:.4g} s long, shorter than "
                          f"one cycle ({cycle_s:.4g} s)", file=file,
                          expected="a record covering at least one cycle of the fundamental")
-    al = align(t_x, {n: model[n] for n in names}, t_m, {n: measured[n] for n in names},
+    # the clock is set by the channels both the model and the test excite (noise against
+    # noise, or against a signal, says nothing about it)
+    level = {n: (S.rms(model[n]), S.rms(measured[n])) for n in names}
+    top = max(max(v) for v in level.values())
+    live = [n for n in names if min(level[n]) > REL_FLOOR * top] or names
+    al = align(t_x, {n: model[n] for n in live}, t_m, {n: measured[n] for n in live},
                cycle_s=cycle_s, window_start_s=window[0], max_offset_s=opt.max_offset_s)
+    for n in names:
+        al["channel_lag_s"].setdefault(n, None)
     off = al["offset_s"]
     dt_x = float(np.median(np.diff(t_x)))
     dt_m = float(np.median(np.diff(t_m)))

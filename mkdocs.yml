@@ -58,6 +58,7 @@ nav:
       - Sessions: sessions.md
       - The MS9E and MS9E-U combustors: combustor.md
       - Calibration: calibration.md
+      - Test correlation (combviz correlate): correlation.md
       - Life and inspection interval: life.md
       - Outputs: outputs.md
       - Reports: reports.md

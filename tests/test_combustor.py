@@ -76,6 +76,9 @@ ALLOWED_MS9EU_CHANGES = {
     "transition_piece.mass_kg", "transition_piece.inertia_kg_m2", "transition_piece.length_m",
     "transition_piece.forward_support.position",
     "operating_point.tp_gas_temperature_k",  # the firing temperature: 1085 / 1124 C (reference)
+    # not a design change: the test's aft-frame accelerometers move with the longer TP
+    "accelerometers.tp_aft_x.point_m", "accelerometers.tp_aft_y.point_m",
+    "accelerometers.tp_aft_z.point_m",
 }
 
 

@@ -4,14 +4,15 @@ combviz.correlate.command).
 1. **Map** each measured channel to the model's accelerometer of the same name: a measured
    channel without one is an input error (listing the names there are); an accelerometer the
    file lacks is reported.
-2. **Align**: measured time t_m = model time t + ``offset_s``.  Both records (whole, start-up
-   included: a periodic steady state alone fixes the offset only modulo a cycle) are put on a
-   uniform grid; each channel's normalized cross-correlation is computed for every lag within
-   +-``max_offset_s``; the peak of their sum gives the first estimate, then each channel's own
-   peak nearest it.  The offset is the lag most channels agree on (within 1/180 of a cycle,
-   2 degrees; when fewer than half the channels agree, the lag of all of them), refined on the sum over those channels by a parabola: a channel whose phase
-   the model gets wrong does not pull the clock.  The second-best peak of the sum, a cycle or
-   more away, says how sure the offset is.
+2. **Align**: measured time t_m = model time t + ``offset_s``.  Both records are put on a
+   uniform grid and cross-correlated, each lag normalized over its overlap.  A periodic
+   steady state fixes the offset only modulo a cycle: the whole records (start-up included)
+   pick the cycle; each channel's own lag is then found on the model's steady window, and
+   the offset is the lag most channels agree on (within 1/180 of a cycle, 2 degrees; when
+   fewer than half agree, all of them), refined by a parabola on their summed correlation: a
+   channel whose phase the model gets wrong does not pull the clock.  Only channels both the
+   model and the test excite take part.  The next-best peak a cycle or more away says how
+   sure the offset is.
 3. **Resample** both onto one uniform time base over the model's steady window (as far as the
    aligned measurement covers it), at the coarser of the two sample rates; the finer signal is
    low-pass filtered (zero-phase Butterworth at 0.8 x the new Nyquist) before interpolation.
@@ -306,7 +307,8 @@ def correlate_signals(t_x: np.ndarray, model: dict[str, np.ndarray], window: tup
             why.append(f"phase {phase:+.1f} deg")
         for p in peaks:
             if p["measured_frequency_hz"] is None:
-                if main is not None and p["model_amplitude_m_s2"] >= 0.1 * main["model_amplitude_m_s2"]:
+                big = p["model_amplitude_m_s2"] >= 0.1 * main["model_amplitude_m_s2"]
+                if main is not None and big:
                     why.append(f"no measured peak near {p['model_frequency_hz']:.4g} Hz")
                 continue
             if p["model_amplitude_m_s2"] < 0.1 * main["model_amplitude_m_s2"]:

@@ -165,7 +165,8 @@ def print_summary(rep: dict, file=sys.stdout) -> None:
           f"{'phase':>7}  flag", file=file)
     for ch in c.channels:
         ph = "-" if ch["phase_deg"] is None else f"{ch['phase_deg']:+.1f}"
-        print(f"  {ch['channel']:<16} {ch['rms_model_m_s2']:>10.4g} {ch['rms_measured_m_s2']:>10.4g} "
+        print(f"  {ch['channel']:<16} {ch['rms_model_m_s2']:>10.4g} "
+              f"{ch['rms_measured_m_s2']:>10.4g} "
               f"{ch['trac']:>6.3f} {ch['frac']:>6.3f} {ph:>7}  "
               f"{'; '.join(ch['why']) or ('not excited' if ch.get('quiet') else 'ok')}",
               file=file)

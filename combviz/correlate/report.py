@@ -191,7 +191,8 @@ def markdown(c: Correlation, *, session: str, measured: str, meta: dict) -> str:
         tab.append([ch["channel"], _acc(ch["rms_model_m_s2"]), _acc(ch["rms_measured_m_s2"]),
                     f"{_acc(ch['rms_error_m_s2'])}, {100 * ch['rms_error_relative']:.1f} %",
                     _g(ch["rms_ratio"], 3), _g(ch["correlation"], 3), _g(ch["trac"], 3),
-                    _g(ch["frac"], 3), "-" if ch["phase_deg"] is None else f"{ch['phase_deg']:+.1f}",
+                    _g(ch["frac"], 3),
+                    "-" if ch["phase_deg"] is None else f"{ch['phase_deg']:+.1f}",
                     "; ".join(ch["why"]) or ch.get("note") or "ok"])
     lines += [md_table(hdr, tab), "", "## Spectral peaks", "",
               "The model's peaks (Welch PSD, up to five, each refined on the record's tone) and "
@@ -223,7 +224,8 @@ def markdown(c: Correlation, *, session: str, measured: str, meta: dict) -> str:
         lines += [f"![transfer ratios]({FIGURES['transfer']})", ""]
     lines += ["Files: correlation.csv (one row per channel, SI), correlation_peaks.csv (one row "
               "per peak), correlation_targets.toml (the measured figures as accelerometer targets "
-              "of combviz calibrate), model/ (the model's run: summary.json, contacts.csv, timeseries.npz"
+              "of combviz calibrate), model/ (the model's run: summary.json, contacts.csv, "
+              "timeseries.npz"
               + (", recording.rrd with both signals under correlation/<channel>"
                  if meta.get("recorded") else "") + ").", ""]
     return "\n".join(lines)

@@ -57,6 +57,8 @@ from combviz.studies.study import Point, get_by_path, key_unit, point_id
 RUN_SETTINGS = ("duration_s", "dt_s", "ramp_s", "steady_window_s", "cycle_s", "steady_tolerance",
                 "sample_rate_hz", "max_penetration_m", "max_speed_m_s", "outputs")
 _TEXT_TOP = ("name", "description", "meta")
+# instruments: where the accelerometers sit changes what is measured, not the dynamics or wear
+_INSTRUMENTS = ("accelerometers",)
 _MASS_KEYS = ("mass_kg", "inertia_kg_m2", "products")
 _ABSENT = "<absent>"
 MOTION_WORDS = {"axial x": "axial (x) translation", "lateral y": "lateral (y) translation",
@@ -116,11 +118,12 @@ def _is_note(key: str) -> bool:
 def differences(ra: dict, rb: dict, _path: str = "") -> dict[str, tuple[Any, Any]]:
     """Every value that differs between two resolved specs: key path -> (A's value, B's).
     Tables are compared key by key, lists of tables item by item (when both are as long);
-    any other list is one value.  Text and the run's numerical settings are left out."""
+    any other list is one value.  Text, the instruments (accelerometers) and the run's
+    numerical settings are left out."""
     out: dict[str, tuple[Any, Any]] = {}
     for k in list(dict.fromkeys([*ra, *rb])):
         key = f"{_path}.{k}" if _path else str(k)
-        if (not _path and k in _TEXT_TOP) or _is_note(key):
+        if (not _path and k in (*_TEXT_TOP, *_INSTRUMENTS)) or _is_note(key):
             continue
         if key.startswith("run.") and key[4:] in RUN_SETTINGS:
             continue

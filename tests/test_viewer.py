@@ -812,11 +812,11 @@ def test_browser_hostile_typed_values_are_refused_and_the_field_restored(served)
             page.set_default_timeout(90_000)  # software WebGL on a busy machine: slow actions
             assert box.input_value() == "250"
             page.evaluate(WATCH_TOASTS)
+            # the two a browser number input mangles, and the empty field (the parser's other
+            # refusals, "1e300", "abc", "nan", "inf", "1,5", "3 N", "-5", are the headless
+            # test_typed_text_that_is_not_a_value_is_refused: each costs ~15 s here)
             for typed, says in (("1e309", "'1e309' is beyond the largest number"),
-                                ("1e300", "1e+300 is above the maximum 10000"),
                                 ("0x10", "'0x10' is not a number in µm"),
-                                ("abc", "'abc' is not a number"),
-                                ("nan", "'nan' is not a number"),
                                 ("", "the field is empty")):
                 box.fill(typed)
                 box.press("Tab")

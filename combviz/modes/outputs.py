@@ -149,6 +149,8 @@ def mode_figure(res, path: Path, *, max_modes: int = 9) -> Path:
         a.axhline(0, color="0.5", lw=0.5)
         a.set_xticks(x, ["x", "y", "z", "rx·0.1 m", "ry·0.1 m", "rz·0.1 m"], fontsize=7)
         a.set_title(f"mode {k + 1}: {fr[k]:.1f} Hz\n{res.dominant[k]}", fontsize=8)
+        if panel % cols == 0:  # the shape's scale: its largest point displacement is 1
+            a.set_ylabel("shape (largest\ndisplacement = 1)", fontsize=7)
         a.legend(fontsize=6, loc="best")
         a.tick_params(labelsize=7)
     if n == 0:

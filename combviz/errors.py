@@ -27,7 +27,9 @@ class InputError(CombvizError):
         self.line = line
         self.detail = message
         parts = []
-        where = str(file) if file else "<input>"
+        # an option's value (key "--from") comes from the command line, not from a file
+        where = str(file) if file else (
+            "command line" if key and str(key).startswith("-") else "<input>")
         if line is not None:
             where += f":{line}"
         parts.append(where)

@@ -56,7 +56,7 @@ def accel_factor(unit: str, *, file: Path, column: str) -> float:
         return to_si(f"1 {text}", "m/s**2")
     except ValueError as exc:
         raise InputError(f"unknown or non-acceleration unit '{unit}' ({exc})", file=str(file),
-                         key=f"column '{column}'", value=unit,
+                         key=f"column {column}", value=unit,
                          expected="an acceleration: m/s^2, g, ft/s^2, in/s^2") from None
 
 

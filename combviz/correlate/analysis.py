@@ -201,24 +201,34 @@ def align(t_x: np.ndarray, model: dict[str, np.ndarray], t_m: np.ndarray,
             "ambiguous": bool(second is not None and second >= AMBIGUOUS * best)}
 
 
+def check_comparable(channels: list[str], accelerometers: list[str], duration_s: float,
+                     cycle_s: float, opt: Options, *, file: str) -> tuple[list[str], list[str]]:
+    """(compared names, accelerometers the file lacks), or InputError: a measured channel with
+    no accelerometer of its name, none in common, a reference channel not compared, a record
+    shorter than one cycle.  The command checks this before it runs the model."""
+    names, missing = map_channels(channels, accelerometers, file=file)
+    if not names:
+        raise InputError("no measured channel to compare", file=file,
+                         expected=f"columns named like the model's accelerometers "
+                                  f"({', '.join(accelerometers)})")
+    if opt.reference is not None and opt.reference not in names:
+        raise InputError("the reference channel is not among the compared channels",
+                         key="--reference", value=opt.reference, expected=", ".join(names))
+    if duration_s < cycle_s:
+        raise InputError(f"the measured record is {duration_s:.4g} s long, shorter than "
+                         f"one cycle ({cycle_s:.4g} s)", file=file,
+                         expected="a record covering at least one cycle of the fundamental")
+    return names, missing
+
+
 def correlate_signals(t_x: np.ndarray, model: dict[str, np.ndarray], window: tuple[float, float],
                       t_m: np.ndarray, measured: dict[str, np.ndarray], *, cycle_s: float,
                       file: str = "<measured>", options: Options | None = None) -> Correlation:
     """Map, align, resample and compare (see the module's text).  ``model``: every
     accelerometer of the model; ``measured``: the file's channels."""
     opt = options or Options()
-    names, missing = map_channels(list(measured), list(model), file=file)
-    if not names:
-        raise InputError("no measured channel to compare", file=file,
-                         expected=f"columns named like the model's accelerometers "
-                                  f"({', '.join(model)})")
-    if opt.reference is not None and opt.reference not in names:
-        raise InputError("the reference channel is not among the compared channels",
-                         key="--reference", value=opt.reference, expected=", ".join(names))
-    if t_m[-1] - t_m[0] < cycle_s:
-        raise InputError(f"the measured record is {t_m[-1] - t_m[0]:.4g} s long, shorter than "
-                         f"one cycle ({cycle_s:.4g} s)", file=file,
-                         expected="a record covering at least one cycle of the fundamental")
+    names, missing = check_comparable(list(measured), list(model), float(t_m[-1] - t_m[0]),
+                                      cycle_s, opt, file=file)
     # the clock is set by the channels both the model and the test excite (noise against
     # noise, or against a signal, says nothing about it)
     level = {n: (S.rms(model[n]), S.rms(measured[n])) for n in names}

@@ -22,25 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
-from combviz.correlate.analysis import Options, correlate_signals, map_channels
+from combviz.correlate.analysis import Options, check_comparable, correlate_signals
 from combviz.correlate.measured import read_measured
 from combviz.errors import InputError
 
 KIND = "correlate"
 
 
-def design_cycle_s(design) -> float | None:
-    """The fundamental's period: run.cycle_s, else that of the lowest load harmonic."""
-    if design.run.cycle_s:
-        return float(design.run.cycle_s)
-    fs = [h[1] for ld in design.loads.values() for h in ld.harmonics_si() if h[1] > 0 and h[0]]
-    return 1.0 / min(fs) if fs else None
-
-
 def run_correlate(session: str | Path, measured: str | Path, out: str | Path | None = None, *,
                   options: Options | None = None, record: bool = True, quiet: bool = True,
                   say=None) -> dict:
-    from combviz.engine.sim import Simulation
+    from combviz.engine.sim import Simulation, design_cycle_s
     from combviz.outdir import check_dir, clean_debris, commit_dir, default_dir, partial_dir
     from combviz.outputs import write_outputs
     from combviz.spec.load import load_session
@@ -55,12 +47,6 @@ def run_correlate(session: str | Path, measured: str | Path, out: str | Path | N
 
         opt = dataclasses.replace(opt, antialias=False)
     names = list(sess.design.accelerometers)
-    map_channels(list(meas.channels), names, file=str(meas.path))
-    if not set(meas.channels) & set(names):
-        raise InputError("no measured channel to compare", file=str(meas.path))
-    if opt.reference is not None and opt.reference not in meas.channels:
-        raise InputError("the reference channel is not in the measured file", key="--reference",
-                         value=opt.reference, expected=", ".join(meas.channels))
     if opt.max_offset_s is not None and not opt.max_offset_s > 0:
         raise InputError("expected a positive number of seconds", key="--max-offset",
                          value=opt.max_offset_s)
@@ -71,10 +57,7 @@ def run_correlate(session: str | Path, measured: str | Path, out: str | Path | N
     if cyc is None:
         raise InputError("the design has no periodic load: no cycle to compare over",
                          file=str(sess.path or sess.design_path))
-    if meas.duration_s < cyc:
-        raise InputError(f"the measured record is {meas.duration_s:.4g} s long, shorter than one "
-                         f"cycle ({cyc:.4g} s)", file=str(meas.path),
-                         expected="a record covering at least one cycle of the fundamental")
+    check_comparable(list(meas.channels), names, meas.duration_s, cyc, opt, file=str(meas.path))
     out = Path(out) if out else default_dir(f"correlate_{sess.name}",
                                             file=sess.path or sess.design_path)
     out = check_dir(out, KIND)

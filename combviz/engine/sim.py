@@ -1000,6 +1000,12 @@ def _fundamental_period(design: Design) -> float | None:
     return 1.0 / min(f) if f else None
 
 
+def design_cycle_s(design: Design) -> float | None:
+    """The design's cycle: ``run.cycle_s``, else the period of its lowest load harmonic (None
+    without periodic loads)."""
+    return design.run.cycle_s or _fundamental_period(design)
+
+
 def _default_sample_rate(design: Design, dt: float) -> float:
     """20 samples per cycle of the highest load harmonic (2 kHz without harmonics), <= 1/dt."""
     f = load_frequencies(design)

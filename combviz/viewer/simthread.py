@@ -546,9 +546,9 @@ class SimThread:
 
     @staticmethod
     def _cycle_s(design) -> float:
-        from combviz.engine.sim import _fundamental_period
+        from combviz.engine.sim import design_cycle_s
 
-        return design.run.cycle_s or _fundamental_period(design) or 0.01
+        return design_cycle_s(design) or 0.01
 
     @staticmethod
     def _sample_every(design, dt_s: float) -> int:

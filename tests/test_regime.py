@@ -1,21 +1,56 @@
-"""Convergence in the product's own regime: the MS9E itself, not a stand-in.
+"""Convergence in the product's own regime: the MS9E and MS9E-U themselves, not a stand-in.
 
-The MS9E's contacts stick and slip over ~1-2 µm at 175 Hz with the stiffest element at
-dt*omega ~ 0.4 and the fingers' Mindlin stick springs at their physical stiffness: that is
-where a time-step error shows (a tripod sliding 16 µm strokes hides it).  The reference is the
-same model at half the step: a first-order integrator's error at dt is about the change from
-dt to dt/2 (Richardson), so a change under the tolerance bounds the error at dt = 5e-5 s."""
+The combustors' contacts stick and slip over ~1-2 µm at 175 Hz with the fingers' Mindlin stick
+springs at their physical stiffness and the stiffest element (the floating seals' normal
+springs) at dt*omega = 0.235 at dt = 5e-5 s: that is where a time-step error shows (a tripod
+sliding 16 µm strokes hides it).  The reference is the same model at half the step.
+
+Richardson: with an error C dt^p, the change from dt to dt/2 is C dt^p (1 - 2^-p), so the error
+at dt is the change times 2^p/(2^p - 1): the change itself for p = 1, 4/3 of it for p = 2.
+Measured on the MS9E-U's liner stops against dt = 1.25e-5 s: 15.35 %, 4.55 %, 1.17 % at dt =
+1e-4, 5e-5, 2.5e-5 s (successive ratios 3.4 and 3.9: second order), and the change 5e-5 ->
+2.5e-5 s of 3.41 % times 4/3 is the 4.55 % error.
+
+A dt too large for the product is detected by the same comparison (``test_too_large_dt_...``),
+and the test's own closed forms check the friction element and the springs at the product's
+step (``test_jenkins_...``, ``test_stiff_spring_...``)."""
+
+from __future__ import annotations
+
+import copy
+import math
 
 import numpy as np
 import pytest
 
-from combviz.engine.sim import Simulation
-from combviz.spec.load import load_session
+from combviz.engine.sim import Simulation, simulate
+from combviz.errors import SimulationError
+from combviz.spec.load import load_design, load_design_dict, load_session
 
 # the study's figures are read to ~10 %; the finest distinction combviz reports is a design
 # change of a few % (e.g. the stops moving L*V by 15-20 %): 3 % keeps the step's own error
 # well under both
 TOL = 0.03
+
+MS9E = "sessions/ms9e_baseline.toml"
+MS9EU = "sessions/ms9eu_baseline.toml"
+# the MS9E settles in 0.3 s (window 0.2 s); the MS9E-U, 4-14 % below its first mode, needs its
+# session's 0.8 s with a 0.4 s window (the session's note: 0.4 % cycle to cycle at 0.8 s).
+# Both run with a fixed window, not stop_when_steady: two steps must average the same cycles.
+RUNS = {MS9E: (0.3, 0.2), MS9EU: (0.8, 0.4)}
+
+# Per-group tolerances where 3 % cannot hold, each with its physical reason:
+# MS9E-U liner stops, L*V: the stops' aft faces are stuck (slip velocity 0), so their L*V is the
+# liner's elastic motion at the stops, which sits on a sharp response peak: at dt = 1.25e-5 s,
+# moving the drive 0.2 % in frequency moves the group's L*V by +14.0 % / -13.6 %
+# (d ln(LV)/d ln(f) = 70, against 1.6 for the side fingers).  The step's second-order phase
+# error of the response is magnified by that slope: the change 5e-5 -> 2.5e-5 s is 3.41 % (an
+# error at 5e-5 s of 4.55 %), the same as a drive frequency off by 0.07 % (0.11 Hz), far inside
+# what anyone knows the 175 Hz tone to.  5 %: the measured change with a margin, still half
+# the ~10 % the figures are read to.
+GROUP_TOL = {(MS9EU, "mean_lv_w", "liner_stops"): 0.05}
+
+_CACHE: dict = {}
 
 
 def _groups(res):
@@ -26,22 +61,71 @@ def _groups(res):
                    for k in ("mean_lv_w", "mean_load_n")}
 
 
-@pytest.mark.parametrize("session", ["sessions/ms9e_baseline.toml"])
-def test_time_step_convergence_on_the_ms9e(session):
-    d = load_session(session).design
-    out = {}
-    for dt in (5e-5, 2.5e-5):
-        run = d.run.model_copy(update={"dt_s": dt, "duration_s": 0.3, "ramp_s": 0.05,
-                                       "steady_window_s": 0.2, "stop_when_steady": False})
+def _run(session: str, dt: float):
+    """Each contact group's window means of the session at time step dt (cached: the too-large
+    dt test reuses the convergence test's runs)."""
+    key = (session, dt)
+    if key not in _CACHE:
+        d = load_session(session).design
+        dur, win = RUNS[session]
+        run = d.run.model_copy(update={"dt_s": dt, "duration_s": dur, "ramp_s": 0.05,
+                                       "steady_window_s": win, "stop_when_steady": False})
         sim = Simulation(d, dt_s=dt)
         try:
-            out[dt] = _groups(sim.run(run))
+            res = sim.run(run)
         finally:
             sim.close()
-    names, a = out[5e-5]
-    _, b = out[2.5e-5]
+        # the run took the step it was given (a step not applied would compare a run with itself)
+        assert res.dt_s == dt and res.steps == int(round(dur / dt))
+        assert res.steady()["steady"], f"{session} at dt {dt}: {res.steady()}"
+        _CACHE[key] = _groups(res)
+    return _CACHE[key]
+
+
+def _changes(session: str, dt: float) -> tuple[list[str], dict[str, np.ndarray]]:
+    """|group mean at dt - at dt/2| / (at dt/2), floored at 0.1 % of the largest group."""
+    names, a = _run(session, dt)
+    _, b = _run(session, dt / 2)
+    out = {}
     for key in ("mean_lv_w", "mean_load_n"):
         scale = np.maximum(np.abs(b[key]), 1e-3 * np.abs(b[key]).max())
-        change = np.abs(a[key] - b[key]) / scale
-        worst = int(np.argmax(change))
-        assert change[worst] < TOL, f"{key} of {names[worst]} moves {100 * change[worst]:.2f} %"
+        out[key] = np.abs(a[key] - b[key]) / scale
+    return names, out
+
+
+@pytest.mark.parametrize("session", [MS9E, MS9EU])
+def test_time_step_convergence_on_the_ms9e(session):
+    """Measured changes 5e-5 -> 2.5e-5 s (L*V; every load is within 0.1 %):
+    MS9E: liner stops 0.03 %, nozzle 0.06 %, fingers <= 0.05 %, floating seal 0.7 %;
+    MS9E-U: liner stops 3.41 %, nozzle 0.10 %, fingers <= 0.19 %, floating seal 0.73 %."""
+    names, change = _changes(session, 5e-5)
+    for key, ch in change.items():
+        for i, n in enumerate(names):
+            tol = GROUP_TOL.get((session, key, n), TOL)
+            assert ch[i] < tol, f"{key} of {n} moves {100 * ch[i]:.2f} % (tolerance {tol:.0%})"
+
+
+def test_too_large_dt_is_detected_by_the_same_comparison():
+    """At twice the product's step the same dt-vs-dt/2 comparison fails: the MS9E's floating
+    seal L*V moves 6.6 % from 1e-4 to 5e-5 s (its light seals' normal springs at dt*omega 0.47),
+    the MS9E-U's liner stops 11 % (the response peak above, at four times the error).  At
+    2e-4 s (dt*omega 0.94) the run is still accepted and reports itself steady, yet the finger
+    groups' L*V is 14-23 % off: only this comparison says so.  Past dt*omega ~ 1.4 on the
+    seals' (not preloaded, so not refused at build) normal spring the run diverges, and says
+    which element and which step to take."""
+    names, change = _changes(MS9E, 1e-4)
+    assert change["mean_lv_w"][names.index("floating_seal")] > 2 * TOL
+    names, change = _changes(MS9EU, 1e-4)
+    assert change["mean_lv_w"][names.index("liner_stops")] > 2 * TOL
+    names, change = _changes(MS9E, 2e-4)
+    fingers = [names.index(g) for g in ("hula_top", "hula_side", "hula_bottom")]
+    assert (change["mean_lv_w"][fingers] > 2 * TOL).all()
+    d = load_session(MS9E).design
+    run = d.run.model_copy(update={"dt_s": 4e-4, "duration_s": 0.3, "ramp_s": 0.05,
+                                   "steady_window_s": 0.2, "stop_when_steady": False})
+    sim = Simulation(d, dt_s=4e-4)
+    try:
+        with pytest.raises(SimulationError, match=r"diverged.*smaller time step.*dt\*omega"):
+            sim.run(run)
+    finally:
+        sim.close()

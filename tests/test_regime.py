@@ -129,3 +129,107 @@ def test_too_large_dt_is_detected_by_the_same_comparison():
             sim.run(run)
     finally:
         sim.close()
+
+
+# --------------------------------------------------------------------------- Jenkins loop
+
+F_HZ = 175.0  # the combustor's tone
+DT = 5e-5  # the product's step: omega dt = 0.055 rad, 114.3 steps per cycle
+KT = 1.5e7  # N/m, a finger's Mindlin stick spring
+N_LOAD, MU_K = 50.0, 0.3  # F = mu_k N = 15 N, F / k_t = 1 µm
+M_DRIVER = 1e6  # kg: the friction force moves it by F/(M w^2) = 1e-11 m, nothing
+
+
+def _jenkins_loop(ratio: float, mus_over_muk: float = 1.0, damping: float = 0.0, cycles=10):
+    """A bristle contact (k_t, N, mu) whose tangential displacement is prescribed: a driver of
+    1e6 kg on a slider (no spring), pushed by P cos(w t) so x = X (1 - cos w t), X = ratio F/k_t,
+    from rest.  The load's phase is advanced by atan(w dt / 2): with the load taken at the start
+    of each step, the impulse sum would otherwise leave the driver a mean velocity P dt/(2M)
+    (a drift of 1.4 X over the window).  damping 0: the kernel's fast path of a resolved stick
+    spring (bristle_scalar); damping > 0: the same contact through the implicit friction solve.
+    Returns, sampled every step over the last 8 cycles: the driver's displacement x, the
+    friction force on it, the slipping mask; and the results."""
+    _, raw, path = load_design("den_hartog")
+    raw = copy.deepcopy(raw)
+    w = 2 * math.pi * F_HZ
+    x_amp = ratio * MU_K * N_LOAD / KT
+    raw["bodies"]["block"]["mass_kg"] = M_DRIVER
+    raw["bodies"]["block"]["inertia_kg_m2"] = {k: M_DRIVER * 1e-3 for k in ("xx", "yy", "zz")}
+    raw["joints"]["rail"]["stiffness"] = "0 N/m"
+    raw["contacts"]["pad"]["preload_n"] = N_LOAD
+    raw["contacts"]["pad"]["friction"] = {
+        "law": "bristle", "mu_static": MU_K * mus_over_muk, "mu_kinetic": MU_K,
+        "stiffness_n_per_m": KT, "damping_n_s_per_m": damping}
+    raw["loads"]["drive"]["harmonics"] = [{
+        "amplitude": M_DRIVER * w * w * x_amp, "frequency_hz": F_HZ,
+        "phase_rad": -math.pi / 2 - math.atan(w * DT / 2)}]
+    raw["run"] = {"duration_s": cycles / F_HZ, "dt_s": DT, "steady_window_s": 8 / F_HZ,
+                  "sample_rate_hz": 1 / DT}
+    res = simulate(load_design_dict(raw, file=path))
+    win = res.window_mask()
+    assert win.sum() == pytest.approx(8 / (F_HZ * DT), abs=2)
+    x = res.body("block")[win, 0]
+    f = res.friction_force_n[win, 0, 0]  # on the driver (body a)
+    assert np.abs(res.load_n[win, 0] - N_LOAD).max() < 1e-6 * N_LOAD  # the slider holds N
+    return x, f, res.slip_speed_m_s[win, 0] > 0, res
+
+
+PATHS = {"fast path": 0.0, "implicit solve": 1e-9}
+
+
+@pytest.mark.parametrize("path", PATHS)
+@pytest.mark.parametrize("ratio,mus_over_muk", [(2.0, 1.0), (4.0, 1.0), (4.0, 1.2)])
+def test_jenkins_element_displacement_driven_hysteresis_loop(ratio, mus_over_muk, path):
+    """Closed forms of the elastic-perfectly-plastic element (stick spring k_t in series with a
+    slider: breaks away at F_s = mu_s N, slides at F_k = mu_k N), driven between two reversals
+    2X apart: after a reversal it sticks until the displacement has changed by
+    d = (F_k + F_s)/k_t, so the stuck fraction of a cycle is arccos(1 - d/X)/pi; the loop's
+    force reaches F_s and slides at exactly F_k; its area (the dissipation per cycle) is
+    4 F_k X - d (3 F_k - F_s), i.e. 4 F (X - F/k_t) for F_s = F_k = F.  X from the driver's
+    measured range (within 0.03 % of the set X).  Measured at dt = 5e-5: area within 0.08 %,
+    stuck fraction 0.9-1.1 steps per cycle short, sliding force to 4e-15 N."""
+    x, f, slipping, res = _jenkins_loop(ratio, mus_over_muk, PATHS[path])
+    fk = MU_K * N_LOAD
+    fs = mus_over_muk * fk
+    x_amp = 0.5 * (x.max() - x.min())
+    d = (fk + fs) / KT
+    # sliding: exactly the kinetic force (the spring slid back to |k_t z| = mu_k N)
+    assert slipping.any() and np.abs(np.abs(f[slipping]) - fk).max() < 1e-9 * fk
+    # the peak is the break-away force, reached within one step's spring increment
+    # k_t X w dt sin(theta) (< 6 % of F_s here): measured 0.1 % below F_s
+    assert fs * (1 - 0.01) < np.abs(f).max() <= fs * (1 + 1e-9)
+    # loop area: the law is exact at every step (the spring follows the prescribed increments,
+    # clipped at the limit), so the only error is the trapezoid's over the step that spans each
+    # stick-slip corner, <= k_t (X w dt)^2 / 2 each, two per cycle: ratio (w dt)^2 / 4 of the
+    # area (0.3 % at ratio 4).  0.5 %.
+    area = -np.trapezoid(f, x) / 8
+    area_cf = 4 * fk * x_amp - d * (3 * fk - fs)
+    assert area == pytest.approx(area_cf, rel=5e-3)
+    # stuck fraction: a discrete step resolves each stick/slip switch to one step, two
+    # switches per cycle: 2 f dt = 0.0175 of the cycle
+    stuck_cf = math.acos(1 - d / x_amp) / math.pi
+    assert (~slipping).mean() == pytest.approx(stuck_cf, abs=2 * F_HZ * DT)
+
+
+@pytest.mark.parametrize("path", PATHS)
+def test_jenkins_element_below_breakaway_is_a_spring(path):
+    """k_t 2X < F (the driver moves 0 -> 2X from the anchor, here 0.8 F / k_t): stuck all the
+    time, force -k_t x exactly (to rounding: the law adds each step's increment), no loop."""
+    x, f, slipping, _ = _jenkins_loop(0.4, 1.0, PATHS[path])
+    fk = MU_K * N_LOAD
+    assert not slipping.any()
+    assert np.abs(f + KT * x).max() < 1e-9 * fk
+    assert abs(np.trapezoid(f, x)) / 8 < 1e-5 * fk * (x.max() - x.min())
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "finding: the reported friction power -(f . v) of a stuck bristle contact takes v at the "
+    "start of the step on the fast path and at its end in the implicit solve: +/- pi k_t X^2 "
+    "w dt / 2 per cycle of the stick spring's elastic power (+4.3 % / -4.4 % of the loop at "
+    "X = 2F/k_t, first order in dt; a fully stuck contact reports 2.1e-7 J per cycle); f . v_slip"
+    " or the step's mean velocity would be exact"))
+@pytest.mark.parametrize("path", PATHS)
+def test_jenkins_reported_friction_power_is_the_loop_area(path):
+    x, f, _, res = _jenkins_loop(2.0, 1.0, PATHS[path])
+    area = -np.trapezoid(f, x) / 8
+    assert res.means()["mean_friction_power_w"][0] / F_HZ == pytest.approx(area, rel=5e-3)

@@ -233,3 +233,77 @@ def test_jenkins_reported_friction_power_is_the_loop_area(path):
     x, f, _, res = _jenkins_loop(2.0, 1.0, PATHS[path])
     area = -np.trapezoid(f, x) / 8
     assert res.means()["mean_friction_power_w"][0] / F_HZ == pytest.approx(area, rel=5e-3)
+
+
+# --------------------------------------------------------------------------- stiff springs
+
+
+def _spring_run(raw: dict, path, duration_s: float):
+    raw["run"] = {"duration_s": duration_s, "dt_s": DT, "sample_rate_hz": 1 / DT}
+    res = simulate(load_design_dict(raw, file=path))
+    assert np.allclose(np.diff(res.t_s), DT)  # every step sampled: sample n is the state x_n
+    return res, np.rint(res.t_s / DT)
+
+
+def test_stiff_bushing_at_the_products_omega_dt_is_exact_symplectic_euler():
+    """The spring tests in test_verification run at omega dt <= 0.01; the product's elements
+    reach 0.235 at dt = 5e-5 s (the seals' normal springs) and 0.47-0.94 at the too-large steps
+    above.  A bushing (1 kg, k = (omega dt / dt)^2 m on three axes: 3.6e7, 1e8, 1.96e8 N/m, the
+    combustor's stiffnesses) launched at v0 = omega x 1 µm.  PyBullet's step is semi-implicit
+    Euler (v += dt F(x)/m, then x += dt v) with the spring force at the start of the step, whose
+    solution from x_0 = 0, v_0 = v0 is exactly x_n = (dt v0 / sin th) sin(n th),
+    cos th = 1 - (omega dt)^2 / 2: 1.0 %, 3.3 %, 6.8 % larger and 0.4 %, 1.1 %, 2.1 % faster
+    than the continuous v0/omega sin(omega t).  The engine reproduces it to rounding (measured
+    1e-13 - 6e-10 of the amplitude), so a spring force taken anywhere but at x_n, a stiffness
+    off by 1e-6 or a half-step load shift fails; 1e-7 of the amplitude.  The continuous
+    solution misses by 57 % - 890 % of the amplitude over the 0.05 s (its phase drifts)."""
+    _, raw, path = load_design("spring_elements")
+    raw = copy.deepcopy(raw)
+    wdt = np.array([0.3, 0.5, 0.7])
+    w = wdt / DT
+    m = raw["bodies"]["puck"]["mass_kg"]
+    v0 = w * 1e-6
+    raw["springs"]["mount"]["stiffness_n_per_m"] = (m * w * w).tolist()
+    raw["bodies"]["puck"]["velocity_m_s"] = v0.tolist()
+    del raw["springs"]["tie"], raw["bodies"]["bob"]
+    res, n = _spring_run(raw, path, 0.05)
+    u = res.body("puck")[:, :3] - np.asarray(raw["springs"]["mount"]["point_b_m"])
+    for i in range(3):
+        th = math.acos(1 - wdt[i] ** 2 / 2)
+        amp = DT * v0[i] / math.sin(th)
+        assert np.abs(u[:, i] - amp * np.sin(n * th)).max() < 1e-7 * amp, f"axis {i}"
+        assert np.abs(u[:, i] - v0[i] / w[i] * np.sin(n * wdt[i])).max() > 0.5 * amp
+
+
+def test_stiff_damped_axial_spring_at_omega_dt_0_5_decays_as_the_discrete_scheme():
+    """An axial spring-damper (0.5 kg, k = 5e7 N/m, omega dt = 0.5, zeta = 0.05) released 1 µm
+    from its free length.  Semi-implicit Euler with the damper at the start-of-step velocity,
+    a = (omega dt)^2, b = c dt / m: y_n = r^n (y_0 cos n th + D sin n th), r = sqrt(1 - b),
+    cos th = (2 - a - b) / (2 r) (the step matrix's trace 2 - a - b, determinant 1 - b), D from
+    y_1 = (1 - a) y_0: per step it decays by 0.97468 (continuous exp(-zeta omega dt) = 0.97531)
+    and turns 0.5114 rad (continuous 0.4994).  Measured within 2e-11 of y_0; 1e-7."""
+    _, raw, path = load_design("spring_elements")
+    raw = copy.deepcopy(raw)
+    m = raw["bodies"]["bob"]["mass_kg"]
+    w, zeta, y0 = 0.5 / DT, 0.05, 1e-6
+    k = m * w * w
+    c = 2 * zeta * math.sqrt(k * m)
+    length = float(np.linalg.norm(np.subtract(raw["springs"]["tie"]["point_b_m"],
+                                              raw["springs"]["tie"]["point_a_m"])))
+    raw["springs"]["tie"].update(stiffness_n_per_m=k, damping_n_s_per_m=c,
+                                 free_length_m=length - y0)
+    del raw["springs"]["mount"], raw["bodies"]["puck"]
+    res, n = _spring_run(raw, path, 0.01)
+    y = res.body("bob")[:, 0] + y0  # from the free length (the spring pulls the bob toward a)
+    a, b = (w * DT) ** 2, c * DT / m
+    r = math.sqrt(1 - b)
+    th = math.acos((2 - a - b) / (2 * r))
+    dd = ((1 - a) * y0 / r - y0 * math.cos(th)) / math.sin(th)
+    y_cf = r**n * (y0 * np.cos(n * th) + dd * np.sin(n * th))
+    assert np.abs(y - y_cf).max() < 1e-7 * y0
+    # the continuous damped oscillator is not what a step of 0.5 rad gives
+    wd = w * math.sqrt(1 - zeta**2)
+    t = n * DT
+    y_cont = y0 * np.exp(-zeta * w * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2)
+                                           * np.sin(wd * t))
+    assert np.abs(y - y_cont).max() > 0.05 * y0

@@ -42,8 +42,8 @@ RUNS = {MS9E: (0.3, 0.2), MS9EU: (0.8, 0.4)}
 # Per-group tolerances where 3 % cannot hold, each with its physical reason:
 # MS9E-U liner stops, L*V: the stops' aft faces are stuck (slip velocity 0), so their L*V is the
 # liner's elastic motion at the stops, which sits on a sharp response peak: at dt = 1.25e-5 s,
-# moving the drive 0.2 % in frequency moves the group's L*V by +14.0 % / -13.6 %
-# (d ln(LV)/d ln(f) = 70, against 1.6 for the side fingers).  The step's second-order phase
+# moving every harmonic of the drive 0.2 % in frequency moves the group's L*V by +14.0 % and
+# -13.6 % (d ln(LV)/d ln(f) = 70, against 1.6 for the side fingers).  The step's second-order phase
 # error of the response is magnified by that slope: the change 5e-5 -> 2.5e-5 s is 3.41 % (an
 # error at 5e-5 s of 4.55 %), the same as a drive frequency off by 0.07 % (0.11 Hz), far inside
 # what anyone knows the 175 Hz tone to.  5 %: the measured change with a margin, still half

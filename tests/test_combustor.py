@@ -288,9 +288,11 @@ def _target_cases():
 
 
 @pytest.mark.parametrize("group, quantity", _target_cases())
-def test_calibrated_ms9e_against_the_study(baseline_summary, group, quantity):
-    """The shipped calibration against the study's MS9E table (assets/targets/ms9e.toml):
-    each group's mean load and mean rubbing velocity within 10 % (the issue's criterion)."""
+def test_calibration_fit_residuals_on_its_own_targets(baseline_summary, group, quantity):
+    """Fit quality, not validation (circular): each group's mean load and mean rubbing velocity
+    are the calibration's own fit targets (assets/targets/ms9e.toml); this checks the shipped
+    fit reaches them within 10 % (the issue's criterion).  The regression snapshot of these
+    numbers and the checks against what was not fitted are in tests/test_validation.py."""
     g = baseline_summary["groups"][group]
     load, v = _targets_si()[group]
     if quantity == "load":
@@ -301,7 +303,9 @@ def test_calibrated_ms9e_against_the_study(baseline_summary, group, quantity):
 
 @pytest.mark.xfail(strict=True, reason=_STRUCTURAL_MISSES[("hula_side", "velocity")])
 def test_side_fingers_rub_faster_than_top_and_bottom(baseline_summary):
-    """The study's pattern: side fingers rub 3.4-3.7x faster than top and bottom ones."""
+    """The study's pattern: side fingers rub 3.4-3.7x faster than top and bottom ones.  Circular
+    like the fit check above (each group's velocity is a fit target, so is their ratio): it
+    fails because those targets are missed, and is no independent check."""
     g = baseline_summary["groups"]
     side = g["hula_side"]["mean_rubbing_velocity_m_s"]
     assert side > 2.5 * g["hula_top"]["mean_rubbing_velocity_m_s"]
@@ -336,9 +340,12 @@ def test_ms9eu_prediction_is_steady(tmp_path):
     assert summ["inspection_interval_h"] > 0
 
 
-def test_predicted_wear_depths_against_the_study(baseline_summary):
-    """Nozzle and floating-seal depth after 8000 h within 15 % of the study's 1.78 mm and
-    0.86 mm (these follow from the calibrated loads and velocities; depths are not fitted)."""
+def test_wear_depths_with_the_back_computed_hardness_reproduce_the_study(baseline_summary):
+    """Consistency, not validation (circular): with the default H = 0.78 GPa, which was
+    back-computed from these same depths, the nozzle and floating-seal depths after 8000 h are
+    within 15 % of the study's 1.78 mm and 0.86 mm (checks the Archard form, worn areas and hours
+    are wired as the study's; the depth check with H from a hardness table is in
+    tests/test_validation.py)."""
     g = baseline_summary["groups"]
     assert g["nozzle_liner"]["service_hours"] == 8000
     assert g["nozzle_liner"]["wear_depth_mm"] == pytest.approx(1.78, rel=0.15)

@@ -64,11 +64,12 @@ def baseline():
     return sess, res, summ
 
 
-# =========================================================================== 1. regression snapshot
+# ======================================================================= 1. regression snapshot
 # Recorded from the code at commit b6ca6ad (2026-12-21) on x86-64, python 3.11, numba's kernels:
 # per group (mean load N, mean rubbing velocity m/s, mean L*V W) over the steady window, and the
 # inspection interval (h).  NOT a validation: the ten load/velocity numbers of the five study groups
-# are fit results (assets/targets/ms9e.toml).
+# are fit results (assets/targets/ms9e.toml).  To re-record after a deliberate change of the
+# model: `PYTHONPATH=. python tests/test_validation.py` prints these tables from the current code.
 SNAPSHOT_GROUPS = {
     "liner_stops": (1016.6289459353137, 3.191146965330611e-05, 0.03243996370385934),
     "nozzle_liner": (154.36836015047587, 0.00243971098937125, 0.3766141846703349),
@@ -115,7 +116,7 @@ def test_regression_snapshot_of_the_calibrated_ms9e_interval(baseline):
     assert summ["interval_set_by"]["component"] == "nozzle"
 
 
-# =========================================================================== 2. wear with a table H
+# ======================================================================= 2. wear with a table H
 # The study's predicted depths after 8000 h (nozzle 1.78 mm, floating seal 0.86 mm) are not fit
 # targets, but the default H = 0.78 GPa was back-computed from exactly those depths, so a depth
 # check with that H is circular.  In the shipped design neither part has a hardness table: the
@@ -181,9 +182,11 @@ def test_table_hardness_is_read_at_the_part_temperature(baseline, table_hardness
     assert wearing
     for n in wearing:
         c0, c1 = s0["contacts"][n], s1["contacts"][n]
-        assert c0["hardness_pa"] == pytest.approx(0.78e9) and c0["hardness_source"].startswith("default")
+        assert c0["hardness_pa"] == pytest.approx(0.78e9)
+        assert c0["hardness_source"].startswith("default")
         assert c1["hardness_pa"] == pytest.approx(h_expect, rel=1e-9), n
-        assert f"table '{table}'" in c1["hardness_source"] and f"{t_c:.0f} degC" in c1["hardness_source"]
+        assert f"table '{table}'" in c1["hardness_source"]
+        assert f"{t_c:.0f} degC" in c1["hardness_source"]
         assert c1["mean_load_n"] == c0["mean_load_n"]
         assert c1["mean_lv_w"] == c0["mean_lv_w"]
     g0, g1 = s0["groups"][group], s1["groups"][group]
@@ -203,8 +206,9 @@ DEPTH_BAND = 1.35
     "finding: with H from the material tables the depths are far below the study's: nozzle "
     "0.650 mm vs 1.78 (ratio 0.365; Haynes 25 at 400 degC: 220 HV = 2.16 GPa), floating seal "
     "0.477 mm vs 0.86 (ratio 0.555; Hastelloy X at 700 degC: 140 HV = 1.37 GPa). The study's "
-    "depths need H ~ 80 HV (0.78 GPa), which these alloys reach only near 850-930 degC, or an "
-    "Archard form without the 3 (then the nozzle agrees to 9 % but the seal is 1.66x too deep): "
+    "depths need H ~ 80 HV (0.78 GPa), which these alloys reach only near 850 (Hastelloy X) "
+    "and 945 degC (Haynes 25), or an "
+    "Archard form without the 3 (then the nozzle agrees to 10 % but the seal is 1.66x too deep): "
     "no one hardness reading reproduces both"))
 @pytest.mark.parametrize("material", list(TABLE_FOR))
 def test_wear_depth_with_table_hardness_against_the_study(table_hardness, material):
@@ -218,7 +222,7 @@ def test_wear_depth_with_table_hardness_against_the_study(table_hardness, materi
     assert 1 / DEPTH_BAND <= ratio <= DEPTH_BAND, f"{group}: depth ratio {ratio:.3f}"
 
 
-# =========================================================================== 3. hula rubbing direction
+# ======================================================================= 3. hula rubbing direction
 # Geometry: a vertical relative motion v_z of liner and TP at the hula plane is, at a finger at
 # angle phi from the top, (-sin phi) v_z along the finger's circumferential tangent and cos phi v_z
 # along its normal.  So at the top and bottom fingers vertical motion presses and releases the
@@ -247,7 +251,8 @@ def _finger_frames(res) -> dict[str, dict]:
         t = np.cross(nn, [1.0, 0.0, 0.0])
         t /= np.linalg.norm(t)
         pc = p[:, i].mean(0)
-        phi = math.atan2(-pc[1], pc[2]) % (2 * math.pi)  # clockwise from the top, looking downstream
+        # clockwise from the top, looking downstream
+        phi = math.atan2(-pc[1], pc[2]) % (2 * math.pi)
         out[name] = {"phi": phi, "vt": v[:, i] @ t, "vx": v[:, i, 0], "vn": v[:, i] @ nn,
                      "load": load[:, i]}
     return out
@@ -267,7 +272,7 @@ def test_circumferential_rubbing_follows_sin_phi(baseline):
     sin = {k: abs(math.sin(d["phi"])) for k, d in f.items()}
     for k, d in f.items():
         assert rms(d["vn"]) < 1e-3 * math.hypot(rms(d["vt"]), rms(d["vx"])), k
-    top_bottom = [k for k in f if sin[k] < 0.15]  # fingers 1, 2, 22-24, 44: within ~9 deg of top/bottom
+    top_bottom = [k for k in f if sin[k] < 0.15]  # fingers 1, 2, 22-24, 44: ~9 deg of top/bottom
     sides = [k for k in f if sin[k] > 0.98]       # within ~11 deg of 3 and 9 o'clock
     assert len(top_bottom) >= 4 and len(sides) >= 4
     assert max(share[k] for k in top_bottom) < 0.2 * min(share[k] for k in sides)
@@ -318,7 +323,7 @@ def test_side_fingers_rub_mostly_around_the_ring(baseline):
         assert abs(d[0]) > abs(d[1]), (k, d)
 
 
-# =========================================================================== 4. bottom vs top can
+# ======================================================================= 4. bottom vs top can
 # Reference: "The most severe field wear was on cans at the bottom of the machine"; per-can fuel
 # nozzle and hula wear were classified severe/mild/light.  Not fitted (the fit is the top can, 1).
 # Gravity flips relative to the can between top (1) and bottom (8): a physical, unfitted change.
@@ -350,3 +355,21 @@ def test_bottom_can_nozzle_wears_more_than_the_top_can(baseline, bottom_can):
     top = baseline[2]["groups"]["nozzle_liner"]["wear_depth_mm"]
     bottom = bottom_can["groups"]["nozzle_liner"]["wear_depth_mm"]
     assert bottom >= top, (top, bottom)
+
+
+def _print_snapshot() -> None:
+    """Print SNAPSHOT_GROUPS, SNAPSHOT_INTERVAL_H and SNAPSHOT_STEPS from the current code."""
+    from combviz.spec.load import load_session
+
+    res, summ = _run(load_session(BASELINE))
+    print("SNAPSHOT_GROUPS = {")
+    for g, v in summ["groups"].items():
+        print(f'    "{g}": ({v["mean_load_n"]!r}, {v["mean_rubbing_velocity_m_s"]!r}, '
+              f'{v["mean_lv_w"]!r}),')
+    print("}")
+    print(f"SNAPSHOT_INTERVAL_H = {summ['inspection_interval_h']!r}")
+    print(f"SNAPSHOT_STEPS = {res.steps}")
+
+
+if __name__ == "__main__":
+    _print_snapshot()

@@ -323,6 +323,22 @@ def test_side_fingers_rub_mostly_around_the_ring(baseline):
         assert abs(d[0]) > abs(d[1]), (k, d)
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "finding: the model is laterally symmetric: the 44 fingers' mean loads come in 21 mirror "
+    "pairs (finger k and 46-k) equal to 1e-7 N, 23 distinct values; the calibration's "
+    "misalignments are vertical only (tp_bore_offset_m and fuel_nozzle_offset_m along z, their "
+    "lateral entries 0), so nothing skews the ring left/right"))
+def test_each_hula_finger_sees_a_distinct_load(baseline):
+    """Reference (not fitted: the fit sees group means): "each of the 44 fingers sees a distinct
+    load and rubbing velocity", and field hula wear was skewed despite the nominal symmetry.
+    No two fingers share a mean load to 1e-6 relative (the run is deterministic to the bit)."""
+    _, _, summ = baseline
+    loads = sorted(v["mean_load_n"] for k, v in summ["contacts"].items() if k.startswith("finger_"))
+    assert len(loads) == 44
+    gaps = np.diff(loads) / np.asarray(loads[1:])
+    assert gaps.min() > 1e-6, f"{int((gaps <= 1e-6).sum())} coincident pairs"
+
+
 # ======================================================================= 4. bottom vs top can
 # Reference: "The most severe field wear was on cans at the bottom of the machine"; per-can fuel
 # nozzle and hula wear were classified severe/mild/light.  Not fitted (the fit is the top can, 1).

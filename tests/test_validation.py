@@ -13,7 +13,8 @@ This file keeps the two apart:
 2. **Validation against what was not fitted**: the reference's predicted wear depths with a
    hardness from the material tables instead of the H back-computed from those same depths; the
    rubbing direction of top/bottom vs side hula fingers (a geometric consequence of vertical
-   relative motion); the bottom can's wear against the top can's (field observation).
+   relative motion); each finger's own load (the reference: all 44 distinct); the bottom can's
+   wear against the top can's (field observation).
    Where the model misses, the test is a strict xfail with the measured value in its reason:
    a finding, not a parameter to adjust.
 

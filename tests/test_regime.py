@@ -215,21 +215,22 @@ def test_jenkins_element_displacement_driven_hysteresis_loop(ratio, mus_over_muk
 def test_jenkins_element_below_breakaway_is_a_spring(path):
     """k_t 2X < F (the driver moves 0 -> 2X from the anchor, here 0.8 F / k_t): stuck all the
     time, force -k_t x exactly (to rounding: the law adds each step's increment), no loop."""
-    x, f, slipping, _ = _jenkins_loop(0.4, 1.0, PATHS[path])
+    x, f, slipping, res = _jenkins_loop(0.4, 1.0, PATHS[path])
     fk = MU_K * N_LOAD
     assert not slipping.any()
     assert np.abs(f + KT * x).max() < 1e-9 * fk
     assert abs(np.trapezoid(f, x)) / 8 < 1e-5 * fk * (x.max() - x.min())
+    # nothing slides, so nothing is dissipated: the reported friction power is zero (it read
+    # the stick spring's elastic power one step off, 2.1e-7 J a cycle, before it was taken on
+    # the slip)
+    assert res.means()["mean_friction_power_w"][0] == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "finding: the reported friction power -(f . v) of a stuck bristle contact takes v at the "
-    "start of the step on the fast path and at its end in the implicit solve: +/- pi k_t X^2 "
-    "w dt / 2 per cycle of the stick spring's elastic power (+4.3 % / -4.4 % of the loop at "
-    "X = 2F/k_t, first order in dt; a fully stuck contact reports 2.1e-7 J per cycle); f . v_slip"
-    " or the step's mean velocity would be exact"))
 @pytest.mark.parametrize("path", PATHS)
 def test_jenkins_reported_friction_power_is_the_loop_area(path):
+    """The reported friction power is what the element dissipates: over a cycle, the loop's
+    area (within 0.5 %).  Taken on the rubbing velocity it counted the stick spring's elastic
+    power one step off (+4.3 % on the fast path, -4.4 % through the solve)."""
     x, f, _, res = _jenkins_loop(2.0, 1.0, PATHS[path])
     area = -np.trapezoid(f, x) / 8
     assert res.means()["mean_friction_power_w"][0] / F_HZ == pytest.approx(area, rel=5e-3)

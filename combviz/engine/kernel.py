@@ -285,7 +285,9 @@ def _forces_vals(cp, ci, cs, i, dt, d, dr, nx, ny, nz, vx, vy, vz):
         cs[i, 3] = stick
     elif fl == FL_COULOMB_EXPLICIT:
         fx, fy, fz = coulomb_scalar(vx, vy, vz, fn, cp[i, CP_MUK], cp[i, CP_VEPS])
-    return fn, fx, fy, fz, sx, sy, sz, -(fx * vx + fy * vy + fz * vz)
+    # the power the friction dissipates: on the slip, not on the rubbing (a stick spring's
+    # elastic power is stored and given back, and counted on the rubbing it reads one step off)
+    return fn, fx, fy, fz, sx, sy, sz, -(fx * sx + fy * sy + fz * sz)
 
 
 @numba.njit(inline="always", **JIT)
@@ -868,7 +870,6 @@ def friction_solve(bs, cp, ci, cs, cw, ymob, yrow, jd, xw, w, sc):
         vpz = v1 * t1z + v2 * t2z
         cw[i, CW_F], cw[i, CW_F + 1], cw[i, CW_F + 2] = fx, fy, fz
         cw[i, CW_VP], cw[i, CW_VP + 1], cw[i, CW_VP + 2] = vpx, vpy, vpz
-        cw[i, CW_PW] = -(fx * vpx + fy * vpy + fz * vpz)
         z1, z2 = cw[i, CW_Z], cw[i, CW_Z + 1]
         sx, sy, sz = vpx, vpy, vpz
         if fl != FL_COULOMB:
@@ -898,6 +899,7 @@ def friction_solve(bs, cp, ci, cs, cw, ymob, yrow, jd, xw, w, sc):
                 cs[i, 2] = z1 * t1z + z2 * t2z
                 cs[i, 3] = 1.0
         cw[i, CW_S], cw[i, CW_S + 1], cw[i, CW_S + 2] = sx, sy, sz
+        cw[i, CW_PW] = -(fx * sx + fy * sy + fz * sz)  # dissipated: on the slip
         px, py, pz = cw[i, CW_P], cw[i, CW_P + 1], cw[i, CW_P + 2]
         d1, d2 = f1 - cw[i, CW_FW], f2 - cw[i, CW_FW + 1]  # the warm start is already in w
         dx = d1 * t1x + d2 * t2x
@@ -1007,7 +1009,7 @@ def _resolved_bristle(cp, ci, cs, cw, i, dt, fn, nx, ny, nz, px, py, pz, vx, vy,
     cw[i, CW_F], cw[i, CW_F + 1], cw[i, CW_F + 2] = fx, fy, fz  # the solve's warm start
     cw[i, CW_FAST] = 1.0
     cw[i, CW_ACT] = 0.0  # not a row of this step's solve
-    return True, fx, fy, fz, sx, sy, sz, -(fx * vx + fy * vy + fz * vz)
+    return True, fx, fy, fz, sx, sy, sz, -(fx * sx + fy * sy + fz * sz)  # dissipated
 
 
 @numba.njit(inline="always", **JIT)

@@ -716,7 +716,7 @@ class Simulation:
                                                       self.dt_s, params)
             co[rows, K.CO_FT:K.CO_FT + 3] = f
             co[rows, K.CO_S:K.CO_S + 3] = s
-            co[rows, K.CO_POW] = -np.einsum("ij,ij->i", f, v[js])
+            co[rows, K.CO_POW] = -np.einsum("ij,ij->i", f, s)  # dissipated: on the slip
             self.cs[rows] = st
 
     def step(self) -> None:

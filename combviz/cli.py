@@ -192,6 +192,8 @@ def cmd_run(args) -> int:
                      f"{inst.get('residual_ratio', float('nan')):.1e} of a body's weight; stop "
                      f"shims {'converged' if inst.get('converged') else 'not converged'}): the "
                      "run does not start at rest")
+    if (summ.get("stability") or {}).get("accurate") is False:
+        lines.append(f"  warning: {summ['stability']['note']}")
     groups = summ["groups"] if window else {}
     wear = window and summ.get("inspection_interval_h", "absent") != "absent"
     if wear:
@@ -362,8 +364,10 @@ def cmd_check(args) -> int:
     r = sess.run
     print(f"  run: {'until steady, at most ' if r.stop_when_steady else ''}{r.duration_s:g} s at "
           f"dt {r.dt_s:g} s ({int(round(r.duration_s / r.dt_s))} steps)")
-    if worst:
-        print(f"  stiffest element: {worst[0]}, dt*omega = {worst[1]:.3f} (explicit limit 2, aim < 0.2)")
+    from combviz.engine.sim import time_step_note
+
+    accurate, note = time_step_note(worst)
+    print(f"  {note}" if accurate else f"  warning: {note}")
     return 0
 
 

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from combviz import figures as fg
-from combviz.engine.sim import Results
+from combviz.engine.sim import ACCURATE_DT_OMEGA, Results, time_step_note
 from combviz.fileio import atomic_write, atomic_write_text, json_safe
 from combviz.motion import group_rubbing_motion
 from combviz.outdir import check_dir, commit_dir, partial_dir
@@ -181,6 +181,7 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
             "displacement_peak_to_peak_m": (x.max(0) - x.min(0)).tolist() if len(x) else None,
         }
     worst = max(res.stability, key=lambda s: s[1], default=None)
+    accurate, step_note = time_step_note(worst)
     out = {
         "session": session_name,
         "design": res.design.name,
@@ -199,7 +200,8 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
                         "step_us": 1e6 * res.wall_s / max(res.steps, 1)},
         "stability": {"worst_element": worst[0] if worst else None,
                       "dt_omega": worst[1] if worst else None,
-                      "note": "explicit springs are stable while dt*omega < 2; aim for < 0.2"},
+                      "accurate": accurate, "accurate_dt_omega_max": ACCURATE_DT_OMEGA,
+                      "note": step_note},
         "groups": table_groups(res, None),
         "contacts": {r["contact"]: {k: v for k, v in r.items() if k != "contact"} for r in rows},
         "bodies": bodies,

@@ -131,6 +131,30 @@ def test_too_large_dt_is_detected_by_the_same_comparison():
         sim.close()
 
 
+@pytest.mark.parametrize(("session", "dt", "accurate"), [
+    (MS9E, 5e-5, True), (MS9E, 1e-4, False), (MS9E, 2e-4, False), (MS9EU, 5e-5, True),
+    (MS9EU, 1e-4, False)])
+def test_a_run_warns_at_the_steps_the_comparison_rejects(session, dt, accurate):
+    """The steps the dt-vs-dt/2 comparison above rejects (1e-4 and 2e-4 s) are flagged as not
+    accurate by the run itself (``time_step_note`` on the world's stiffest element, shown in
+    the summary, the report and on the command line); the product's 5e-5 s, which converges,
+    is not.  (Before, the note said "aim for < 0.2" at the default's own 0.235, and 2e-4 s ran
+    without a word.)"""
+    from combviz.engine.sim import ACCURATE_DT_OMEGA, time_step_note
+    from combviz.engine.world import build_world
+
+    d = load_session(session).design
+    w = build_world(d, dt_s=dt)
+    try:
+        worst = max(w.stability, key=lambda x: x[1])
+    finally:
+        w.close()
+    ok, note = time_step_note(worst)
+    assert ok is accurate
+    assert (worst[1] <= ACCURATE_DT_OMEGA) is accurate
+    assert worst[0] in note and ("halve run.dt_s" in note) is (not accurate)
+
+
 # --------------------------------------------------------------------------- Jenkins loop
 
 F_HZ = 175.0  # the combustor's tone

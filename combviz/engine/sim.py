@@ -39,6 +39,27 @@ FRICTION_SWEEPS = 12
 FRICTION_TOL = 1e-5
 
 
+# The largest dt*omega of the stiffest explicit element at which a run's group figures are
+# converged in the time step: measured on the MS9E and MS9E-U (tests/test_regime.py), halving
+# dt moves the groups' mean load and L*V by at most 0.65 % (MS9E) and 3.4 % (MS9E-U's stuck
+# liner stops) at dt*omega = 0.235 (dt 5e-5 s), but by 6.6-11 % at 0.47 (dt 1e-4 s) and 14-23 %
+# at 0.94 (dt 2e-4 s), which still runs and reports itself steady.  Above this a run warns.
+ACCURATE_DT_OMEGA = 0.35
+
+
+def time_step_note(worst: tuple[str, float] | None) -> tuple[bool, str]:
+    """(accurate, note) for the stiffest element ``(label, dt*omega)`` of a run's world."""
+    if worst is None:
+        return True, "no explicit springs or contacts limit the time step"
+    label, w = worst
+    if w <= ACCURATE_DT_OMEGA:
+        return True, (f"stiffest element {label}: dt*omega = {w:.3g} (stable below 2; at most "
+                      f"{ACCURATE_DT_OMEGA:g} keeps the group figures converged in the step)")
+    return False, (f"time step too coarse for accuracy: the stiffest element {label} has "
+                   f"dt*omega = {w:.3g}, above {ACCURATE_DT_OMEGA:g}. It is stable (below 2), but "
+                   "on the MS9E halving dt_s moved the group figures by 6.6-11 % at 0.47 and "
+                   "14-23 % at 0.94: halve run.dt_s and compare before trusting the figures")
+
 @dataclass
 class Results:
     """What a run gives.  Sampled series are (ns, ...) at times ``t_s``; window means are over

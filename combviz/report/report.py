@@ -224,6 +224,11 @@ def _steady_section(summary: dict) -> list[str]:
                    "figures and the interval as provisional and lengthen the run.")
     if s.get("note"):
         out += ["", f"Note: {s['note']}"]
+    st = summary.get("stability") or {}
+    if st.get("accurate") is False:
+        out += ["", f"**Warning:** {st.get('note')}"]
+    elif st.get("note"):
+        out += ["", f"Time step: {st['note']}."]
     return out + [""]
 
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from combviz.engine import capi
 from combviz.engine import kernel as K
+from combviz.engine.steady import group_block_change, steady_check
 from combviz.engine.world import World, build_world, matrix_to_quat, pb, quat_to_matrix
 from combviz.errors import InputError, SimulationError
 from combviz.laws import registry
@@ -166,43 +167,10 @@ class Results:
         }
 
     def steady(self) -> dict:
-        """Is the steady window steady?  Compares each contact's mean L*V and L over the last
-        block of complete cycles with the block before it, relative to the window mean
-        (floored at 0.1 % of the largest contact's mean, so idle contacts do not dominate).
-        A block is one cycle, or n/4 cycles when the window holds n >= 8 (averaging out the
-        jitter of a cycle that is not a whole number of steps).  Steady when below tolerance."""
-        tol = self.run.steady_tolerance
-        cyc = self.cycles
-        out = {"tolerance": tol, "cycle_s": self.cycle_s, "cycles_in_window": 0}
-        if cyc.shape[1] == 0:
-            out.update(steady=True, max_change=0.0, worst_contact=None, block_cycles=0,
-                       note="no contacts")
-            return out
-        counts = cyc[:, 0, K.AC_N]
-        expected = self.cycle_s / self.dt_s
-        complete = [i for i in range(cyc.shape[0]) if counts[i] >= 0.98 * expected]
-        n = len(complete)
-        out["cycles_in_window"] = n
-        if n < 2:
-            out.update(steady=False, max_change=None, worst_contact=None, block_cycles=0,
-                       note="fewer than 2 complete cycles in the steady window: lengthen the run")
-            return out
-        k = max(1, n // 4) if n >= 8 else 1
-        last, prev = complete[n - k:], complete[n - 2 * k:n - k]
-        m = self.means()
-        worst, worst_c = 0.0, None
-        for q, col, ref in (("L*V", K.AC_FNV, m["mean_lv_w"]), ("L", K.AC_FN, m["mean_load_n"])):
-            a = cyc[last, :, col].sum(0) / cyc[last, :, K.AC_N].sum(0)
-            b = cyc[prev, :, col].sum(0) / cyc[prev, :, K.AC_N].sum(0)
-            scale = np.maximum(np.abs(ref), 1e-3 * max(np.abs(ref).max(), 1e-30))
-            ch = np.abs(a - b) / scale
-            ch[~np.isfinite(ch)] = 0.0
-            j = int(np.argmax(ch))
-            if ch[j] > worst:
-                worst, worst_c = float(ch[j]), f"{self.contact_names[j]} ({q})"
-        out.update(steady=bool(worst <= tol), max_change=worst, worst_contact=worst_c,
-                   block_cycles=k)
-        return out
+        """Is the steady window steady?  ``combviz.engine.steady.steady_check`` of this run's
+        per-cycle means, at the run's ``steady_tolerance``."""
+        return steady_check(self.cycles, self.means(), self.contact_names, self.cycle_s,
+                            self.dt_s, self.run.steady_tolerance)
 
 
 class Simulation:
@@ -991,15 +959,7 @@ class _SteadyStop:
         self.next_step = self._step_of(sim, self.nblocks)
         if cyc.shape[1] == 0 or cyc.shape[0] < n:
             return False
-        last, prev = cyc[n - k:n], cyc[n - 2 * k:n - k]
-        worst = 0.0
-        for col in (K.AC_FNV, K.AC_FN):
-            a = self.members @ (last[:, :, col].sum(0) / np.maximum(last[:, :, K.AC_N].sum(0), 1.0))
-            b = self.members @ (prev[:, :, col].sum(0) / np.maximum(prev[:, :, K.AC_N].sum(0), 1.0))
-            ref = np.maximum(np.abs(a), np.abs(b))
-            scale = np.maximum(ref, 1e-3 * max(ref.max(), 1e-30))
-            ch = np.abs(a - b) / scale
-            worst = max(worst, float(np.max(np.where(np.isfinite(ch), ch, 0.0))))
+        worst = group_block_change(cyc, self.members, k)
         self.changes.append(worst)
         self.passes = self.passes + 1 if worst <= self.tol else 0
         done = self.passes >= 2

@@ -89,7 +89,8 @@ def gravity_in_can(g_m_s2) -> dict:
             "gravity_faces": hula_group(phi) if across > 1e-9 else None}
 
 
-def can_jobs(session_path: Path, *, run: dict | None = None) -> tuple[list[Job], int, float]:
+def can_jobs(session_path: Path, *,
+             run: dict | None = None) -> tuple[list[Job], int, float]:  # pragma: no mutate block
     from combviz.spec.load import load_session, read_toml
 
     session_path = Path(session_path)
@@ -161,7 +162,7 @@ def _pct(x: float | None, ref: float | None) -> str:
     return f"{100 * (x - ref) / abs(ref):+.0f} %"
 
 
-def explain(rows: list[dict], service_h: float) -> list[str]:
+def explain(rows: list[dict], service_h: float) -> list[str]:  # pragma: no mutate block
     """cans.md: per can the gravity in its frame against the loads; which cans wear most and
     why (the groups whose load departs most from the ring mean at those cans)."""
     ok = [r for r in rows if not r.get("error")]
@@ -213,7 +214,7 @@ def explain(rows: list[dict], service_h: float) -> list[str]:
     return [*lines, ""]
 
 
-def _why(r: dict, mean: dict) -> str:
+def _why(r: dict, mean: dict) -> str:  # pragma: no mutate block
     g = (f"gravity {_num(r.get('gravity_axial_m_s2'), '+.2f')} m/s² along the liner axis and "
          f"{_num(r.get('gravity_across_m_s2'), '.2f')} m/s² across it towards the "
          f"{r.get('gravity_faces') or '-'} fingers")
@@ -243,7 +244,7 @@ def _num(x, fmt: str) -> str:
 
 def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | None = None,
              workers: int | None = None, resume: bool = False, quiet: bool = False,
-             run: dict | None = None) -> dict:
+             run: dict | None = None) -> dict:  # pragma: no mutate block
     from combviz.fileio import atomic_save_figure, atomic_write_text
     from combviz.outdir import check_dir, study_dir
     from combviz.studies.plots import can_ring

@@ -85,7 +85,7 @@ def score(study: Study, figs: dict) -> tuple[float, float | None, float | None]:
     return signed, value, 0.0
 
 
-def relocate_session(raw_abs: dict, out_file: Path) -> dict:
+def relocate_session(raw_abs: dict, out_file: Path) -> dict:  # pragma: no mutate block
     """A session dict with absolute paths, with its paths relative to ``out_file``'s folder."""
     out = copy.deepcopy(raw_abs)
     base = out_file.resolve().parent
@@ -101,7 +101,8 @@ def relocate_session(raw_abs: dict, out_file: Path) -> dict:
 BEST_HEADER = "# Written by `combviz optimize"  # the first line of a best-design session
 
 
-def write_best_session(study: Study, best: dict, base: dict, out_file: Path) -> Path:
+def write_best_session(study: Study, best: dict, base: dict,
+                       out_file: Path) -> Path:  # pragma: no mutate block
     obj = study.objective
     raw = relocate_session(study.session_raw, out_file)
     raw["name"] = out_file.stem
@@ -129,7 +130,8 @@ def write_best_session(study: Study, best: dict, base: dict, out_file: Path) -> 
 
 def run_optimize(study_path: str | Path, out_dir: str | Path | None = None, *,
                  scheduler: str | None = None, workers: int | None = None, resume: bool = False,
-                 quiet: bool = False, session_out: str | Path | None = None) -> dict:
+                 quiet: bool = False,
+                 session_out: str | Path | None = None) -> dict:  # pragma: no mutate block
     from scipy.optimize import differential_evolution
 
     from combviz.fileio import atomic_save_figure

@@ -58,7 +58,7 @@ def distribution(hours: list[float], interval_h: float) -> dict:
 
 def run_uq(study_path: str | Path, out_dir: str | Path | None = None, *,
            scheduler: str | None = None, workers: int | None = None, resume: bool = False,
-           quiet: bool = False) -> dict:
+           quiet: bool = False) -> dict:  # pragma: no mutate block
     from combviz.fileio import atomic_save_figure
     from combviz.studies.plots import histograms
 

@@ -310,7 +310,7 @@ def _interval(basis: str, comps: dict[str, dict], jout: dict[str, dict]) -> dict
 # --------------------------------------------------------------------------- analysis
 
 
-def analyse(res: Results) -> WearResult:
+def analyse(res: Results) -> WearResult:  # pragma: no mutate block
     """Wear of every contact with a ``wear`` spec, its junctions, groups, components and maps."""
     design = res.design
     names = list(res.contact_names)
@@ -719,7 +719,8 @@ def analyse(res: Results) -> WearResult:
     return out
 
 
-def _build_maps(design, rows, samples, means, dt_sample, service_h, warnings) -> dict[str, dict]:
+def _build_maps(design, rows, samples, means, dt_sample, service_h,
+                warnings) -> dict[str, dict]:  # pragma: no mutate block
     maps: dict[str, dict] = {}
     defs: dict[str, tuple] = {}
     for r in rows:

@@ -53,6 +53,14 @@ from combviz.laws import wear as wear_laws
 from combviz.wear import driver as drv
 from combviz.wear import geometry as geo
 from combviz.wear.hardness import DEFAULT_HARDNESS_PA, DEFAULT_HARDNESS_SOURCE, resolve_hardness
+from combviz.wear.life import (
+    DEPTH_BASES,
+    exact_rate,
+    interval,
+    part_status,
+    reading,
+    worst_junction,
+)
 from combviz.wear.maps import deposit
 from combviz.wear.partmaps import build_part_maps
 
@@ -184,20 +192,6 @@ def excitation_frequency(design, cycle_s: float | None) -> tuple[float | None, s
     return None, "none"
 
 
-def _exact_rate(law: str, params: dict, mean_lv: float, mean_ls: float) -> float | None:
-    """Rate from the exact every-step window means, for built-in laws linear in L*V: the law's
-    own function (one code path per formula) with a unit load and the mean products as speeds,
-    K <L V> / (3 H) for Archard.  None for an orthotropic Archard law (K depends on direction)."""
-    if law not in ("archard", "abrasive", "friction_energy"):
-        return None
-    if law == "archard" and params.get("k_v") is not None and params["k_v"] != params["k"]:
-        return None
-    fn = {"archard": wear_laws.archard, "abrasive": wear_laws.abrasive,
-          "friction_energy": wear_laws.friction_energy}[law]
-    one = np.ones(1)
-    return float(fn(one, np.array([mean_lv]), np.array([mean_ls]), params)[0])
-
-
 def _first_line(doc: str | None) -> str:
     lines = (doc or "").strip().splitlines()
     return lines[0] if lines else ""
@@ -205,106 +199,6 @@ def _first_line(doc: str | None) -> str:
 
 def _mm(x):
     return None if x is None else x * 1e3
-
-
-# --------------------------------------------------------------------------- life readings
-
-DEPTH_BASES = ("component", "worst_junction")
-
-
-def _worst_junction(js: dict[str, dict]) -> str:
-    """The junction first to its limit, else the deepest, else the fastest wearing."""
-    hrs = [(j["hours_to_limit"], n) for n, j in js.items() if j["hours_to_limit"] is not None]
-    if hrs:
-        return min(hrs)[1]
-    depths = [(j["wear_depth_mm"], n) for n, j in js.items() if j["wear_depth_mm"] is not None]
-    if depths:
-        return max(depths)[1]
-    return max((j["wear_rate_mm3_per_h"], n) for n, j in js.items())[1]
-
-
-def _reading(basis: str, comp, mean_volume_m3: float, mean_rate_m3_h: float, worst: dict) -> dict:
-    """Depth (mm) at the service hours and hours to the limit of a set of junctions of one
-    component under ``basis``.
-
-    "component" (the study's reading), for a component with a footprint: the junctions'
-    total worn volume over their total footprint (n x the per-junction area), i.e. the mean
-    junction volume (``mean_volume_m3``, rate ``mean_rate_m3_h``) over one junction's
-    footprint: depth = K <L V> t / (3 H A) with <L V> the junctions' mean.  "worst_junction":
-    the worst junction's own depth and hours.  A crowned component keeps its per-junction
-    criterion under both ("per_junction"), as does anything without a footprint."""
-    mean_ok = comp is not None and comp.footprint_area_m2 is not None
-    mean_depth = _mm(geo.depth_from_volume(mean_volume_m3, comp)) if mean_ok else None
-    mean_hours = geo.hours_to_limit(mean_rate_m3_h, comp) if mean_ok else None
-    out = {"mean_depth_mm": mean_depth, "mean_hours": mean_hours}
-    if basis == "component" and mean_ok:
-        return {**out, "applied": "component", "depth_mm": mean_depth, "hours": mean_hours}
-    crowned = comp is not None and comp.crown_radius_m is not None
-    applied = "per_junction" if crowned and basis == "component" else "worst_junction"
-    return {**out, "applied": applied, "depth_mm": worst["wear_depth_mm"],
-            "hours": worst["hours_to_limit"]}
-
-
-def _part_status(name: str, c: dict, service_h: float) -> dict:
-    """Whether the component's worst junction wears deeper than the part, and the warning for
-    a component past its part or without a limit (None when neither)."""
-    part, lim = c["part_size_mm"], c["limit_mm"]
-    d, wj = c["worst_junction_wear_depth_mm"], c["worst_junction"]
-    exceeds = part is not None and d is not None and d > part
-    status = None
-    if exceeds and lim is None:
-        status = (f"{name}: no limit — depth exceeds the part: {d:.3g} mm (junction {wj}) after "
-                  f"{service_h:,.0f} h, part {part:.3g} mm")
-    elif exceeds:
-        h = c["hours_to_limit"]
-        status = (f"{name}: depth {d:.3g} mm (junction {wj}) after {service_h:,.0f} h exceeds "
-                  f"the part ({part:.3g} mm): worn through; its {lim:.3g} mm limit is reached at "
-                  + (f"{h:,.0f} h" if h is not None and math.isfinite(h) else "-"))
-    elif lim is None:
-        dd = c["wear_depth_mm"]
-        status = (f"{name}: no wear limit — depth "
-                  + (f"{dd:.3g} mm" if dd is not None else "unknown")
-                  + f" after {service_h:,.0f} h is not checked against a limit"
-                  + ("" if part is not None else " or a part size"))
-    if lim is not None and part is not None and lim > part:
-        status = ((status + "; ") if status else f"{name}: ") + (
-            f"its limit {lim:.3g} mm is deeper than the part ({part:.3g} mm)")
-    return {"exceeds_part": exceeds if part is not None else None, "status": status}
-
-
-def _interval(basis: str, comps: dict[str, dict], jout: dict[str, dict]) -> dict:
-    """The least hours to limit over the components under ``basis`` and what sets it."""
-    cands = [
-        (c["by_basis"][basis]["hours_to_limit"], n)
-        for n, c in comps.items()
-        if c["by_basis"][basis]["hours_to_limit"] is not None
-    ]
-    if not cands:
-        return {"hours": None, "set_by": None}
-    h, cname = min(cands)
-    c = comps[cname]
-    r = c["by_basis"][basis]
-    jn = c["worst_junction"]
-    j = jout[jn]
-    if r["applied"] == "component":
-        text = (f"component '{cname}' (its {len(c['junctions'])} junctions' total worn volume over "
-                f"their footprint; worst junction '{jn}', group '{j['group']}') reaches its "
-                f"{c['limit_mm']:.3g} mm limit first")
-    else:
-        text = (f"junction '{jn}' (group '{j['group']}', component '{cname}') reaches its "
-                f"{c['limit_mm']:.3g} mm limit first")
-    return {"hours": h, "set_by": {
-        "basis": basis,
-        "applied": r["applied"],
-        "component": cname,
-        "group": j["group"],
-        "junction": jn,
-        "junctions": c["junctions"] if r["applied"] == "component" else [jn],
-        "contacts": j["contacts"],
-        "limit_mm": c["limit_mm"],
-        "wear_depth_mm_at_service_hours": r["wear_depth_mm"],
-        "text": text,
-    }}
 
 
 # --------------------------------------------------------------------------- analysis
@@ -402,7 +296,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         sampled = float(rate_s.mean()) if len(rate_s) else 0.0
         mean_lv = float(means["mean_lv_w"][i])
         mean_ls = float(means["mean_ls_w"][i])
-        exact = _exact_rate(w.law, params, mean_lv, mean_ls)
+        exact = exact_rate(w.law, params, mean_lv, mean_ls)
         method = "exact" if exact is not None else "sampled"
         rel = None
         if exact is not None and exact > 0:
@@ -415,7 +309,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         rate = exact if exact is not None else sampled
         if exact is None and w.law == "archard" and "k_v" in params:
             # orthotropic Archard: exact isotropic rate x the sampled direction factor
-            iso = _exact_rate(w.law, {**params, "k_v": None}, mean_lv, mean_ls)
+            iso = exact_rate(w.law, {**params, "k_v": None}, mean_lv, mean_ls)
             iso_s = float(
                 np.mean(wear_laws.archard(load, rub_uv, slip_uv, {**params, "k_v": None}))
             )
@@ -570,7 +464,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
     for g, jns in gj.items():
         js = [jout[n] for n in jns]
         depths = [j["wear_depth_mm"] for j in js if j["wear_depth_mm"] is not None]
-        worst = _worst_junction({n: jout[n] for n in jns})
+        worst = worst_junction({n: jout[n] for n in jns})
         wj = jout[worst]
         # L, V, L*V of the group: combviz.figures, the one reduction every output shows
         fig = group_figures([{**j, "mean_rubbing_velocity_m_s": j["mean_rubbing_velocity_m_s"]
@@ -601,7 +495,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         comp = design.components.get(next(iter(comps))) if len(comps) == 1 else None
         mean_rate_m3_h = float(np.mean([j["wear_rate_mm3_per_h"] for j in js])) / M3_TO_MM3
         mean_vol_m3 = float(np.mean([j["wear_volume_mm3"] for j in js])) / M3_TO_MM3
-        rd = _reading(basis, comp, mean_vol_m3, mean_rate_m3_h, wj)
+        rd = reading(basis, comp, mean_vol_m3, mean_rate_m3_h, wj)
         gout[g] = {
             "mean_load_n": mean_load,
             "mean_rubbing_velocity_m_s": fig["mean_rubbing_velocity_m_s"],
@@ -638,14 +532,14 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         comp = design.components[cname]
         js = {n: j for n, j in jout.items() if j["component"] == cname}
         n = len(js)
-        worst = _worst_junction(js)
+        worst = worst_junction(js)
         wj = jout[worst]
         vol_m3 = sum(j["wear_volume_mm3"] for j in js.values()) / M3_TO_MM3
         rate_m3_h = sum(j["wear_rate_mm3_per_h"] for j in js.values()) / M3_TO_MM3
         # the component's reading: total worn volume over the component's footprint
         # (n junctions x the per-junction footprint) = mean junction volume over one footprint
-        rd = _reading(basis, comp, vol_m3 / n, rate_m3_h / n, wj)
-        both = {b: _reading(b, comp, vol_m3 / n, rate_m3_h / n, wj) for b in DEPTH_BASES}
+        rd = reading(basis, comp, vol_m3 / n, rate_m3_h / n, wj)
+        both = {b: reading(b, comp, vol_m3 / n, rate_m3_h / n, wj) for b in DEPTH_BASES}
         foot = comp.footprint_area_m2
         c = {
             "limit_mm": _mm(comp.limit_m),
@@ -682,14 +576,14 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             ),
             "note": comp.note,
         }
-        c.update(_part_status(cname, c, service_h))
+        c.update(part_status(cname, c, service_h))
         if c["status"]:
             out.warnings.append(c["status"])
         cout[cname] = c
 
     # ------------------------------------------------------------------ inspection interval
     for b in DEPTH_BASES:
-        out.intervals[b] = _interval(b, cout, jout)
+        out.intervals[b] = interval(b, cout, jout)
     out.depth_basis = basis
     sel = out.intervals[basis]
     out.inspection_interval_h = sel["hours"]

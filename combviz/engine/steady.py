@@ -34,14 +34,16 @@ def steady_check(cyc: np.ndarray, means: dict[str, np.ndarray], contact_names: l
         out.update(steady=False, max_change=None, worst_contact=None, block_cycles=0,
                    note="fewer than 2 complete cycles in the steady window: lengthen the run")
         return out
-    k = max(1, n // 4) if n >= 8 else 1
+    k = max(1, n // 4)  # one cycle below 8
     last, prev = complete[n - k:], complete[n - 2 * k:n - k]
     worst, worst_c = 0.0, None
-    for q, col, ref in (("L*V", K.AC_FNV, means["mean_lv_w"]), ("L", K.AC_FN, means["mean_load_n"])):
-        a = cyc[last, :, col].sum(0) / cyc[last, :, K.AC_N].sum(0)
-        b = cyc[prev, :, col].sum(0) / cyc[prev, :, K.AC_N].sum(0)
-        scale = np.maximum(np.abs(ref), 1e-3 * max(np.abs(ref).max(), 1e-30))
-        ch = np.abs(a - b) / scale
+    for q, col, ref in (("L*V", K.AC_FNV, means["mean_lv_w"]),
+                        ("L", K.AC_FN, means["mean_load_n"])):
+        with np.errstate(invalid="ignore", divide="ignore"):  # a contact with no steps: 0/0
+            a = cyc[last, :, col].sum(0) / cyc[last, :, K.AC_N].sum(0)
+            b = cyc[prev, :, col].sum(0) / cyc[prev, :, K.AC_N].sum(0)
+            scale = np.maximum(np.abs(ref), 1e-3 * max(np.abs(ref).max(), 1e-30))
+            ch = np.abs(a - b) / scale
         ch[~np.isfinite(ch)] = 0.0
         j = int(np.argmax(ch))
         if ch[j] > worst:

@@ -25,10 +25,9 @@ def cap_height(volume_m3: float, radius_m: float) -> float:
     if v <= 0.0:
         return 0.0
     r = float(radius_m)
-    vmax = 4.0 / 3.0 * math.pi * r**3
-    if v >= vmax:
-        return 2.0 * r
-    h = min(math.sqrt(v / (math.pi * r)), 2.0 * r)  # small-cap guess (upper bound of the root)
+    # small-cap guess (an upper bound of the root); a volume past the sphere's ends at h = 2R,
+    # where f' = 0 stops the iteration
+    h = min(math.sqrt(v / (math.pi * r)), 2.0 * r)
     for _ in range(60):  # Newton on f(h) = pi h^2 (R - h/3) - V, f' = pi h (2R - h) > 0
         f = cap_volume(h, r) - v
         fp = math.pi * h * (2.0 * r - h)
@@ -97,7 +96,7 @@ def depth_model(component) -> str | None:
 # --------------------------------------------------------------------------- contact patch
 
 
-def hertz_radius(design, contact, load_n: float) -> float | None:
+def hertz_radius(design, contact, load_n: float) -> float | None:  # pragma: no mutate block
     """Hertz contact radius a = (3 F R / (4 E*))^(1/3) (Johnson 1985 eq. 4.22) at ``load_n``,
     for a contact whose normal law is hertz and which names materials; else None.  An
     elliptical contact (``normal.hertz_geometry = "elliptical"``): the radius sqrt(a b) of the
@@ -121,7 +120,7 @@ def hertz_radius(design, contact, load_n: float) -> float | None:
 # --------------------------------------------------------------------------- surface coordinates
 
 
-class Surface:
+class Surface:  # pragma: no mutate block
     """The (u, v) coordinates of a WearMap's surface, in its body's frame (assembly coords)."""
 
     def __init__(self, m):

@@ -43,8 +43,11 @@ import numpy as np
 
 from combviz.laws._jit import JIT
 
+# The per-contact laws the kernel inlines are compiled by assignment after each definition,
+# not by a decorator: the same compiled function, and mutmut (which skips decorated functions)
+# can mutate them (docs/mutation.md; the mutation run disables numba).
 
-@numba.njit(inline="always", **JIT)
+
 def in_tangent_plane(zx, zy, zz, nx, ny, nz):
     """The stick displacement z turned into the plane normal to n, its length kept (the normal
     turns a little as the bodies move)."""
@@ -56,9 +59,9 @@ def in_tangent_plane(zx, zy, zz, nx, ny, nz):
         s = math.sqrt(z2 / p2)
         px, py, pz = px * s, py * s, pz * s
     return px, py, pz
+in_tangent_plane = numba.njit(inline="always", **JIT)(in_tangent_plane)
 
 
-@numba.njit(inline="always", **JIT)
 def bristle_scalar(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu_k, kt, ct, dt):
     """One step of the bristle law for one contact; returns
     (fx, fy, fz, zx, zy, zz, stick, sx, sy, sz) with s the slip velocity."""
@@ -81,9 +84,9 @@ def bristle_scalar(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu_k, kt
     sy = vy - (nzy - py) / dt
     sz = vz - (nzz - pz) / dt
     return -kt * nzx, -kt * nzy, -kt * nzz, nzx, nzy, nzz, 0.0, sx, sy, sz
+bristle_scalar = numba.njit(inline="always", **JIT)(bristle_scalar)
 
 
-@numba.njit(inline="always", **JIT)
 def coulomb_scalar(vx, vy, vz, fn, mu_k, v_eps):
     """Regularized Coulomb; returns (fx, fy, fz)."""
     v = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -91,17 +94,17 @@ def coulomb_scalar(vx, vy, vz, fn, mu_k, v_eps):
         return 0.0, 0.0, 0.0
     f = mu_k * fn * math.tanh(v / v_eps) / v
     return -f * vx, -f * vy, -f * vz
+coulomb_scalar = numba.njit(inline="always", **JIT)(coulomb_scalar)
 
 
-@numba.njit(inline="always", **JIT)
 def _solve2(a11, a12, a21, a22, b1, b2):
     det = a11 * a22 - a12 * a21
     if det == 0.0:
         return 0.0, 0.0
     return (a22 * b1 - a12 * b2) / det, (a11 * b2 - a21 * b1) / det
+_solve2 = numba.njit(inline="always", **JIT)(_solve2)
 
 
-@numba.njit(inline="always", **JIT)
 def stick_theta(kt, dt, w11, w22):
     """How implicitly the bristle's stick spring is taken, f = -k_t (z + theta dt v+): 0 while
     the stick mode is resolved (omega_t dt = dt sqrt(k_t W) <= 1), else 1 - 1/(omega_t dt)^2:
@@ -109,9 +112,9 @@ def stick_theta(kt, dt, w11, w22):
     as k_t -> infinity."""
     om2 = kt * dt * dt * (w11 + w22)
     return 0.0 if om2 <= 1.0 else 1.0 - 1.0 / om2
+stick_theta = numba.njit(inline="always", **JIT)(stick_theta)
 
 
-@numba.njit(inline="always", **JIT)
 def implicit_friction(coulomb, rigid, z1, z2, v1, v2, f1o, f2o, w11, w12, w21, w22, fn, mu_s, mu_k,
                       kt, ct, v_eps, stuck, dt):
     """One contact's implicit friction force in its tangent basis (t1, t2).
@@ -172,6 +175,7 @@ def implicit_friction(coulomb, rigid, z1, z2, v1, v2, f1o, f2o, w11, w12, w21, w
     if m > limit:  # slides: kinetic friction along the trial force (a projection on the cone)
         return f1 * muk / m, f2 * muk / m, 1.0
     return f1, f2, 0.0
+implicit_friction = numba.njit(inline="always", **JIT)(implicit_friction)
 
 
 def bristle(normal_n, v_rub, normal, state, dt_s, params):

@@ -16,24 +16,27 @@ import numpy as np
 
 from combviz.laws._jit import JIT
 
+# The per-contact laws the kernel inlines are compiled by assignment after each definition,
+# not by a decorator: the same compiled function, and mutmut (which skips decorated functions)
+# can mutate them (docs/mutation.md; the mutation run disables numba).
 
-@numba.njit(inline="always", **JIT)
+
 def linear_scalar(delta, delta_rate, k, c):
     if delta <= 0.0:
         return 0.0
     f = k * delta + c * delta_rate
     return f if f > 0.0 else 0.0
+linear_scalar = numba.njit(inline="always", **JIT)(linear_scalar)
 
 
-@numba.njit(inline="always", **JIT)
 def hertz_scalar(delta, delta_rate, kh, c):
     if delta <= 0.0:
         return 0.0
     f = kh * delta * math.sqrt(delta) + c * delta_rate
     return f if f > 0.0 else 0.0
+hertz_scalar = numba.njit(inline="always", **JIT)(hertz_scalar)
 
 
-@numba.njit(inline="always", **JIT)
 def hertz_series_scalar(delta, delta_rate, kh, ks, c):
     """Hertz contact in series with a linear spring ks (the structure behind it): the force F
     with delta = (F/kh)^(2/3) + F/ks.  Solved for u = F^(1/3), where it is the cubic
@@ -52,6 +55,7 @@ def hertz_series_scalar(delta, delta_rate, kh, ks, c):
         u -= g / (3.0 * u2 / ks + 2.0 * k23 * u)
     f = u * u * u + c * delta_rate
     return f if f > 0.0 else 0.0
+hertz_series_scalar = numba.njit(inline="always", **JIT)(hertz_series_scalar)
 
 
 def linear(delta_m, delta_rate_m_s, params):

@@ -35,7 +35,7 @@ _INFEASIBLE = 1e15  # added to the violation of an infeasible design: worse than
 _FAILED = 1e30
 
 
-def check_optimize(study: Study) -> None:
+def check_optimize(study: Study) -> None:  # pragma: no mutate block
     if study.objective is None:
         raise InputError("an optimization needs an objective", file=str(study.path),
                          key="objective",

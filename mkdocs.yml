@@ -78,4 +78,5 @@ nav:
       - Command line: reference/cli.md
       - Python API: reference/api.md
   - Verification: verification.md
+  - Mutation score: mutation.md
   - Development: development.md

@@ -192,4 +192,4 @@ def test_no_component_reaches_a_limit():
 
 def test_depth_bases():
     assert life.DEPTH_BASES == ("component", "worst_junction")
-    assert np.isclose(life._mm(1.5e-3), 1.5) and life._mm(None) is None
+    assert np.isclose(life.to_mm(1.5e-3), 1.5) and life.to_mm(None) is None

@@ -59,6 +59,7 @@ from combviz.wear.life import (
     interval,
     part_status,
     reading,
+    to_mm,
     worst_junction,
 )
 from combviz.wear.maps import deposit
@@ -196,9 +197,6 @@ def _first_line(doc: str | None) -> str:
     lines = (doc or "").strip().splitlines()
     return lines[0] if lines else ""
 
-
-def _mm(x):
-    return None if x is None else x * 1e3
 
 
 # --------------------------------------------------------------------------- analysis
@@ -352,8 +350,8 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "sampled_rate_mm3_per_h": sampled * 3600.0 * M3_TO_MM3,
             "sampled_rate_rel_diff": rel,
             "wear_volume_mm3": volume * M3_TO_MM3,
-            "wear_depth_mm": _mm(depth),
-            "limit_mm": _mm(comp.limit_m) if comp is not None and comp.limit_m else None,
+            "wear_depth_mm": to_mm(depth),
+            "limit_mm": to_mm(comp.limit_m) if comp is not None and comp.limit_m else None,
             "hours_to_limit": hours,
             "driver": None,  # the junction's, filled below
         }
@@ -403,8 +401,9 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             and depth > comp.crown_radius_m
         ):
             out.warnings.append(
-                f"junction {jn}: worn {_mm(depth):.3g} mm deep, past the crown's "
-                f"hemisphere (R = {_mm(comp.crown_radius_m):.3g} mm): the cap model no longer holds"
+                f"junction {jn}: worn {to_mm(depth):.3g} mm deep, past the crown's "
+                f"hemisphere (R = {to_mm(comp.crown_radius_m):.3g} mm): the cap model no longer "
+                "holds"
             )
         hours = geo.hours_to_limit(rate * 3600.0, comp)
         feat = drv.combine(
@@ -421,12 +420,12 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "mean_lv_w": lv,
             "wear_rate_mm3_per_h": rate * 3600.0 * M3_TO_MM3,
             "wear_volume_mm3": vol * M3_TO_MM3,
-            "wear_depth_mm": _mm(depth),
+            "wear_depth_mm": to_mm(depth),
             "depth_model": geo.depth_model(comp),
-            "limit_mm": _mm(comp.limit_m) if comp is not None and comp.limit_m else None,
+            "limit_mm": to_mm(comp.limit_m) if comp is not None and comp.limit_m else None,
             "hours_to_limit": hours,
             "service_hours": service_h,
-            "part_size_mm": _mm(comp.part_size_m) if comp is not None else None,
+            "part_size_mm": to_mm(comp.part_size_m) if comp is not None else None,
             "exceeds_part": (
                 depth > comp.part_size_m
                 if comp is not None and comp.part_size_m is not None and depth is not None
@@ -542,7 +541,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         both = {b: reading(b, comp, vol_m3 / n, rate_m3_h / n, wj) for b in DEPTH_BASES}
         foot = comp.footprint_area_m2
         c = {
-            "limit_mm": _mm(comp.limit_m),
+            "limit_mm": to_mm(comp.limit_m),
             "limit_source": comp.note,
             "footprint_area_per_junction_m2": foot,
             "footprint_area_m2": n * foot if foot is not None else None,
@@ -551,7 +550,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
                 f"component's footprint is {n} x that" if foot is not None else None
             ),
             "crown_radius_m": comp.crown_radius_m,
-            "part_size_mm": _mm(comp.part_size_m),
+            "part_size_mm": to_mm(comp.part_size_m),
             "depth_model": geo.depth_model(comp),
             "junctions": sorted(js),
             "total_wear_volume_mm3": vol_m3 * M3_TO_MM3,

@@ -16,7 +16,8 @@ from combviz.laws import wear as wear_laws
 from combviz.wear import geometry as geo
 
 
-def _mm(x):
+def to_mm(x):
+    """Metres to millimetres, None kept."""
     return None if x is None else x * 1e3
 
 
@@ -60,7 +61,7 @@ def reading(basis: str, comp, mean_volume_m3: float, mean_rate_m3_h: float, wors
     the worst junction's own depth and hours.  A crowned component keeps its per-junction
     criterion under both ("per_junction"), as does anything without a footprint."""
     mean_ok = comp is not None and comp.footprint_area_m2 is not None
-    mean_depth = _mm(geo.depth_from_volume(mean_volume_m3, comp)) if mean_ok else None
+    mean_depth = to_mm(geo.depth_from_volume(mean_volume_m3, comp)) if mean_ok else None
     mean_hours = geo.hours_to_limit(mean_rate_m3_h, comp) if mean_ok else None
     out = {"mean_depth_mm": mean_depth, "mean_hours": mean_hours}
     if basis == "component" and mean_ok:

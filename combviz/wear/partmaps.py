@@ -35,6 +35,7 @@ import math
 import numpy as np
 
 from combviz.wear.geometry import Surface, cap_height, cap_volume
+from combviz.wear.life import to_mm
 
 # --------------------------------------------------------------------------- crown geometry
 
@@ -189,9 +190,6 @@ AXIS_NAMES = {  # (u, v) of each part's map
 }
 
 
-def _mm(x):
-    return None if x is None else 1e3 * x
-
 
 def _fmt(x, unit="mm", nd=3):
     return "-" if x is None else f"{x:.{nd}g} {unit}"
@@ -311,12 +309,12 @@ def _crown(spec, comp, u, v, p, volume, table) -> dict:
     cu = p["centre_uv_m"][0]
     reach_lo = cu - 0.5 * u_extent <= -0.5 * width
     reach_hi = cu + 0.5 * u_extent >= 0.5 * width
-    shows = (f"{p['junction']}: the crown (R {_fmt(_mm(radius))}) cut flat by the TP bore to "
-             f"{_fmt(_mm(h), nd=4)}: the cap holding the finger's worn volume "
+    shows = (f"{p['junction']}: the crown (R {_fmt(to_mm(radius))}) cut flat by the TP bore to "
+             f"{_fmt(to_mm(h), nd=4)}: the cap holding the finger's worn volume "
              f"({1e9 * volume:.4g} mm³ after {p['service_hours']:,.0f} h)")
     if stroke > 1e-3 * max(rho, 1e-12):
-        shows += (f", swept {_fmt(_mm(stroke))} along the contact's path "
-                  f"(the table's cap height, unswept: {_fmt(_mm(table), nd=4)})")
+        shows += (f", swept {_fmt(to_mm(stroke))} along the contact's path "
+                  f"(the table's cap height, unswept: {_fmt(to_mm(table), nd=4)})")
     else:
         shows += " = the table's depth"
     return {
@@ -331,8 +329,8 @@ def _crown(spec, comp, u, v, p, volume, table) -> dict:
         "angle_deg": (spec.get("angles_deg") or {}).get(p["junction"]),
         "bore_radius_m": spec.get("bore_radius_m"),
         "limit_criterion": ("wear diamond patterns must not touch: the scar reaches the finger's "
-                            f"edges (spans its width w = {_fmt(_mm(width), nd=4)}; at the cap "
-                            f"depth {_fmt(_mm(comp.limit_m), nd=4)})"),
+                            f"edges (spans its width w = {_fmt(to_mm(width), nd=4)}; at the cap "
+                            f"depth {_fmt(to_mm(comp.limit_m), nd=4)})"),
         "limit_reached": bool(reach_lo or reach_hi),
         "edges_reached": {"low_u": bool(reach_lo), "high_u": bool(reach_hi)},
         "scar_share_of_width": u_extent / width,
@@ -351,16 +349,16 @@ def _footprint(spec, comp, u, v, p, volume, table) -> dict:
                         volume_m3=volume)
     part_size = comp.part_size_m if comp.part_size_m is not None else spec.get("part_size_m")
     shows = (f"{p['junction']}: the junction's worn volume ({1e9 * volume:.4g} mm³ after "
-             f"{p['service_hours']:,.0f} h) over its footprint {_fmt(_mm(fu), nd=4)} × "
-             f"{_fmt(_mm(fv), nd=4)}, uniform: "
-             f"V / A = {_fmt(_mm(depth_m), nd=4)} = the table's depth")
+             f"{p['service_hours']:,.0f} h) over its footprint {_fmt(to_mm(fu), nd=4)} × "
+             f"{_fmt(to_mm(fv), nd=4)}, uniform: "
+             f"V / A = {_fmt(to_mm(depth_m), nd=4)} = the table's depth")
     return {
         "_depth": depth, "footprint_m": [fu, fv], "footprint_area_m2": area,
         "uniform_depth_m": depth_m, "part_size_m": part_size,
         "face_u_m": spec.get("face_u_m"), "footprint_what": spec.get("what", ""),
         "part_what": spec.get("part_what") or ("the part's thickness (part_size_m)"
                                                if comp.part_size_m is not None else None),
-        "limit_criterion": (f"depth over the footprint reaches {_fmt(_mm(comp.limit_m), nd=4)}"
+        "limit_criterion": (f"depth over the footprint reaches {_fmt(to_mm(comp.limit_m), nd=4)}"
                             if comp.limit_m else "no limit"),
         "limit_reached": bool(comp.limit_m is not None and depth_m >= comp.limit_m),
         "shows": shows,

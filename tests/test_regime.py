@@ -70,11 +70,7 @@ def _run(session: str, dt: float):
         dur, win = RUNS[session]
         run = d.run.model_copy(update={"dt_s": dt, "duration_s": dur, "ramp_s": 0.05,
                                        "steady_window_s": win, "stop_when_steady": False})
-        sim = Simulation(d, dt_s=dt)
-        try:
-            res = sim.run(run)
-        finally:
-            sim.close()
+        res = simulate(d, run=run)
         # the run took the step it was given (a step not applied would compare a run with itself)
         assert res.dt_s == dt and res.steps == int(round(dur / dt))
         assert res.steady()["steady"], f"{session} at dt {dt}: {res.steady()}"

@@ -43,14 +43,10 @@ HV_PA = 9.80665e6  # 1 HV = 1 kgf/mm^2
 
 def _run(session) -> tuple:
     """(Results, summary dict as summary.json) of a session, run in-process like `combviz run`."""
-    from combviz.engine.sim import Simulation
+    from combviz.engine.sim import simulate
     from combviz.outputs import summary
 
-    sim = Simulation(session.design, dt_s=session.run.dt_s)
-    try:
-        res = sim.run(session.run)
-    finally:
-        sim.close()
+    res = simulate(session.design, run=session.run)
     return res, summary(res, session_name=session.name)
 
 

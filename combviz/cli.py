@@ -215,17 +215,27 @@ def cmd_run(args) -> int:
         lines += [f"  warning: {c['status']}" for c in (summ.get("components") or {}).values()
                   if c.get("status")]
     if groups:
-        head = f"  {'group':<16} {'load N':>9} {'V mm/s':>8} {'L*V W':>9}"
+        # V is the slip (sliding) velocity, Archard's; V_rub the contact points' relative
+        # velocity (elastic stick deflection included); slip % the share of the window slipping;
+        # fret the Mindlin partial-slip energy per cycle of the stuck cycles (beside Archard)
+        head = (f"  {'group':<16} {'load N':>9} {'V mm/s':>8} {'L*V W':>9} {'V_rub mm/s':>10}"
+                f" {'slip %':>6} {'fret uJ/cyc':>11}")
         if wear:
             head += f" {'depth mm':>9} {'worst mm':>9} {'limit mm':>9} {'to limit h':>11} {'driver':>8}"
         lines.append(head)
         from combviz.report._util import fmt as sig
 
         for g, v in groups.items():
-            vel = v.get("mean_rubbing_velocity_m_s")  # None: the group never closes
+            vel = v.get("mean_slip_velocity_m_s")  # None: the group never closes
+            vrub = v.get("mean_rubbing_velocity_m_s")
+            share = v.get("slip_share")
+            fe = v.get("fretting_energy_per_cycle_j")
             row = (f"  {g:<16} {v['mean_load_n']:>9.2f} "
                    f"{'open' if vel is None else f'{1e3 * vel:.3f}':>8} "
-                   f"{v['mean_lv_w']:>9.4g}")
+                   f"{v['mean_lv_w']:>9.4g} "
+                   f"{'open' if vrub is None else f'{1e3 * vrub:.3f}':>10} "
+                   f"{'-' if share is None else f'{100 * share:.1f}':>6} "
+                   f"{'-' if fe is None else f'{1e6 * fe:.4g}':>11}")
             if wear:
                 def f(x, fmt):
                     width = int(fmt.split(".")[0].rstrip(","))

@@ -3,12 +3,17 @@ group, from the contacts' window means -- and the same reduction applied to samp
 (the browser chart), so that a chart's mean over a window is the table's value over it.
 
 * **junction** (the contacts sharing ``junction``; by default a contact alone): load = the sum
-  of its sub-contacts' mean loads, L·V = the sum of their mean L·V, V = L·V / L (the load-
-  weighted rubbing velocity: the speed that, times the load, gives the junction's wear driver).
+  of its sub-contacts' mean loads, L·V = the sum of their mean L·V_slip (``mean_lv_w``: V is
+  the **slip** (sliding) velocity, Archard's V; a stuck contact adds 0),
+  V_slip = L·V / L (``mean_slip_velocity_m_s``, the load-weighted sliding velocity: the speed
+  that, times the load, gives the junction's wear driver).  Beside it, clearly named, the
+  relative velocity of the contact points (elastic stick deflection included, what an
+  accelerometer-level reading gives): ``mean_l_rubbing_v_w`` = sum of L·V_rub and
+  ``mean_rubbing_velocity_m_s`` = L·V_rub / L.
   A junction whose sub-contacts never carry load in the window is **open**: it has no rubbing
   velocity (None), only a gap.
-* **group** (contact ``group``; default the junction): the means over its junctions of L and
-  L·V (an open junction counts with L = L·V = 0: it shares none of the load); V is the mean over
+* **group** (contact ``group``; default the junction): the means over its junctions of L,
+  L·V (= L·V_slip) and L·V_rub (an open junction counts with L = L·V = 0: it shares none of the load); V is the mean over
   its closed junctions (None when every junction is open: the group is open).
 * **contact**: a contact that never carries load in the window is open (``contact_state``):
   the tangential velocity of two surfaces that do not touch is no rubbing velocity, and is
@@ -47,25 +52,31 @@ def contact_state(mean_load_n) -> str:
 def junction_values(names: Sequence[str], groups: Sequence[str], junctions: Sequence[str],
                     mean_load_n, mean_lv_w, mean_ls_w=None) -> dict[str, dict]:
     """Per junction (in first-seen order): group, contacts, open contacts, mean load (sum),
-    mean L·V (sum), V = L·V / L (None when open), slip velocity likewise, state."""
+    state, and from the contacts' mean L·V_rub (``mean_lv_w``, the engine's L·V on the rubbing
+    velocity) and mean L·V_slip (``mean_ls_w``; when None, taken equal to L·V_rub):
+    ``mean_lv_w`` = sum of L·V_slip (the wear driver), ``mean_l_slip_w`` the same,
+    ``mean_l_rubbing_v_w`` = sum of L·V_rub, V_slip = L·V_slip / L and V_rub = L·V_rub / L
+    (None when open)."""
     mean_ls_w = mean_lv_w if mean_ls_w is None else mean_ls_w
     out: dict[str, dict] = {}
     for i, name in enumerate(names):
         j = out.setdefault(junctions[i], {"group": groups[i], "contacts": [],
                                           "open_contacts": [], "mean_load_n": 0.0,
-                                          "mean_lv_w": 0.0, "mean_l_slip_w": 0.0})
+                                          "mean_lv_w": 0.0, "mean_l_slip_w": 0.0,
+                                          "mean_l_rubbing_v_w": 0.0})
         j["contacts"].append(name)
         load = float(mean_load_n[i])
         if is_open(load):
             j["open_contacts"].append(name)
         j["mean_load_n"] += max(load, 0.0)
-        j["mean_lv_w"] += float(mean_lv_w[i])
+        j["mean_lv_w"] += float(mean_ls_w[i])
         j["mean_l_slip_w"] += float(mean_ls_w[i])
+        j["mean_l_rubbing_v_w"] += float(mean_lv_w[i])
     for j in out.values():
         load = j["mean_load_n"]
         closed = not is_open(load)
         j["state"] = CLOSED if closed else OPEN
-        j["mean_rubbing_velocity_m_s"] = j["mean_lv_w"] / load if closed else None
+        j["mean_rubbing_velocity_m_s"] = j["mean_l_rubbing_v_w"] / load if closed else None
         j["mean_slip_velocity_m_s"] = j["mean_l_slip_w"] / load if closed else None
     return out
 
@@ -85,6 +96,8 @@ def combine_junctions(js: Sequence[dict]) -> dict:
         "mean_rubbing_velocity_m_s": vmean("mean_rubbing_velocity_m_s"),
         "mean_lv_w": float(np.mean([j["mean_lv_w"] for j in js])) if js else 0.0,
         "mean_slip_velocity_m_s": vmean("mean_slip_velocity_m_s"),
+        "mean_l_rubbing_v_w": (float(np.mean([j.get("mean_l_rubbing_v_w", j["mean_lv_w"])
+                                              for j in js])) if js else 0.0),
         "junctions": len(js),
         "open_junctions": len(js) - len(closed),
         "contacts": n_contacts,

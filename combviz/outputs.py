@@ -38,6 +38,7 @@ from combviz.engine.sim import ACCURATE_DT_OMEGA, Results, time_step_note
 from combviz.fileio import atomic_write, atomic_write_text, json_safe
 from combviz.motion import group_rubbing_motion
 from combviz.outdir import check_dir, commit_dir, partial_dir
+from combviz.wear.fretting import contact_fretting, group_fretting
 
 
 def has_wear(res: Results) -> bool:
@@ -67,6 +68,7 @@ def contact_rows(res: Results, wear=None) -> list[dict]:
     """One row per contact: window means, plus the wear columns when ``wear`` (a WearResult)
     is given and not empty."""
     m = res.means()
+    frets = contact_fretting(res)
     rows = []
     wrows = None
     if wear is not None and not wear.empty:
@@ -90,8 +92,13 @@ def contact_rows(res: Results, wear=None) -> list[dict]:
             "mean_rubbing_velocity_m_s": (float(m["mean_rubbing_velocity_m_s"][i]) if closed
                                           else None),
             "mean_slip_velocity_m_s": float(m["mean_slip_velocity_m_s"][i]) if closed else None,
-            "mean_lv_w": float(m["mean_lv_w"][i]),
+            # L·V on the slip (sliding) velocity, Archard's; L·V_rub on the contact points'
+            # relative velocity beside it
+            "mean_lv_w": float(m["mean_ls_w"][i]),
             "mean_l_slip_w": float(m["mean_ls_w"][i]),
+            "mean_l_rubbing_v_w": float(m["mean_lv_w"][i]),
+            "slip_share": frets[i]["slip_share"],
+            "fretting_energy_per_cycle_j": frets[i]["fretting_energy_per_cycle_j"],
             "mean_friction_power_w": float(m["mean_friction_power_w"][i]),
             "mean_indentation_m": float(m["mean_indentation_m"][i]),
         }
@@ -134,6 +141,7 @@ def group_means(rows: list[dict]) -> dict[str, dict]:
 
 # the keys of a group that combviz.figures computes (per junction), the same in every output
 FIGURE_KEYS = ("mean_load_n", "mean_rubbing_velocity_m_s", "mean_lv_w", "mean_slip_velocity_m_s",
+               "mean_l_rubbing_v_w", "slip_share", "fretting_energy_per_cycle_j",
                "junctions", "open_junctions", "contacts", "open_contacts", "state",
                "averaged_over")
 
@@ -143,6 +151,9 @@ def table_groups(res: Results, wear=None) -> dict[str, dict]:
     table, the studies): L, V, L·V per junction from ``combviz.figures.group_values``, and, for
     wearing groups, the wear entries of the wear analysis beside them (None for the others)."""
     plain = fg.group_values(res)
+    for g, f in group_fretting(res).items():  # slip share and fretting energy, every group
+        if g in plain:
+            plain[g].update(f)
     if wear is None or wear.empty:
         return plain
     out: dict[str, dict] = {}
@@ -153,7 +164,7 @@ def table_groups(res: Results, wear=None) -> dict[str, dict]:
                       "service_hours": wear.service_hours, "limit_mm": None,
                       "hours_to_limit": None, "driver": None, "wear": False}
         else:
-            out[g] = {**w, **{k: v[k] for k in FIGURE_KEYS}}
+            out[g] = {**w, **{k: v[k] for k in FIGURE_KEYS if k in v}}
     for g, w in wear.groups.items():  # (every wearing group has contacts: kept for safety)
         out.setdefault(g, dict(w))
     return out

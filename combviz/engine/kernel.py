@@ -42,7 +42,10 @@ CO_PA, CO_PB = 19, 22
 NCO = 25
 # window accumulators (acc)
 AC_FN, AC_V, AC_S, AC_FNV, AC_FNS, AC_POW, AC_DELTA, AC_N = 0, 1, 2, 3, 4, 5, 6, 7
-NAC = 8
+# AC_SLIP: the loaded steps with gross slip (slip speed > 0: the friction force at its limit, the
+# stick spring sliding); AC_SLIP / AC_N is the share of the window spent slipping
+AC_SLIP = 8
+NAC = 9
 # springs
 SP_PA, SP_PB, SP_K, SP_C, SP_L0, SP_PRE, SP_AX = 0, 3, 6, 9, 12, 13, 14  # SP_AX: 9 values
 NSP = 23
@@ -489,6 +492,8 @@ def _accumulate_vals(acc, cyc, icyc, i, fn, v, s, pw, d):
     acc[i, AC_POW] += pw
     acc[i, AC_DELTA] += d
     acc[i, AC_N] += 1.0
+    slid = 1.0 if (s > 0.0 and fn > 0.0) else 0.0  # an open contact neither sticks nor slips
+    acc[i, AC_SLIP] += slid
     if icyc >= 0:  # the same sums per cycle (a run that stops when steady keeps its last cycles)
         cyc[icyc, i, AC_FN] += fn
         cyc[icyc, i, AC_V] += v
@@ -498,6 +503,7 @@ def _accumulate_vals(acc, cyc, icyc, i, fn, v, s, pw, d):
         cyc[icyc, i, AC_POW] += pw
         cyc[icyc, i, AC_DELTA] += d
         cyc[icyc, i, AC_N] += 1.0
+        cyc[icyc, i, AC_SLIP] += slid
 
 
 @numba.njit(inline="always", **JIT)

@@ -89,6 +89,8 @@ class Results:
     interrupted: bool = False
     stability: list[tuple[str, float]] = field(default_factory=list)
     stop: dict | None = None  # a run that stopped when steady: when, the block changes
+    # (nc, NCP) the kernel's contact parameters (K.CP_*: Mindlin coefficient, mu_s, ...)
+    contact_params: np.ndarray | None = None
 
     # ----------------------------------------------------------------- contact views
     def _col(self, col: int, width: int = 1) -> np.ndarray:
@@ -164,6 +166,9 @@ class Results:
             "mean_ls_w": a[:, K.AC_FNS] / n,
             "mean_friction_power_w": a[:, K.AC_POW] / n,
             "mean_indentation_m": a[:, K.AC_DELTA] / n,
+            # share of the window's steps with gross slip under load
+            "slip_share": (a[:, K.AC_SLIP] / n if a.shape[1] > K.AC_SLIP
+                           else np.full(a.shape[0], np.nan)),
         }
 
     def steady(self) -> dict:
@@ -899,7 +904,7 @@ class Simulation:
             loads=loads[:k], acc=acc, cycles=cycles,
             window_start_s=t_win, t_end_s=self.t, cycle_s=cycle, steps=self.step_index,
             wall_s=wall, interrupted=interrupted, stability=list(self.world.stability),
-            stop=stop,
+            stop=stop, contact_params=self.world.arrays["cp"].copy(),
         )
 
     def _stop_window(self, run: Run, t_win: float, cycle: float):

@@ -9,7 +9,7 @@ Signature of every wear law (built-in or registered)::
   the contact point) in the wearing surface's own tangent axes (u, v);
 * ``slip_velocity_uv`` (n, 2) m/s: the slip (true sliding) velocity in the same axes;
 * ``params``: the contact's wear parameters as scalars: ``k``, ``k_v`` (only when given),
-  ``hardness_pa``, ``velocity`` ("rubbing" or "slip"), ``mu`` (the contact's kinetic friction
+  ``hardness_pa``, ``velocity`` ("slip", the default, or "rubbing" as an opt-in), ``mu`` (the contact's kinetic friction
   coefficient unless set) and every entry of the contact's ``wear.params`` table.
 
 The (u, v) axes are those of the contact's wear map (its body's frame, following the body);
@@ -20,7 +20,7 @@ scalar) is accepted as speeds (m/s) instead of (n, 2) vectors; the direction-dep
 
 Archard, in the form of the GE combustor study (reference data "Wear"):
 dW/dt = K L V / (3 H), K the dimensionless wear coefficient of the material pair and wear
-type, L the load (N), V the rubbing speed (m/s), H the hardness at the body temperature (Pa).
+type, L the load (N), V the sliding (slip) speed (m/s), H the hardness at the body temperature (Pa).
 Many modern texts omit the 3 (dW/dt = K L V / H): a K taken from them is 3x off for this form.
 """
 
@@ -52,8 +52,11 @@ def _speed(v) -> np.ndarray:
 
 
 def _chosen(params, rubbing, slip):
-    """The velocity the law uses: ``params['velocity']`` = 'rubbing' (default) or 'slip'."""
-    which = params.get("velocity", "rubbing")
+    """The velocity the law uses: ``params['velocity']`` = 'slip' (default: the sliding
+    velocity; a stuck contact does not wear) or 'rubbing' (an explicit opt-in: the relative
+    velocity of the contact points, which includes the elastic deflection of stick springs and
+    is therefore not sliding; the wear analysis flags it)."""
+    which = params.get("velocity", "slip")
     if which not in ("rubbing", "slip"):
         raise ValueError(f"wear velocity must be 'rubbing' or 'slip', got {which!r}")
     return slip if which == "slip" else rubbing
@@ -75,8 +78,10 @@ def archard(load_n, rubbing_velocity_uv, slip_velocity_uv, params):
     """Archard's law in the study's form: dW/dt = K L V / (3 H)  (m^3/s, shape (n,)).
 
     load_n (n,) N; rubbing_velocity_uv, slip_velocity_uv (n, 2) m/s in the wearing surface's
-    (u, v) axes (speeds = norms; 1-D speeds also accepted); V is the rubbing speed, or the slip
-    speed with ``params['velocity'] = 'slip'``.
+    (u, v) axes (speeds = norms; 1-D speeds also accepted); V is the slip (sliding) speed, or
+    the rubbing speed with the opt-in ``params['velocity'] = 'rubbing'``.  A contact stuck over
+    the window has V_slip = 0 and no Archard wear: the elastic deflection of its stick spring
+    is not sliding.
     params: ``k`` (-) the wear coefficient (along u when orthotropic), ``hardness_pa`` H (Pa),
     optional ``k_v`` (-): orthotropic coefficient K(theta) = k cos^2(theta) + k_v sin^2(theta),
     theta the angle of the chosen velocity from the u axis (composites; needs (n, 2) vectors).
@@ -115,8 +120,8 @@ def abrasive(load_n, rubbing_velocity_uv, slip_velocity_uv, params):
     the full projected circle of each cone (E. Rabinowicz, *Friction and Wear of Materials*,
     1965; some texts take only the front half of the circle, 2 tan(theta)/pi).  Typical
     theta: a few degrees for ground surfaces.  No factor 3.
-    load_n (n,) N; velocities (n, 2) m/s in (u, v) (V = rubbing speed, or slip speed with
-    ``velocity = 'slip'``); params: ``roughness_angle_rad`` (or ``roughness_angle_deg``) or
+    load_n (n,) N; velocities (n, 2) m/s in (u, v) (V = slip speed, or rubbing speed with the
+    opt-in ``velocity = 'rubbing'``); params: ``roughness_angle_rad`` (or ``roughness_angle_deg``) or
     ``k_abr`` (-) (else ``k``), ``hardness_pa`` H of the abraded surface (Pa).
     """
     v = _chosen(params, rubbing_velocity_uv, slip_velocity_uv)

@@ -25,9 +25,17 @@ from ._util import (
 # (summary key, CSV quantity, CSV unit, SI -> CSV unit, markdown formatter, words for +/-)
 GROUP_QUANTITIES = [
     ("mean_load_n", "mean_load", "N", 1.0, load_dual, ("higher load", "lower load")),
+    ("mean_slip_velocity_m_s", "mean_slip_velocity", "mm/s", 1e3, velocity_dual,
+     ("faster sliding", "slower sliding")),
     ("mean_rubbing_velocity_m_s", "mean_rubbing_velocity", "mm/s", 1e3, velocity_dual,
      ("faster rubbing", "slower rubbing")),
+    # L·V on the slip velocity (Archard's V); the rubbing velocity above is the contact points'
+    # relative velocity, elastic stick deflection included
     ("mean_lv_w", "lv", "W", 1.0, lv_dual, ("more wear", "less wear")),
+    ("slip_share", "slip_share", "%", 100.0, lambda x: DASH if x is None else f"{100 * x:.1f} %",
+     ("more slipping", "less slipping")),
+    ("fretting_energy_per_cycle_j", "fretting_energy_per_cycle", "uJ", 1e6,
+     lambda x: DASH if x is None else f"{1e6 * x:.4g} µJ", ("more fretting", "less fretting")),
     ("hours_to_limit", "hours_to_limit", "h", 1.0, fmt_hours,
      ("longer to the limit", "sooner to the limit")),
 ]
@@ -122,8 +130,11 @@ def comparison_rows(a: dict, b: dict) -> list[dict]:
     return rows
 
 
-_MD_QUANTITY = {"mean_load": "mean load", "mean_rubbing_velocity": "mean rubbing velocity",
-                "lv": "L·V", "hours_to_limit": "hours to limit"}
+_MD_QUANTITY = {"mean_load": "mean load", "mean_slip_velocity": "mean slip velocity",
+                "mean_rubbing_velocity": "mean rubbing velocity (relative, elastic included)",
+                "lv": "L·V_slip", "slip_share": "share of the window slipping",
+                "fretting_energy_per_cycle": "fretting energy per cycle",
+                "hours_to_limit": "hours to limit"}
 
 
 def _pct_md(p) -> str:
@@ -181,7 +192,7 @@ def comparison_markdown(rows: list[dict], a: dict, b: dict, name_a: str, name_b:
 
 # the ensemble's paired-change entry of each compared quantity: (key in the block's groups,
 # SI -> CSV unit); see combviz.studies.ensemble.paired_block
-_ENSEMBLE_KEYS = {"mean_load": ("load_n", 1.0),
+_ENSEMBLE_KEYS = {"mean_load": ("load_n", 1.0), "mean_slip_velocity": ("slip_velocity_m_s", 1e3),
                   "mean_rubbing_velocity": ("rubbing_velocity_m_s", 1e3), "lv": ("lv_w", 1.0)}
 _WORDS = {q[1]: q[5] for q in GROUP_QUANTITIES}
 _WORDS["inspection_interval"] = ("longer interval", "shorter interval")

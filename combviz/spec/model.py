@@ -507,14 +507,15 @@ class WearSpec(Strict):
     different one along v: orthotropic, which needs the ``map`` for its axes); ``side`` the
     body whose surface wears (its material gives the hardness at ``temperature_k``, which
     accepts "800 degC"); ``hardness_pa`` overrides the material; ``velocity`` which speed the
-    law uses; ``component`` the part whose wear limit applies; ``params`` extra law
+    law uses: "slip" (default, the sliding velocity) or "rubbing" (opt-in, flagged in the
+    outputs: the contact points' relative velocity, elastic deflection included); ``component`` the part whose wear limit applies; ``params`` extra law
     parameters (abrasive: ``roughness_angle_rad`` or ``k_abr``; friction_energy:
     ``alpha_m3_per_j``, optional ``mu``)."""
 
     law: str = "archard"
     k: Q("", ge=0, le=1) = 5e-4
     k_v: Q("", ge=0, le=1) | None = None
-    velocity: Literal["rubbing", "slip"] = "rubbing"
+    velocity: Literal["rubbing", "slip"] = "slip"
     side: Literal["a", "b"] = "a"
     component: str = ""
     temperature_k: TemperatureK | None = None

@@ -389,7 +389,9 @@ def _interval(figs: dict) -> tuple[float | None, str | None]:
 
 def _group_vals(figs: dict, g: str) -> dict:
     v = ((figs.get("groups") or {}).get(g) or {}) if not figs.get("error") else {}
-    return {"load_n": _num(v.get("load_n")), "v": _num(v.get("rubbing_velocity_m_s")),
+    # V: the slip (sliding) velocity, Archard's (older stores without it: the rubbing one)
+    vs = v.get("slip_velocity_m_s", v.get("rubbing_velocity_m_s"))
+    return {"load_n": _num(v.get("load_n")), "v": _num(vs),
             "lv": _num(v.get("lv_w"))}
 
 

@@ -7,8 +7,12 @@ Targets file (TOML)::
 
     [targets.nozzle_liner]            # a contact group of the design
     mean_load_n = "36.5 lbf"
-    mean_rubbing_velocity_m_s = "0.091 in/s"
-    weights = { mean_rubbing_velocity_m_s = 2.0 }   # optional, default 1
+    mean_slip_velocity_m_s = "0.091 in/s"   # the study's "mean rubbing velocity" (its Archard V)
+    weights = { mean_slip_velocity_m_s = 2.0 }   # optional, default 1
+    # quantities: mean_load_n; mean_slip_velocity_m_s (the model's L*V_slip / L per junction,
+    # the sliding velocity Archard's law takes); mean_rubbing_velocity_m_s (the model's
+    # relative velocity of the contact points, elastic stick deflection included: an
+    # accelerometer-level reading, not a wear velocity)
 
     [accelerometers.liner_aft_z]      # an accelerometer of the design: a test's channel
     rms_m_s2 = "0.8 g"                  # RMS of its fluctuation over the steady window
@@ -102,12 +106,14 @@ from combviz.studies.evaluate import session_with as _session_with
 from combviz.studies.study import get_by_path
 from combviz.units import to_si
 
-QUANTITIES = {"mean_load_n": "N", "mean_rubbing_velocity_m_s": "m/s"}
+QUANTITIES = {"mean_load_n": "N", "mean_slip_velocity_m_s": "m/s",
+              "mean_rubbing_velocity_m_s": "m/s"}
 # of an accelerometer ([accelerometers.NAME] in a targets file): combviz.correlate.signals
 ACCEL_QUANTITIES = {"rms_m_s2": "m/s**2", "peak_frequency_hz": "Hz",
                     "peak_amplitude_m_s2": "m/s**2"}
 # how the command prints each quantity: (factor from SI, unit)
-DISPLAY = {"mean_load_n": (1.0, "N"), "mean_rubbing_velocity_m_s": (1e3, "mm/s"),
+DISPLAY = {"mean_load_n": (1.0, "N"), "mean_slip_velocity_m_s": (1e3, "mm/s"),
+           "mean_rubbing_velocity_m_s": (1e3, "mm/s"),
            "rms_m_s2": (1.0, "m/s²"), "peak_frequency_hz": (1.0, "Hz"),
            "peak_amplitude_m_s2": (1.0, "m/s²")}
 PARAMETER_KEYS = ("min", "max", "initial", "log", "unit", "keys", "prior", "prior_min",

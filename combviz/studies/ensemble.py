@@ -57,7 +57,8 @@ SIGNIFICANT_PCT = 0.5
 # (point_figures group key, short label, SI -> display unit, unit)
 QUANTITIES = [
     ("load_n", "load L", 1.0, "N"),
-    ("rubbing_velocity_m_s", "velocity V", 1e3, "mm/s"),
+    ("slip_velocity_m_s", "slip velocity V", 1e3, "mm/s"),
+    ("rubbing_velocity_m_s", "rubbing velocity (relative)", 1e3, "mm/s"),
     ("lv_w", "L*V", 1.0, "W"),
 ]
 INTERVAL_KEY = "inspection_interval_h"
@@ -487,6 +488,7 @@ def compare_lines(block: dict) -> list[str]:
 
     words = {q[0]: q[5] for q in GROUP_QUANTITIES}
     words["rubbing_velocity_m_s"] = words["mean_rubbing_velocity_m_s"]
+    words["slip_velocity_m_s"] = words["mean_slip_velocity_m_s"]
     words["load_n"], words["lv_w"] = words["mean_load_n"], words["mean_lv_w"]
     n = block["evaluated"]
     lines = [f"  ensemble: paired change B vs A over {n} of {block['members']} members of "

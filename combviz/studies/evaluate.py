@@ -83,8 +83,8 @@ def session_with(session_path: str | Path, overrides: dict, run: dict | None = N
 
 
 def group_values(res) -> dict[str, dict]:
-    """Per group: mean over junctions of junction load (sum over sub-contacts), L*V (sum) and
-    rubbing velocity (L*V / L, None for an open group): ``combviz.figures.group_values``, the
+    """Per group: mean over junctions of junction load (sum over sub-contacts), L*V_slip (sum)
+    and slip velocity (L*V_slip / L, None for an open group), rubbing velocity beside it: ``combviz.figures.group_values``, the
     figures every output shows."""
     from combviz.figures import group_values as figures_group_values
 
@@ -106,7 +106,10 @@ def point_figures(res, wear) -> dict:
     (both bases) and what sets it; the steady-window check."""
     groups: dict[str, dict] = {}
     for g, v in group_values(res).items():
+        # lv_w is L·V_slip (Archard's V, the sliding velocity); the rubbing velocity (relative,
+        # elastic stick deflection included) beside it
         groups[g] = {"lv_w": v["mean_lv_w"], "load_n": v["mean_load_n"],
+                     "slip_velocity_m_s": v["mean_slip_velocity_m_s"],
                      "rubbing_velocity_m_s": v["mean_rubbing_velocity_m_s"]}
     components: dict[str, dict] = {}
     out: dict[str, Any] = {"groups": groups, "components": components,

@@ -481,14 +481,16 @@ def quantity(figs: dict, name: str, groups: list[str] | None = None) -> float | 
 
 
 QUANTITY_HELP = ("inspection_interval_h, max_lv_w, max_wear_rate_mm3_per_h, min_hours_to_limit, "
-                 "max_depth_ratio, groups.GROUP.(lv_w|load_n|rubbing_velocity_m_s|"
+                 "max_depth_ratio, groups.GROUP.(lv_w|load_n|slip_velocity_m_s|"
+                 "rubbing_velocity_m_s|"
                  "wear_rate_mm3_per_h|wear_depth_mm|hours_to_limit), "
                  "components.COMPONENT.(hours_to_limit|wear_depth_mm|"
                  "worst_junction_hours_to_limit|worst_junction_wear_depth_mm)")
 
 _AGGREGATES = {"inspection_interval_h", "max_lv_w", "max_wear_rate_mm3_per_h",
                "min_hours_to_limit", "max_depth_ratio"}
-_GROUP_Q = {"lv_w", "load_n", "rubbing_velocity_m_s", "wear_rate_mm3_per_h", "wear_depth_mm",
+_GROUP_Q = {"lv_w", "load_n", "slip_velocity_m_s", "rubbing_velocity_m_s", "wear_rate_mm3_per_h",
+            "wear_depth_mm",
             "max_wear_depth_mm", "limit_mm", "hours_to_limit"}
 _COMP_Q = {"hours_to_limit", "wear_depth_mm", "limit_mm", "worst_junction_wear_depth_mm",
            "worst_junction_hours_to_limit"}

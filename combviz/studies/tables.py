@@ -20,7 +20,8 @@ from pathlib import Path
 
 from combviz.fileio import atomic_write, atomic_write_text, json_safe
 
-GROUP_QUANTITIES = ["lv_w", "load_n", "rubbing_velocity_m_s", "wear_rate_mm3_per_h",
+GROUP_QUANTITIES = ["lv_w", "load_n", "slip_velocity_m_s", "rubbing_velocity_m_s",
+                    "wear_rate_mm3_per_h",
                     "wear_depth_mm", "max_wear_depth_mm", "limit_mm", "hours_to_limit"]
 COMPONENT_QUANTITIES = ["hours_to_limit", "wear_depth_mm", "limit_mm",
                         "worst_junction_hours_to_limit", "worst_junction_wear_depth_mm"]

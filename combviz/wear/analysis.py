@@ -51,6 +51,7 @@ from combviz.figures import combine_junctions as group_figures
 from combviz.laws import registry
 from combviz.laws import wear as wear_laws
 from combviz.wear import driver as drv
+from combviz.wear import fretting as fret
 from combviz.wear import geometry as geo
 from combviz.wear.hardness import DEFAULT_HARDNESS_PA, DEFAULT_HARDNESS_SOURCE, resolve_hardness
 from combviz.wear.life import (
@@ -222,7 +223,18 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         "excitation_source": f_exc_src,
         "rate": (
             "time mean over the steady window; built-in isotropic laws use the engine's exact "
-            "every-step mean of L*V (or L*V_slip), others the sampled series"
+            "every-step mean of L*V_slip (or L*V_rub where a contact opts in with "
+            "wear.velocity = 'rubbing'), others the sampled series"
+        ),
+        "velocity": (
+            "Archard's V is the slip (sliding) velocity: a contact stuck over the window has "
+            "no Archard wear; the elastic deflection of a stick spring is not rubbing. The "
+            "contact points' relative velocity is reported beside it as the rubbing velocity "
+            "(mean_rubbing_velocity_m_s, mean_l_rubbing_v_w)"
+        ),
+        "fretting": (
+            "partial slip of stuck Hertz contacts, reported separately as Mindlin-Deresiewicz "
+            "energy per cycle (fretting_energy_per_cycle_j), never added to Archard"
         ),
         "driver_rule": drv.RULE,
     }
@@ -238,6 +250,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
     window_s = float(t[-1] - t[0]) if len(t) > 1 else 0.0
     dt_sample = float(np.median(np.diff(t))) if len(t) > 1 else res.dt_s
     means = res.means()
+    frets = fret.contact_fretting(res)
     frames = _Frames(res, mask)
     load_all = res.load_n[mask]
     rub_all = res.rubbing_velocity_m_s[mask]
@@ -292,8 +305,13 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         except (KeyError, ValueError) as exc:
             raise InputError(f"wear law '{w.law}' failed: {exc}", key=key) from None
         sampled = float(rate_s.mean()) if len(rate_s) else 0.0
-        mean_lv = float(means["mean_lv_w"][i])
-        mean_ls = float(means["mean_ls_w"][i])
+        mean_lv = float(means["mean_lv_w"][i])  # L*V_rub: the contact points' relative velocity
+        mean_ls = float(means["mean_ls_w"][i])  # L*V_slip: the sliding velocity
+        if w.velocity == "rubbing":
+            out.warnings.append(
+                f"{name}: {key}.velocity = 'rubbing' (opt-in): its Archard V is the relative "
+                "velocity of the contact points, which counts the elastic deflection of a stuck "
+                "contact as rubbing; its L*V and wear are not from sliding")
         exact = exact_rate(w.law, params, mean_lv, mean_ls)
         method = "exact" if exact is not None else "sampled"
         rel = None
@@ -337,8 +355,18 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "mean_load_n": float(means["mean_load_n"][i]),
             "mean_rubbing_velocity_m_s": float(means["mean_rubbing_velocity_m_s"][i]),
             "mean_slip_velocity_m_s": float(means["mean_slip_velocity_m_s"][i]),
-            "mean_lv_w": mean_lv,
+            # L*V as the wear law takes it: on the slip velocity unless the contact opts in to
+            # the rubbing velocity (flagged in "wear_velocity" and a warning)
+            "mean_lv_w": mean_lv if w.velocity == "rubbing" else mean_ls,
             "mean_l_slip_w": mean_ls,
+            "mean_l_rubbing_v_w": mean_lv,
+            "wear_velocity": w.velocity,
+            # beside Archard, never added to it: gross-slip share and Mindlin partial slip
+            "slip_share": frets[i]["slip_share"],
+            "fretting_energy_per_cycle_j": frets[i]["fretting_energy_per_cycle_j"],
+            "fretting_power_w": frets[i]["fretting_power_w"],
+            "fretting_q_amplitude_n": frets[i]["fretting_q_amplitude_n"],
+            "stuck_cycles": frets[i]["stuck_cycles"],
             "k": w.k,
             "k_v": w.k_v,
             "hardness_pa": hard.value_pa,
@@ -361,7 +389,9 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "rate_s": rate_s,
             "volume": volume,
             "load": load,
-            "feat": drv.velocity_features(t, rub_all[:, i], f_exc),
+            # the driver (load- or velocity-driven) reads the velocity the wear law uses
+            "feat": drv.velocity_features(
+                t, rub_all[:, i] if w.velocity == "rubbing" else slip_all[:, i], f_exc),
             "map_body": map_body,
             "surf": surf,
             "map_points": map_pts,
@@ -389,8 +419,9 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         cname = comps[0] if comps else ""
         comp = design.components.get(cname) if cname else None
         load = sum(s["mean_load_n"] for s in subs)
-        lv = sum(s["mean_lv_w"] for s in subs)
+        lv = sum(s["mean_lv_w"] for s in subs)  # the wear driver (L*V_slip unless opted in)
         ls = sum(s["mean_l_slip_w"] for s in subs)
+        lr = sum(s["mean_l_rubbing_v_w"] for s in subs)
         rate = sum(s["wear_rate_m3_s"] for s in subs)
         vol = sum(s["wear_volume_mm3"] for s in subs) / M3_TO_MM3
         depth = geo.depth_from_volume(vol, comp)
@@ -415,9 +446,15 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "component": cname,
             "contacts": [s["contact"] for s in subs],
             "mean_load_n": load,
-            "mean_rubbing_velocity_m_s": lv / load if load > 0 else 0.0,
+            "mean_rubbing_velocity_m_s": lr / load if load > 0 else 0.0,
             "mean_slip_velocity_m_s": ls / load if load > 0 else 0.0,
+            "mean_wear_velocity_m_s": lv / load if load > 0 else 0.0,
             "mean_lv_w": lv,
+            "mean_l_slip_w": ls,
+            "mean_l_rubbing_v_w": lr,
+            "wear_velocity": ("rubbing" if any(s["wear_velocity"] == "rubbing" for s in subs)
+                              else "slip"),
+            **fret.combine([s for s in subs if s["mean_load_n"] > 0] or subs),
             "wear_rate_mm3_per_h": rate * 3600.0 * M3_TO_MM3,
             "wear_volume_mm3": vol * M3_TO_MM3,
             "wear_depth_mm": to_mm(depth),
@@ -435,13 +472,13 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         }
     # driver: medians over wearing junctions
     loads = np.array([j["mean_load_n"] for j in jout.values()])
-    speeds = np.array([j["mean_rubbing_velocity_m_s"] for j in jout.values()])
+    speeds = np.array([j["mean_wear_velocity_m_s"] for j in jout.values()])
     amps = np.array([j["_feat"]["amplitude_m"] for j in jout.values()])
     med_l, med_v, med_a = float(np.median(loads)), float(np.median(speeds)), float(np.median(amps))
     for j in jout.values():
         d = drv.classify(
             j["mean_load_n"],
-            j["mean_rubbing_velocity_m_s"],
+            j["mean_wear_velocity_m_s"],
             j["_feat"],
             median_load_n=med_l,
             median_speed_m_s=med_v,
@@ -499,6 +536,10 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "mean_load_n": mean_load,
             "mean_rubbing_velocity_m_s": fig["mean_rubbing_velocity_m_s"],
             "mean_lv_w": mean_lv,
+            "mean_l_rubbing_v_w": fig["mean_l_rubbing_v_w"],
+            "wear_velocity": ("rubbing" if any(j["wear_velocity"] == "rubbing" for j in js)
+                              else "slip"),
+            **fret.group(js),
             "wear_rate_mm3_per_h": float(np.mean([j["wear_rate_mm3_per_h"] for j in js])),
             "wear_depth_mm": rd["depth_mm"],
             "service_hours": service_h,

@@ -68,9 +68,12 @@ def test_per_junction_definition_from_the_contacts_csv(run):
     junctions: dict[str, dict] = {}
     for r in rows:
         j = junctions.setdefault(r["junction"] or r["contact"], {"group": r["group"], "l": 0.0,
-                                                                 "lv": 0.0})
+                                                                 "lv": 0.0, "lrub": 0.0})
         j["l"] += float(r["mean_load_n"])
         j["lv"] += float(r["mean_lv_w"])
+        j["lrub"] += float(r["mean_l_rubbing_v_w"])
+        # L·V in the tables is L·V_slip: the contact's mean load times slip speed
+        assert float(r["mean_lv_w"]) == pytest.approx(float(r["mean_l_slip_w"]), rel=1e-12)
     groups: dict[str, list] = {}
     for j in junctions.values():
         groups.setdefault(j["group"], []).append(j)
@@ -80,7 +83,9 @@ def test_per_junction_definition_from_the_contacts_csv(run):
         assert s["mean_load_n"] == pytest.approx(np.mean([j["l"] for j in js]), rel=1e-5), g
         assert s["mean_lv_w"] == pytest.approx(np.mean([j["lv"] for j in js]), rel=1e-5), g
         closed = [j["lv"] / j["l"] for j in js if j["l"] > 0]
-        assert s["mean_rubbing_velocity_m_s"] == pytest.approx(np.mean(closed), rel=1e-5), g
+        assert s["mean_slip_velocity_m_s"] == pytest.approx(np.mean(closed), rel=1e-5), g
+        rub = [j["lrub"] / j["l"] for j in js if j["l"] > 0]
+        assert s["mean_rubbing_velocity_m_s"] == pytest.approx(np.mean(rub), rel=1e-5), g
     # the liner stops: 3 junctions of 4 contacts, 9 of them never touch
     st = run.summary["groups"]["liner_stops"]
     assert (st["junctions"], st["contacts"], st["open_contacts"]) == (3, 12, 9)

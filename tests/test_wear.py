@@ -162,12 +162,14 @@ def test_archard_reference_depths():
     params = {"k": 5e-4, "hardness_pa": 0.78e9}
     load = np.array([162.6])
     v = NOZZLE_LV_W / 162.6
-    rate = laws.archard(load, np.array([[v * 0.6, v * 0.8]]), np.zeros((1, 2)), params)[0]
+    # the study's V is the sliding velocity: given as the slip (the rubbing velocity, here 0, is
+    # not used by default)
+    rate = laws.archard(load, np.zeros((1, 2)), np.array([[v * 0.6, v * 0.8]]), params)[0]
     nozzle = Component(footprint_area_m2=0.0127 * 0.1016)
     d = depth_from_volume(rate * 8000 * HOUR, nozzle)
     assert d == pytest.approx(1.78e-3, rel=0.01)
     rate = laws.archard(
-        np.array([75.7]), np.array([[SEAL_LV_W / 75.7, 0.0]]), np.zeros((1, 2)), params
+        np.array([75.7]), np.zeros((1, 2)), np.array([[SEAL_LV_W / 75.7, 0.0]]), params
     )[0]
     d = depth_from_volume(rate * 8000 * HOUR, Component(footprint_area_m2=(0.2 * IN) * (7.5 * IN)))
     # published 0.034 in = 0.86 mm; with the rounded H = 0.78 GPa it is 0.884 mm

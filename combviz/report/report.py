@@ -249,7 +249,9 @@ def _group_sections(summary: dict) -> list[str]:
         return f"**{group_label(g)}** ◀" if g == setter else group_label(g)
 
     loads = [[name(g), _contacts_cell(d), load_dual(d.get("mean_load_n")),
-              _velocity_cell(d), lv_dual(d.get("mean_lv_w")), d.get("driver") or DASH]
+              _velocity_cell(d), lv_dual(d.get("mean_lv_w")),
+              _velocity_cell(d, "mean_rubbing_velocity_m_s"), _share_cell(d.get("slip_share")),
+              _fretting_cell(d.get("fretting_energy_per_cycle_j")), d.get("driver") or DASH]
              for g, d in groups.items()]
     hrs = fmt_hours(service) if service is not None else "service"
     wear = []
@@ -264,10 +266,18 @@ def _group_sections(summary: dict) -> list[str]:
            "Time means over the steady window, per junction (a junction's load and L·V are the "
            "sums over its sub-contacts, its V = L·V / L) and averaged over the group's junctions, "
            "as in every other output of this run. A contact that never touches in the window is "
-           "*open*: it has no rubbing velocity. L·V is the wear driver under Archard's law "
-           "(wear rate = K·L·V / 3H). ◀ marks the group that sets the inspection interval.", "",
-           md_table(["group", "contacts", "mean load", "mean rubbing velocity", "L·V",
-                     "driver"], [[c if c is not None else DASH for c in r] for r in loads]),
+           "*open*: it has no velocity. V is the **slip** (sliding) velocity and L·V = L·V_slip "
+           "is the wear driver under Archard's law (wear rate = K·L·V / 3H): a contact stuck "
+           "over the window has none. The rubbing velocity is the relative velocity of the "
+           "contact points (a stuck contact's elastic deflection included: what an "
+           "accelerometer-level reading gives), shown beside it, never used for wear. *Slipping* "
+           "is the share of the window's steps with gross slip; *fretting* the Mindlin–"
+           "Deresiewicz energy dissipated per cycle by partial slip inside the stuck Hertz "
+           "contacts (per junction, mean over the junctions; reported beside Archard, not added "
+           "to it). ◀ marks the group that sets the inspection interval.", "",
+           md_table(["group", "contacts", "mean load", "mean slip velocity V", "L·V",
+                     "mean rubbing velocity", "slipping", "fretting per cycle", "driver"],
+                    [[c if c is not None else DASH for c in r] for r in loads]),
            f"Wear extrapolated to {hrs}:", "",
            md_table(["group", "wear rate", f"depth after {hrs}", "worst junction depth",
                      "depth limit", "hours to limit"], wear),
@@ -301,8 +311,18 @@ def _contacts_cell(d: dict) -> str:
     return f"{n} ({k} open)" if k else str(n)
 
 
-def _velocity_cell(d: dict) -> str:
-    v = d.get("mean_rubbing_velocity_m_s")
+def _share_cell(x) -> str:
+    x = number(x)
+    return DASH if x is None else f"{100 * x:.1f} %"
+
+
+def _fretting_cell(x) -> str:
+    x = number(x)
+    return DASH if x is None else f"{fmt(1e6 * x)} µJ"
+
+
+def _velocity_cell(d: dict, key: str = "mean_slip_velocity_m_s") -> str:
+    v = d.get(key)
     if v is None and d.get("state") == OPEN:
         return f"{OPEN} (never closes)"
     return velocity_dual(v)
@@ -399,8 +419,10 @@ def _ensemble_section(summary: dict) -> list[str]:
     rows = []
     for g, q in (e.get("groups") or {}).items():
         for key, label, dual in (("load_n", "mean load", load_dual),
-                                 ("rubbing_velocity_m_s", "mean rubbing velocity", velocity_dual),
-                                 ("lv_w", "L·V", lv_dual)):
+                                 ("slip_velocity_m_s", "mean slip velocity", velocity_dual),
+                                 ("rubbing_velocity_m_s", "mean rubbing velocity (relative)",
+                                  velocity_dual),
+                                 ("lv_w", "L·V_slip", lv_dual)):
             rows.append([group_label(g) if key == "load_n" else " ", label,
                          *_band_cells(q.get(key) or {}, dual, deciles=n >= 5)])
     rows.append(["inspection interval", "", *_band_cells(e.get("inspection_interval_h") or {},

@@ -40,10 +40,13 @@ def contact_fretting(res) -> list[dict]:
     n = np.maximum(acc[:, K.AC_N], 1.0)
     share = acc[:, K.AC_SLIP] / n if acc.shape[1] > K.AC_SLIP else np.full(nc, np.nan)
     cyc = res.cycles
-    ncyc = cyc.shape[0] if cyc.ndim == 3 else 0
+    ncyc = cyc.shape[0] if cyc.ndim == 3 and cyc.shape[2] > K.AC_SLIP else 0
     cp = getattr(res, "contact_params", None)
     t = np.asarray(res.t_s)
     half = 0.5 * res.dt_s
+    # the window's complete cycles (a run's cycle array may hold more slots than it filled)
+    steps_per_cycle = res.cycle_s / res.dt_s
+    full = [c for c in range(ncyc) if cyc[c, 0, K.AC_N] >= 0.98 * steps_per_cycle] if nc else []
     sel = []
     for c in range(ncyc):
         t0 = res.window_start_s + c * res.cycle_s - half
@@ -52,15 +55,14 @@ def contact_fretting(res) -> list[dict]:
     load = res.load_n
     out = []
     for i in range(nc):
-        row = {"slip_share": float(share[i]), "stuck_cycles": 0, "window_cycles": ncyc,
+        row = {"slip_share": float(share[i]), "stuck_cycles": 0, "window_cycles": len(full),
                "fretting_energy_per_cycle_j": None, "fretting_power_w": None,
                "fretting_q_amplitude_n": None}
         ktm = float(cp[i, K.CP_KTM]) if cp is not None else 0.0
         mu = float(cp[i, K.CP_MUS]) if cp is not None else 0.0
         energies, amps = [], []
-        for c in range(ncyc):
-            full = cyc[c, i, K.AC_N] > 0
-            if not full or cyc[c, i, K.AC_SLIP] > 0 or len(sel[c]) < 4:
+        for c in full:
+            if cyc[c, i, K.AC_SLIP] > 0 or len(sel[c]) < 4:
                 continue
             ld = load[sel[c], i]
             if not (ld > 0).all():  # lifted off in the cycle: not a stuck Hertz contact
@@ -73,8 +75,8 @@ def contact_fretting(res) -> list[dict]:
             q = min(q, mu * nn * (1.0 - 1e-9))  # stuck at every step: at the limit at most
             energies.append(fl.mindlin_deresiewicz_energy_j(q, nn, mu, ktm * nn ** (1.0 / 3.0)))
             amps.append(q)
-        if ktm > 0.0 and mu > 0.0 and ncyc:
-            e = float(np.sum(energies)) / ncyc if energies else 0.0
+        if ktm > 0.0 and mu > 0.0 and full:
+            e = float(np.sum(energies)) / len(full) if energies else 0.0
             row["fretting_energy_per_cycle_j"] = e
             row["fretting_power_w"] = e / res.cycle_s
             row["fretting_q_amplitude_n"] = float(np.mean(amps)) if amps else None

@@ -15,11 +15,16 @@ import numpy as np
 
 from combviz.laws._jit import KERNEL_JIT as JIT
 from combviz.laws.friction import (
+    aniso_axes,
+    aniso_matrix,
+    bristle_aniso_scalar,
     bristle_scalar,
     coulomb_scalar,
+    implicit_bristle_aniso,
     implicit_friction,
     in_tangent_plane,
     stick_theta,
+    stick_theta2,
 )
 from combviz.laws.normal import hertz_scalar, hertz_series_scalar, linear_scalar
 
@@ -32,14 +37,20 @@ CP_KN, CP_CN, CP_MUS, CP_MUK, CP_KT, CP_CT, CP_VEPS = 13, 14, 15, 16, 17, 18, 19
 CP_KTM, CP_KTS = 20, 21
 # Hertz in series with a linear spring (the structure behind the contact; 0: rigid)
 CP_KNS = 22
-NCP = 23
+# anisotropic stick spring (CP_KTP > 0): CP_KTS the series stiffness along the axis CP_TAX (3,
+# body a's frame) projected into the tangent plane, CP_KTP across it, each in series with
+# Mindlin (CP_KTM); CP_KTP = 0: isotropic (CP_KTS in every tangential direction)
+CP_KTP, CP_TAX = 23, 24
+NCP = 27
 # contact int params (ci)
 CI_TYPE, CI_A, CI_B, CI_NLAW, CI_FLAW = 0, 1, 2, 3, 4
 NCI = 5
 # per-step contact outputs (co)
 CO_DELTA, CO_DRATE, CO_N, CO_P, CO_V, CO_FN, CO_FT, CO_S, CO_POW = 0, 1, 2, 5, 8, 11, 12, 15, 18
 CO_PA, CO_PB = 19, 22
-NCO = 25
+# the anisotropic stick spring's axis (world), written by contact_geometry (unfused path only)
+CO_AX = 25
+NCO = 28
 # window accumulators (acc)
 AC_FN, AC_V, AC_S, AC_FNV, AC_FNS, AC_POW, AC_DELTA, AC_N = 0, 1, 2, 3, 4, 5, 6, 7
 NAC = 8
@@ -70,7 +81,9 @@ FL_NONE, FL_BRISTLE_EXPLICIT, FL_COULOMB_EXPLICIT, FL_BRISTLE, FL_COULOMB, FL_ST
 CW_T1, CW_T2, CW_P, CW_GA, CW_GB, CW_W, CW_F, CW_FN = 0, 3, 6, 9, 21, 33, 37, 40
 CW_KT, CW_Z = 41, 42
 CW_V, CW_ACT, CW_FB, CW_D, CW_N, CW_VP, CW_S, CW_PW, CW_DR = 44, 47, 48, 50, 51, 54, 57, 60, 61
-CW_SLID, CW_NC, CW_PC, CW_CACHED, CW_FW, CW_FAST, CW_YW = 62, 63, 66, 69, 70, 72, 73
+CW_SLID, CW_NC, CW_PC, CW_CACHED, CW_FW, CW_FAST = 62, 63, 66, 69, 70, 72
+# an anisotropic stick spring (CW_ANI = 1): K = [[CW_KT, CW_K12], [CW_K12, CW_K22]] in (t1, t2)
+CW_K12, CW_K22, CW_ANI, CW_YW = 73, 74, 75, 76
 # the solve's geometry (unit wrenches g, their responses, W) is kept while the contact's normal
 # turns less than CACHE_TURN_RAD and its point moves less than CACHE_MOVE_M from where it was
 # computed: the bodies move microns, so it is recomputed rarely.  It only predicts velocities
@@ -238,6 +251,9 @@ def _geometry_one(bs, rot, cp, ci, co, i):
         co[i, CO_N + k] = g[2 + k]
         co[i, CO_P + k] = g[5 + k]
         co[i, CO_V + k] = g[8 + k]
+    if cp[i, CP_KTP] > 0.0:
+        co[i, CO_AX], co[i, CO_AX + 1], co[i, CO_AX + 2] = _dir_world(rot, ci[i, CI_A], cp, i,
+                                                                      CP_TAX)
 
 
 @numba.njit(**JIT)
@@ -262,7 +278,26 @@ def _stick_stiffness(cp, i, fn):
 
 
 @numba.njit(inline="always", **JIT)
-def _forces_vals(cp, ci, cs, i, dt, d, dr, nx, ny, nz, vx, vy, vz):
+def _stick_stiffness2(cp, i, fn):
+    """(k_axis, k_perp) of an anisotropic contact i (CP_KTP > 0) at normal load fn: Mindlin
+    8 G* a(N) in series with CP_KTS along the axis and with CP_KTP across it."""
+    km = cp[i, CP_KT]
+    if cp[i, CP_KTM] > 0.0:
+        km = cp[i, CP_KTM] * fn ** (1.0 / 3.0) if fn > 0.0 else 0.0
+    ks, kp = cp[i, CP_KTS], cp[i, CP_KTP]
+    return km * ks / (km + ks) if km > 0.0 else 0.0, km * kp / (km + kp) if km > 0.0 else 0.0
+
+
+@numba.njit(inline="always", **JIT)
+def _axis_world(rot, ci, cp, i):
+    """The anisotropic stick spring's axis of contact i in the world (0 if isotropic)."""
+    if cp[i, CP_KTP] > 0.0:
+        return _dir_world(rot, ci[i, CI_A], cp, i, CP_TAX)
+    return 0.0, 0.0, 0.0
+
+
+@numba.njit(inline="always", **JIT)
+def _forces_vals(cp, ci, cs, i, dt, d, dr, nx, ny, nz, vx, vy, vz, ax, ay, az):
     """(fn, f_t(3), v_slip(3), friction power) of contact i; updates its friction state."""
     if ci[i, CI_NLAW] == 0:
         fn = linear_scalar(d, dr, cp[i, CP_KN], cp[i, CP_CN])
@@ -274,11 +309,18 @@ def _forces_vals(cp, ci, cs, i, dt, d, dr, nx, ny, nz, vx, vy, vz):
     fx = fy = fz = 0.0
     sx, sy, sz = vx, vy, vz
     if fl == FL_BRISTLE_EXPLICIT:
-        kt = _stick_stiffness(cp, i, fn)
-        fx, fy, fz, z0, z1, z2, stick, sx, sy, sz = bristle_scalar(
-            cs[i, 0], cs[i, 1], cs[i, 2], cs[i, 3], vx, vy, vz, nx, ny, nz, fn,
-            cp[i, CP_MUS], cp[i, CP_MUK], kt, cp[i, CP_CT], dt,
-        )
+        if cp[i, CP_KTP] > 0.0:
+            ka, kp = _stick_stiffness2(cp, i, fn)
+            fx, fy, fz, z0, z1, z2, stick, sx, sy, sz = bristle_aniso_scalar(
+                cs[i, 0], cs[i, 1], cs[i, 2], cs[i, 3], vx, vy, vz, nx, ny, nz, fn,
+                cp[i, CP_MUS], cp[i, CP_MUK], ka, kp, ax, ay, az, cp[i, CP_CT], dt,
+            )
+        else:
+            kt = _stick_stiffness(cp, i, fn)
+            fx, fy, fz, z0, z1, z2, stick, sx, sy, sz = bristle_scalar(
+                cs[i, 0], cs[i, 1], cs[i, 2], cs[i, 3], vx, vy, vz, nx, ny, nz, fn,
+                cp[i, CP_MUS], cp[i, CP_MUK], kt, cp[i, CP_CT], dt,
+            )
         cs[i, 0] = z0
         cs[i, 1] = z1
         cs[i, 2] = z2
@@ -293,7 +335,8 @@ def _forces_vals(cp, ci, cs, i, dt, d, dr, nx, ny, nz, vx, vy, vz):
 @numba.njit(inline="always", **JIT)
 def _forces_one(cp, ci, cs, co, i, dt):
     f = _forces_vals(cp, ci, cs, i, dt, co[i, CO_DELTA], co[i, CO_DRATE], co[i, CO_N],
-                     co[i, CO_N + 1], co[i, CO_N + 2], co[i, CO_V], co[i, CO_V + 1], co[i, CO_V + 2])
+                     co[i, CO_N + 1], co[i, CO_N + 2], co[i, CO_V], co[i, CO_V + 1], co[i, CO_V + 2],
+                     co[i, CO_AX], co[i, CO_AX + 1], co[i, CO_AX + 2])
     co[i, CO_FN] = f[0]
     for k in range(3):
         co[i, CO_FT + k] = f[1 + k]
@@ -629,8 +672,32 @@ def _solve_geometry(bs, ci, cw, ymob, yrow, i, nx, ny, nz, px, py, pz):
 
 
 @numba.njit(inline="always", **JIT)
+def _aniso_row(cp, cw, i, fn, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, ax, ay, az):
+    """Contact i's anisotropic stick spring K (k_axis along the axis projected into the tangent
+    plane, k_perp across it) in its solve basis (t1, t2): cw[CW_KT, CW_K12, CW_K22]."""
+    ka, kp = _stick_stiffness2(cp, i, fn)
+    eax, eay, eaz, _, _, _ = aniso_axes(ax, ay, az, nx, ny, nz)
+    c1 = eax * t1x + eay * t1y + eaz * t1z
+    c2 = eax * t2x + eay * t2y + eaz * t2z
+    if c1 == 0.0 and c2 == 0.0:  # the axis along the normal: isotropic k_axis
+        c1 = 1.0
+        kp = ka
+    cw[i, CW_KT], cw[i, CW_K12], cw[i, CW_K22] = aniso_matrix(ka, kp, c1, c2)
+    cw[i, CW_ANI] = 1.0
+
+
+@numba.njit(inline="always", **JIT)
+def _theta(cw, i, dt):
+    """stick_theta of contact i's stick spring (isotropic or anisotropic) against its W."""
+    if cw[i, CW_ANI] > 0.5:
+        return stick_theta2(cw[i, CW_KT], cw[i, CW_K12], cw[i, CW_K22], dt, cw[i, CW_W],
+                            cw[i, CW_W + 1], cw[i, CW_W + 2], cw[i, CW_W + 3])
+    return stick_theta(cw[i, CW_KT], dt, cw[i, CW_W], cw[i, CW_W + 3])
+
+
+@numba.njit(inline="always", **JIT)
 def _solve_prep(bs, cp, ci, cs, cw, ymob, yrow, i, dt, d, dr, nx, ny, nz, px, py, pz, vx, vy, vz,
-                fn):
+                fn, ax, ay, az):
     """Store contact i's geometry for the friction solve and set up its row (active if N > 0)."""
     cw[i, CW_FAST] = 0.0
     cw[i, CW_D] = d
@@ -667,7 +734,11 @@ def _solve_prep(bs, cp, ci, cs, cw, ymob, yrow, i, dt, d, dr, nx, ny, nz, px, py
     zx, zy, zz = zx + dt * vx, zy + dt * vy, zz + dt * vz
     cw[i, CW_Z] = zx * t1x + zy * t1y + zz * t1z
     cw[i, CW_Z + 1] = zx * t2x + zy * t2y + zz * t2z
-    cw[i, CW_KT] = _stick_stiffness(cp, i, fn)
+    if cp[i, CP_KTP] > 0.0:
+        _aniso_row(cp, cw, i, fn, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, ax, ay, az)
+    else:
+        cw[i, CW_KT] = _stick_stiffness(cp, i, fn)
+        cw[i, CW_ANI] = 0.0
     # warm start: last step's friction force, in this step's tangent plane
     fx, fy, fz = cw[i, CW_F], cw[i, CW_F + 1], cw[i, CW_F + 2]
     cw[i, CW_FB] = fx * t1x + fy * t1y + fz * t1z
@@ -698,6 +769,12 @@ def _contact_velocity(cw, ci, i, x, yrow):
 def _contact_row(cp, ci, cs, cw, i, dt, v1, v2):
     """New friction force (t1, t2) of contact i given its current end-of-step velocity."""
     fl = ci[i, CI_FLAW]
+    if fl == FL_BRISTLE and cw[i, CW_ANI] > 0.5:
+        return implicit_bristle_aniso(
+            cw[i, CW_Z], cw[i, CW_Z + 1], v1, v2, cw[i, CW_FB], cw[i, CW_FB + 1], cw[i, CW_W],
+            cw[i, CW_W + 1], cw[i, CW_W + 2], cw[i, CW_W + 3], cw[i, CW_FN], cp[i, CP_MUS],
+            cp[i, CP_MUK], cw[i, CW_KT], cw[i, CW_K12], cw[i, CW_K22], cp[i, CP_CT],
+            cs[i, 3] > 0.5, dt)
     return implicit_friction(
         fl == FL_COULOMB, fl == FL_STICTION, cw[i, CW_Z], cw[i, CW_Z + 1], v1, v2, cw[i, CW_FB],
         cw[i, CW_FB + 1], cw[i, CW_W], cw[i, CW_W + 1], cw[i, CW_W + 2], cw[i, CW_W + 3],
@@ -826,8 +903,7 @@ def friction_solve(bs, cp, ci, cs, cw, ymob, yrow, jd, xw, w, sc):
             # a stick spring taken at the start of the step without damping (a resolved stick
             # mode: theta = 0) does not depend on the velocities: solved once, in sweep 1
             fl = ci[i, CI_FLAW]
-            fixed = (fl == FL_BRISTLE and cp[i, CP_CT] == 0.0
-                     and stick_theta(cw[i, CW_KT], dt, cw[i, CW_W], cw[i, CW_W + 3]) == 0.0)
+            fixed = (fl == FL_BRISTLE and cp[i, CP_CT] == 0.0 and _theta(cw, i, dt) == 0.0)
             if fixed and sweep > 0:
                 continue
             if fixed:
@@ -879,6 +955,12 @@ def friction_solve(bs, cp, ci, cs, cw, ymob, yrow, jd, xw, w, sc):
                 # less this step's motion (the next step adds it, as read)
                 if fl == FL_STICTION:
                     ze1, ze2 = -dt * v1, -dt * v2
+                elif cw[i, CW_ANI] > 0.5:  # z = -K^-1 f (the slid spring), K 2x2
+                    k11, k12, k22 = cw[i, CW_KT], cw[i, CW_K12], cw[i, CW_K22]
+                    th = _theta(cw, i, dt)
+                    det = k11 * k22 - k12 * k12
+                    ze1 = -(k22 * f1 - k12 * f2) / det - (th - 1.0) * dt * v1 - dt * v1
+                    ze2 = -(k11 * f2 - k12 * f1) / det - (th - 1.0) * dt * v2 - dt * v2
                 else:
                     kt = cw[i, CW_KT]
                     th = stick_theta(kt, dt, cw[i, CW_W], cw[i, CW_W + 3])
@@ -946,13 +1028,16 @@ def step_kernel(
     for i in range(cp.shape[0]):  # one pass per contact, in registers; stored when sampled
         ok = False
         d, dr, nx, ny, nz, px, py, pz, vx, vy, vz = _geometry_vals(bs, rot, cp, ci, i)
-        fn, fx, fy, fz, sx, sy, sz, pw = _forces_vals(cp, ci, cs, i, dt, d, dr, nx, ny, nz, vx, vy, vz)
+        ax, ay, az = _axis_world(rot, ci, cp, i)
+        fn, fx, fy, fz, sx, sy, sz, pw = _forces_vals(cp, ci, cs, i, dt, d, dr, nx, ny, nz, vx, vy,
+                                                      vz, ax, ay, az)
         if ci[i, CI_FLAW] >= FL_BRISTLE:
             ok, fx, fy, fz, sx, sy, sz, pw = _resolved_bristle(cp, ci, cs, cw, i, dt, fn, nx, ny,
-                                                               nz, px, py, pz, vx, vy, vz)
+                                                               nz, px, py, pz, vx, vy, vz, ax, ay,
+                                                               az)
         if ci[i, CI_FLAW] >= FL_BRISTLE and not ok:  # solved below, with the effective masses
             _solve_prep(bs, cp, ci, cs, cw, ymob, yrow, i, dt, d, dr, nx, ny, nz, px, py, pz,
-                        vx, vy, vz, fn)
+                        vx, vy, vz, fn, ax, ay, az)
             _add_wrench(w, bs, ci[i, CI_A], px, py, pz, fn * nx, fn * ny, fn * nz)
             _add_wrench(w, bs, ci[i, CI_B], px, py, pz, -fn * nx, -fn * ny, -fn * nz)
             n_implicit += 1
@@ -983,7 +1068,8 @@ def step_kernel(
 
 
 @numba.njit(inline="always", **JIT)
-def _resolved_bristle(cp, ci, cs, cw, i, dt, fn, nx, ny, nz, px, py, pz, vx, vy, vz):
+def _resolved_bristle(cp, ci, cs, cw, i, dt, fn, nx, ny, nz, px, py, pz, vx, vy, vz, ax,
+                      ay, az):
     """The fast path of a bristle contact whose stick mode is resolved (dt sqrt(k_t W) <= 1,
     with W from its solve geometry, still valid) and undamped: its implicit force is then the
     spring at the start of the step (theta = 0), which depends on no velocity, i.e. the
@@ -997,13 +1083,25 @@ def _resolved_bristle(cp, ci, cs, cw, i, dt, fn, nx, ny, nz, px, py, pz, vx, vy,
     if (dnx * dnx + dny * dny + dnz * dnz > CACHE_TURN_RAD**2
             or dpx * dpx + dpy * dpy + dpz * dpz > CACHE_MOVE_M**2):
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    kt = _stick_stiffness(cp, i, fn)
-    if stick_theta(kt, dt, cw[i, CW_W], cw[i, CW_W + 3]) != 0.0:
-        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    fx, fy, fz, z0, z1, z2, stick, sx, sy, sz = bristle_scalar(
-        cs[i, 0], cs[i, 1], cs[i, 2], cs[i, 3], vx, vy, vz, nx, ny, nz, fn,
-        cp[i, CP_MUS], cp[i, CP_MUK], kt, 0.0, dt,
-    )
+    if cp[i, CP_KTP] > 0.0:
+        # K in the solve's basis (the cached W's), as _solve_prep takes it
+        t1x, t1y, t1z, t2x, t2y, t2z = _tangent_basis(nx, ny, nz)
+        _aniso_row(cp, cw, i, fn, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, ax, ay, az)
+        if _theta(cw, i, dt) != 0.0:
+            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        ka, kp = _stick_stiffness2(cp, i, fn)
+        fx, fy, fz, z0, z1, z2, stick, sx, sy, sz = bristle_aniso_scalar(
+            cs[i, 0], cs[i, 1], cs[i, 2], cs[i, 3], vx, vy, vz, nx, ny, nz, fn,
+            cp[i, CP_MUS], cp[i, CP_MUK], ka, kp, ax, ay, az, 0.0, dt,
+        )
+    else:
+        kt = _stick_stiffness(cp, i, fn)
+        if stick_theta(kt, dt, cw[i, CW_W], cw[i, CW_W + 3]) != 0.0:
+            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        fx, fy, fz, z0, z1, z2, stick, sx, sy, sz = bristle_scalar(
+            cs[i, 0], cs[i, 1], cs[i, 2], cs[i, 3], vx, vy, vz, nx, ny, nz, fn,
+            cp[i, CP_MUS], cp[i, CP_MUK], kt, 0.0, dt,
+        )
     # its state is the solve's: z at this step (the next adds its motion), or the slid spring
     cs[i, 0], cs[i, 1], cs[i, 2], cs[i, 3] = z0, z1, z2, stick
     cw[i, CW_F], cw[i, CW_F + 1], cw[i, CW_F + 2] = fx, fy, fz  # the solve's warm start
@@ -1052,7 +1150,8 @@ def implicit_from_outputs(bs, cp, ci, cs, co, cw, ymob, yrow, dt):
             _solve_prep(bs, cp, ci, cs, cw, ymob, yrow, i, dt, co[i, CO_DELTA], co[i, CO_DRATE],
                         co[i, CO_N], co[i, CO_N + 1], co[i, CO_N + 2], co[i, CO_P],
                         co[i, CO_P + 1], co[i, CO_P + 2], co[i, CO_V], co[i, CO_V + 1],
-                        co[i, CO_V + 2], co[i, CO_FN])
+                        co[i, CO_V + 2], co[i, CO_FN], co[i, CO_AX], co[i, CO_AX + 1],
+                        co[i, CO_AX + 2])
 
 
 @numba.njit(**JIT)

@@ -459,7 +459,19 @@ def _pack(design: Design, infos: dict[str, BodyInfo], dt_s: float, dfile: str):
                 ct.type, ct.a.radius_m, getattr(ct.b, "radius_m", None), ma.youngs_modulus_pa,
                 ma.poisson_ratio, mb_.youngs_modulus_pa, mb_.poisson_ratio,
                 geometry=ct.normal.hertz_geometry)
-            cp[i, K.CP_KTS] = fr.series_stiffness_n_per_m or 0.0
+            if not isinstance(fr.series_stiffness_n_per_m, tuple):
+                cp[i, K.CP_KTS] = fr.series_stiffness_n_per_m or 0.0
+        if isinstance(fr.series_stiffness_n_per_m, tuple):
+            # anisotropic: the stick spring (Mindlin, or the fixed stiffness_n_per_m) in series
+            # with k_axis along series_axis (carried with body a) and k_perp across it
+            if flaw not in ("bristle", "bristle_explicit"):
+                raise InputError("an anisotropic series stiffness needs a built-in bristle law",
+                                 file=dfile, key=f"{key}.friction.series_stiffness_n_per_m",
+                                 value=list(fr.series_stiffness_n_per_m),
+                                 expected="friction.law = 'bristle' or 'bristle_explicit'")
+            ax = np.asarray(fr.series_axis, float)
+            cp[i, K.CP_KTS], cp[i, K.CP_KTP] = fr.series_stiffness_n_per_m
+            cp[i, K.CP_TAX:K.CP_TAX + 3] = _local_dir(ia, ax / np.linalg.norm(ax))
         cp[i, K.CP_CT] = fr.damping_n_s_per_m
         cp[i, K.CP_VEPS] = fr.v_eps_m_s
         ci[i, K.CI_NLAW] = registry.NORMAL_LAWS[nlaw].code
@@ -480,11 +492,14 @@ def _pack(design: Design, infos: dict[str, BodyInfo], dt_s: float, dfile: str):
         k_lin = kn if nlaw == "linear" else (1.5 * kn * math.sqrt(max(offset, 1e-6)) if nlaw == "hertz" else 0.0)
         # the stick spring limits the step only when explicit (the implicit solve has no limit)
         k_t = fr.stiffness_n_per_m if flaw == "bristle_explicit" else 0.0
+        if cp[i, K.CP_KTP] > 0 and flaw == "bristle_explicit" and cp[i, K.CP_KTM] == 0:
+            k_t = 1.0 / (1.0 / k_t + 1.0 / max(cp[i, K.CP_KTS], cp[i, K.CP_KTP]))
         if cp[i, K.CP_KTM] > 0 and flaw == "bristle_explicit":
             # Mindlin: at the preload, or at 1 kN for a contact without one
             k_t = cp[i, K.CP_KTM] * (ct.preload_n or 1000.0) ** (1.0 / 3.0)
-            if cp[i, K.CP_KTS] > 0:
-                k_t = k_t * cp[i, K.CP_KTS] / (k_t + cp[i, K.CP_KTS])
+            ks = max(cp[i, K.CP_KTS], cp[i, K.CP_KTP])  # the stiffer direction
+            if ks > 0:
+                k_t = k_t * ks / (k_t + ks)
         for label, k in ((f"{key} normal", k_lin), (f"{key} friction", k_t)):
             if k > 0 and math.isfinite(m):
                 stability.append((label, dt_s * math.sqrt(k / m)))

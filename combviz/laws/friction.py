@@ -87,6 +87,65 @@ def bristle_scalar(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu_k, kt
 bristle_scalar = numba.njit(inline="always", **JIT)(bristle_scalar)
 
 
+def aniso_axes(ax, ay, az, nx, ny, nz):
+    """The anisotropic stick spring's principal directions in the plane normal to n: e_a, the
+    body-fixed axis a projected into the plane (unit), and e_p = n x e_a.  An axis along n (no
+    projection) gives e_a = 0: the caller takes the spring as isotropic."""
+    an = ax * nx + ay * ny + az * nz
+    px, py, pz = ax - an * nx, ay - an * ny, az - an * nz
+    m = math.sqrt(px * px + py * py + pz * pz)
+    if m <= 1e-12:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    px, py, pz = px / m, py / m, pz / m
+    return px, py, pz, ny * pz - nz * py, nz * px - nx * pz, nx * py - ny * px
+aniso_axes = numba.njit(inline="always", **JIT)(aniso_axes)
+
+
+def aniso_apply(eax, eay, eaz, epx, epy, epz, ka, kp, tx, ty, tz):
+    """K t for the tangent-plane stiffness K = k_a e_a e_a^T + k_p e_p e_p^T (N/m x m = N; with
+    1/k_a, 1/k_p it is the compliance K^-1).  e_a = 0 (no axis): K = k_a I."""
+    if eax == 0.0 and eay == 0.0 and eaz == 0.0:
+        return ka * tx, ka * ty, ka * tz
+    ca = ka * (eax * tx + eay * ty + eaz * tz)
+    cp = kp * (epx * tx + epy * ty + epz * tz)
+    return ca * eax + cp * epx, ca * eay + cp * epy, ca * eaz + cp * epz
+aniso_apply = numba.njit(inline="always", **JIT)(aniso_apply)
+
+
+def bristle_aniso_scalar(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu_k, ka, kp,
+                         ax, ay, az, ct, dt):
+    """One step of the bristle law with an anisotropic stick spring: stiffness k_a (N/m) along
+    the axis a (world, projected into the tangent plane: e_a) and k_p along e_p = n x e_a,
+    f = -K (z + v dt) - c v while |K (z + v dt)| <= mu N (|f| <= mu N: an isotropic friction
+    limit).  Sliding: radial return in force space, f = mu_k N K t/|K t| (the trial force's
+    direction kept) with the spring slid to z = K^-1 (-f) = t mu_k N/|K t|, i.e. the trial
+    displacement scaled back (for k_a = k_p the isotropic law exactly; the closest-point return
+    in the energy norm, the alternative, turns f towards the stiff axis).
+    Returns (fx, fy, fz, zx, zy, zz, stick, sx, sy, sz) as ``bristle_scalar``."""
+    if fn <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, vx, vy, vz
+    eax, eay, eaz, epx, epy, epz = aniso_axes(ax, ay, az, nx, ny, nz)
+    px, py, pz = in_tangent_plane(zx, zy, zz, nx, ny, nz)
+    tx, ty, tz = px + vx * dt, py + vy * dt, pz + vz * dt
+    kx, ky, kz = aniso_apply(eax, eay, eaz, epx, epy, epz, ka, kp, tx, ty, tz)
+    kmag = math.sqrt(kx * kx + ky * ky + kz * kz)
+    limit = (mu_s if stick > 0.5 else mu_k) * fn
+    if kmag <= limit:
+        fx, fy, fz = -kx - ct * vx, -ky - ct * vy, -kz - ct * vz
+        fmag = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if fmag > limit and fmag > 0.0:
+            r = limit / fmag
+            fx, fy, fz = fx * r, fy * r, fz * r
+        return fx, fy, fz, tx, ty, tz, 1.0, 0.0, 0.0, 0.0
+    r = mu_k * fn / kmag
+    nzx, nzy, nzz = tx * r, ty * r, tz * r
+    sx = vx - (nzx - px) / dt
+    sy = vy - (nzy - py) / dt
+    sz = vz - (nzz - pz) / dt
+    return -kx * r, -ky * r, -kz * r, nzx, nzy, nzz, 0.0, sx, sy, sz
+bristle_aniso_scalar = numba.njit(inline="always", **JIT)(bristle_aniso_scalar)
+
+
 def coulomb_scalar(vx, vy, vz, fn, mu_k, v_eps):
     """Regularized Coulomb; returns (fx, fy, fz)."""
     v = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -113,6 +172,49 @@ def stick_theta(kt, dt, w11, w22):
     om2 = kt * dt * dt * (w11 + w22)
     return 0.0 if om2 <= 1.0 else 1.0 - 1.0 / om2
 stick_theta = numba.njit(inline="always", **JIT)(stick_theta)
+
+
+def stick_theta2(k11, k12, k22, dt, w11, w12, w21, w22):
+    """``stick_theta`` for an anisotropic spring K (2x2, symmetric) against the inverse mass W:
+    omega_t^2 dt^2 = dt^2 trace(K W) (for K = k_t I: k_t dt^2 (w11 + w22), the isotropic case;
+    an upper bound of the stiffest stick mode's)."""
+    om2 = dt * dt * (k11 * w11 + k12 * (w21 + w12) + k22 * w22)
+    return 0.0 if om2 <= 1.0 else 1.0 - 1.0 / om2
+stick_theta2 = numba.njit(inline="always", **JIT)(stick_theta2)
+
+
+def aniso_matrix(ka, kp, c1, c2):
+    """(K11, K12, K22) of K = k_a e_a e_a^T + k_p e_p e_p^T in a tangent basis (t1, t2 = n x t1)
+    in which e_a = (c1, c2) (unit) and so e_p = n x e_a = (-c2, c1)."""
+    return ka * c1 * c1 + kp * c2 * c2, (ka - kp) * c1 * c2, ka * c2 * c2 + kp * c1 * c1
+aniso_matrix = numba.njit(inline="always", **JIT)(aniso_matrix)
+
+
+def implicit_bristle_aniso(z1, z2, v1, v2, f1o, f2o, w11, w12, w21, w22, fn, mu_s, mu_k,
+                           k11, k12, k22, ct, stuck, dt):
+    """``implicit_friction``'s bristle branch with an anisotropic stick spring K (2x2 in the
+    contact's tangent basis, ``aniso_matrix``): f = -K (z + theta dt v+) - c v+, i.e.
+    (I + A dt W) f = -K z - A (v - dt W f_old) with A = theta dt K + c I, theta =
+    ``stick_theta2``.  Friction limit isotropic, |f| <= mu N; beyond it radial return in force
+    space (kinetic friction along the trial force).  Returns (f1, f2, slid)."""
+    th = stick_theta2(k11, k12, k22, dt, w11, w12, w21, w22)
+    a11, a12, a22 = th * dt * k11 + ct, th * dt * k12, th * dt * k22 + ct
+    wf1 = w11 * f1o + w12 * f2o
+    wf2 = w21 * f1o + w22 * f2o
+    u1, u2 = v1 - dt * wf1, v2 - dt * wf2
+    # M = I + A dt W
+    m11 = 1.0 + dt * (a11 * w11 + a12 * w21)
+    m12 = dt * (a11 * w12 + a12 * w22)
+    m21 = dt * (a12 * w11 + a22 * w21)
+    m22 = 1.0 + dt * (a12 * w12 + a22 * w22)
+    f1, f2 = _solve2(m11, m12, m21, m22, -(k11 * z1 + k12 * z2) - (a11 * u1 + a12 * u2),
+                     -(k12 * z1 + k22 * z2) - (a12 * u1 + a22 * u2))
+    limit = (mu_s if stuck else mu_k) * fn
+    m = math.sqrt(f1 * f1 + f2 * f2)
+    if m > limit:
+        return f1 * mu_k * fn / m, f2 * mu_k * fn / m, 1.0
+    return f1, f2, 0.0
+implicit_bristle_aniso = numba.njit(inline="always", **JIT)(implicit_bristle_aniso)
 
 
 def implicit_friction(coulomb, rigid, z1, z2, v1, v2, f1o, f2o, w11, w12, w21, w22, fn, mu_s, mu_k,
@@ -182,19 +284,30 @@ def bristle(normal_n, v_rub, normal, state, dt_s, params):
     """Vectorized bristle law over n contacts.
 
     normal_n (n,) N; v_rub (n, 3) m/s; normal (n, 3) unit; state (n, 4); dt_s s; params with
-    ``mu_static``, ``mu_kinetic``, ``stiffness_n_per_m``, ``damping_n_s_per_m`` (each (n,)).
+    ``mu_static``, ``mu_kinetic``, ``stiffness_n_per_m``, ``damping_n_s_per_m`` (each (n,));
+    optionally ``stiffness_perp_n_per_m`` (n,) and ``axis`` (n, 3, world): an anisotropic stick
+    spring, ``stiffness_n_per_m`` along the axis projected into the tangent plane and
+    ``stiffness_perp_n_per_m`` across it (``bristle_aniso_scalar``).
     Returns (force (n,3) N on body a, v_slip (n,3) m/s, new state (n,4)).
     """
     n = len(normal_n)
     f = np.zeros((n, 3))
     s = np.zeros((n, 3))
     st = np.zeros((n, 4))
+    kperp = params.get("stiffness_perp_n_per_m")
     for i in range(n):
-        out = bristle_scalar(
-            *state[i, :3], state[i, 3], *v_rub[i], *normal[i], normal_n[i],
-            params["mu_static"][i], params["mu_kinetic"][i], params["stiffness_n_per_m"][i],
-            params["damping_n_s_per_m"][i], dt_s,
-        )
+        if kperp is not None:
+            out = bristle_aniso_scalar(
+                *state[i, :3], state[i, 3], *v_rub[i], *normal[i], normal_n[i],
+                params["mu_static"][i], params["mu_kinetic"][i], params["stiffness_n_per_m"][i],
+                kperp[i], *params["axis"][i], params["damping_n_s_per_m"][i], dt_s,
+            )
+        else:
+            out = bristle_scalar(
+                *state[i, :3], state[i, 3], *v_rub[i], *normal[i], normal_n[i],
+                params["mu_static"][i], params["mu_kinetic"][i], params["stiffness_n_per_m"][i],
+                params["damping_n_s_per_m"][i], dt_s,
+            )
         f[i] = out[0:3]
         st[i, :3] = out[3:6]
         st[i, 3] = out[6]

@@ -38,6 +38,7 @@ import scipy.linalg
 from scipy.spatial.transform import Rotation
 
 from combviz.errors import InputError
+from combviz.laws.friction import aniso_apply
 
 H_M = 1e-8  # stiffness perturbation (m, rad)
 H_CHECK = 4.0  # the check repeats with H_CHECK * H_M
@@ -236,6 +237,8 @@ class _Model:
         self.kn0 = np.zeros(nc)
         names = self.w.contact_names
         design = self.w.design
+        rot0 = np.zeros((self.nb, 3, 3))
+        K.rotations(self.bs0, rot0)
         for i in range(nc):
             fn = self.fn0[i]
             fl = ci[i, K.CI_FLAW]
@@ -260,7 +263,12 @@ class _Model:
             if fn > 0:
                 self.kt0[i] = K._stick_stiffness(cp, i, fn) if st == "stuck" else 0.0
                 self.kn0[i] = self._normal_stiffness(i, co)
-            if st == "stuck":
+            if st == "stuck" and cp[i, K.CP_KTP] > 0.0:  # anisotropic: z0 = -K^-1 f0
+                ka, kp = K._stick_stiffness2(cp, i, fn)
+                ax = K._axis_world(rot0, ci, cp, i)
+                e = K.aniso_axes(*ax, *co[i, K.CO_N:K.CO_N + 3])
+                self.z0[i] = -np.array(aniso_apply(*e, 1.0 / ka, 1.0 / kp, *self.ft0[i]))
+            elif st == "stuck":
                 self.z0[i] = -self.ft0[i] / self.kt0[i]
             for side in range(2):
                 b = ci[i, K.CI_A + side]
@@ -312,9 +320,15 @@ class _Model:
                     du = du - (du @ n) * n  # tangential, as the kernel's rubbing velocity
                 else:
                     du = np.zeros(3)
-                kt = K._stick_stiffness(cp, i, fn)
-                out = K.bristle_scalar(*self.z0[i], 1.0, *du, *n, fn, cp[i, K.CP_MUS],
-                                       cp[i, K.CP_MUK], kt, 0.0, 1.0)
+                if cp[i, K.CP_KTP] > 0.0:
+                    ka, kp = K._stick_stiffness2(cp, i, fn)
+                    out = K.bristle_aniso_scalar(*self.z0[i], 1.0, *du, *n, fn, cp[i, K.CP_MUS],
+                                                 cp[i, K.CP_MUK], ka, kp,
+                                                 *K._axis_world(rot, ci, cp, i), 0.0, 1.0)
+                else:
+                    kt = K._stick_stiffness(cp, i, fn)
+                    out = K.bristle_scalar(*self.z0[i], 1.0, *du, *n, fn, cp[i, K.CP_MUS],
+                                           cp[i, K.CP_MUK], kt, 0.0, 1.0)
                 f = np.array(out[0:3])
             elif st == "sliding" and fn > 0:
                 f = self.ft0[i]  # released: the kinetic friction force, held

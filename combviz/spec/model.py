@@ -408,14 +408,24 @@ class FrictionLaw(Strict):
     the structure behind the contact, ``series_stiffness_n_per_m`` (none: rigid).  An elliptical
     patch (sphere_in_bore, sphere_cylinder, ``normal.hertz_geometry = "elliptical"``): the exact
     stuck-ellipse stiffness, also ~ N^(1/3), for a force along the bore's/cylinder's axis
-    (laws.normal.contact_mindlin_coefficient)."""
+    (laws.normal.contact_mindlin_coefficient).
+
+    Anisotropic structure (a clip finger, a leaf): ``series_stiffness_n_per_m = [k_axis,
+    k_perp]`` with ``series_axis`` (a direction in the design frame at assembly, carried with
+    body a): the stick spring (Mindlin, or the fixed ``stiffness_n_per_m``: unlike the scalar
+    series stiffness, the pair applies to both) is in series with k_axis along the axis
+    projected into the tangent plane, and with k_perp across it (the 2x2 stick stiffness is diagonal
+    in that basis; the friction limit stays isotropic, |f| <= mu N, sliding by radial return in
+    force space: combviz.laws.friction.bristle_aniso_scalar)."""
 
     law: str = "bristle"
     mu_static: Q("", ge=0, le=5) = 0.3
     mu_kinetic: Q("", ge=0, le=5) | None = None
     stiffness_n_per_m: Q("N/m", gt=0) = 1.0e7
     tangential_stiffness: Literal["fixed", "mindlin"] = "fixed"
-    series_stiffness_n_per_m: Q("N/m", gt=0) | None = None
+    series_stiffness_n_per_m: (Q("N/m", gt=0) | tuple[Q("N/m", gt=0), Q("N/m", gt=0)]
+                               | None) = None
+    series_axis: tuple[float, float, float] | None = None
     damping_n_s_per_m: Q("N*s/m", ge=0) = 0.0
     v_eps_m_s: Q("m/s", gt=0) = 1.0e-3
     params: dict[str, float] = Field(default_factory=dict)
@@ -431,6 +441,17 @@ class FrictionLaw(Strict):
                 f"mu_kinetic {self.mu_kinetic} is above mu_static {self.mu_static}; "
                 "expected mu_kinetic <= mu_static"
             )
+        pair = isinstance(self.series_stiffness_n_per_m, tuple)
+        if pair and self.series_axis is None:
+            raise ValueError("series_stiffness_n_per_m = [k_axis, k_perp] needs series_axis (the "
+                             "axis k_axis acts along, design frame, carried with body a)")
+        if self.series_axis is not None:
+            if not pair:
+                raise ValueError("series_axis is given but series_stiffness_n_per_m is not a pair "
+                                 "[k_axis, k_perp]; expected both or neither")
+            if math.sqrt(sum(c * c for c in self.series_axis)) <= 0.0:
+                raise ValueError(f"series_axis {list(self.series_axis)} is zero; expected a "
+                                 "direction")
         return self
 
 

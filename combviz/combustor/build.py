@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from combviz.combustor import acoustics
 from combviz.combustor.spec import CombustorSpec
 
 HULA_SECTOR_RAD = math.radians(22.5)
@@ -30,6 +31,23 @@ HULA_SECTOR_RAD = math.radians(22.5)
 # a wear allowance of a tenth of a load-bearing block's section, typical practice for wear blocks
 # and pads; the reference gives no stop limit.
 STOP_WEAR_ALLOWANCE = 0.10
+
+
+def _station_pressure(spec: CombustorSpec, s_m: float, frequency_hz: float | None = None
+                      ) -> tuple[float, float]:
+    """(amplitude ratio, phase delay in rad) of the dynamic pressure at ``s_m`` along the duct
+    centreline from the head end, relative to the head's: the acoustic model of
+    ``operating_point.acoustics`` (combviz.combustor.acoustics.station_pressure)."""
+    return acoustics.station_pressure(spec, s_m, frequency_hz)
+
+
+def _scaled(value, ratio: float):
+    """A harmonic's amplitude (a number in Pa, or a quantity string "1.8 psi") times ratio."""
+    if isinstance(value, int | float):
+        return float(value) * ratio
+    from combviz.units import to_si
+
+    return to_si(value, "Pa") * ratio
 
 
 def hula_finger_limit(hula, r_liner_m: float) -> tuple[float, float, str]:
@@ -459,15 +477,33 @@ def build_design(spec: CombustorSpec) -> dict:
     dyn = op.dynamic_pressure
     harm = [h.model_dump(exclude_none=True) for h in dyn.harmonics]
 
-    def shifted(delay_rad: float, sign: float) -> list[dict]:
-        """The pressure harmonics delayed (delay_rad at the fundamental, proportional to each
-        harmonic's frequency) and, for a surface the pressure pushes against the load's
-        direction, turned by pi."""
+    pos = acoustics.duct_positions(spec)
+    ac = op.acoustics
+    f0 = harm[0]["frequency_hz"] if harm else 0.0
+
+    def station(s_m: float, phase_override, ratio_override) -> list[tuple[float, float]]:
+        """(amplitude ratio, phase delay) of each harmonic at s_m: the acoustic model at the
+        harmonic's frequency (_station_pressure); an explicit phase (psi_rad, xi_rad) is the
+        fundamental's, delayed in proportion for the harmonics; an explicit ratio is each's."""
         out = []
         for h in harm:
+            ratio, phase = _station_pressure(spec, s_m, h["frequency_hz"])
+            if phase_override is not None:
+                phase = phase_override * h["frequency_hz"] / f0 if f0 else phase_override
+            out.append((ratio if ratio_override is None else ratio_override, phase))
+        return out
+
+    def shifted(stn: list[tuple[float, float]], sign: float) -> list[dict]:
+        """The pressure harmonics scaled by the station's amplitude ratio and delayed by its
+        phase and, for a surface the pressure pushes against the load's direction, turned by
+        pi."""
+        out = []
+        for h, (ratio, delay_rad) in zip(harm, stn, strict=True):
             h2 = dict(h)
-            h2["phase_rad"] = (float(h.get("phase_rad", 0.0)) + delay_rad * h["frequency_hz"] / harm[0]["frequency_hz"]
-                               + (math.pi if sign < 0 else 0.0))
+            for k in ("amplitude", "peak_to_peak"):
+                if k in h2:
+                    h2[k] = _scaled(h2[k], ratio)
+            h2["phase_rad"] = (float(h.get("phase_rad", 0.0)) + delay_rad + (math.pi if sign < 0 else 0.0))
             out.append(h2)
         return out
 
@@ -476,12 +512,15 @@ def build_design(spec: CombustorSpec) -> dict:
     a2_area = op.a1_m2 * op.a2_ratio if op.a2_ratio is not None else math.pi * r_bore**2
     exit_w = 2 * math.pi * T.exit_mean_radius_m / spec.installation.cans
     a3_area = op.a1_m2 * op.a3_ratio if op.a3_ratio is not None else T.aft_frame_height_m * exit_w
-    # phases: a travelling acoustic wave from the head, delay omega x / c
+    # amplitude ratios and phases: the acoustic model (operating_point.acoustics), explicit
+    # psi_rad, xi_rad, acoustics.f2/f3_amplitude_ratio override
     c_liner = math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * op.liner_gas_temperature_k)
     c_tp = math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * op.tp_gas_temperature_k)
-    omega = 2 * math.pi * harm[0]["frequency_hz"] if harm else 0.0
-    psi = op.psi_rad if op.psi_rad is not None else omega * x_tp0 / c_liner
-    xi = op.xi_rad if op.xi_rad is not None else omega * (x_tp0 / c_liner + T.length_m / c_tp)
+    st2 = station(pos["F2"], op.psi_rad, ac.f2_amplitude_ratio)
+    st3 = station(pos["F3"], op.xi_rad, ac.f3_amplitude_ratio)
+    st1 = [(1.0, 0.0)] * len(harm)
+    psi = st2[0][1] if harm else (op.psi_rad or 0.0)
+    xi = st3[0][1] if harm else (op.xi_rad or 0.0)
     a3 = spec.installation.cant_rad if op.f3_angle_rad is None else op.f3_angle_rad
     f3_dir = np.array([math.cos(a3) * math.cos(op.f3_yaw_rad), math.cos(a3) * math.sin(op.f3_yaw_rad),
                        math.sin(a3)])
@@ -491,26 +530,31 @@ def build_design(spec: CombustorSpec) -> dict:
     # inlet end downstream (+x) and the TP's aft end upstream (against F3's exit direction): the
     # walls of a duct carry p (A_in x_in - A_out x_out); the static loads keep their directions
     stations = (
-        ("F1", "liner", op.a1_m2, op.f1_static_n, 0.0, -1.0, [0.0, *op.f1_offset_m], [1.0, 0.0, 0.0]),
-        ("F2", "tp", a2_area, op.f2_static_n, psi, 1.0, [x_tp0, *op.f2_offset_m], _l(f2_dir)),
-        ("F3", "tp", a3_area, op.f3_static_n, xi, -1.0,
+        ("F1", "liner", op.a1_m2, op.f1_static_n, st1, -1.0, [0.0, *op.f1_offset_m], [1.0, 0.0, 0.0]),
+        ("F2", "tp", a2_area, op.f2_static_n, st2, 1.0, [x_tp0, *op.f2_offset_m], _l(f2_dir)),
+        ("F3", "tp", a3_area, op.f3_static_n, st3, -1.0,
          _l(exit_c + np.array([0.0, *op.f3_offset_m])), _l(f3_dir)),
     )
-    for name, body, area, static_n, phase, sign, point, direction in stations:
+    for name, body, area, static_n, stn, sign, point, direction in stations:
         if area <= 0:
             continue
+        ratio, phase = stn[0] if stn else (1.0, 0.0)
         ld = {"body": body, "kind": "pressure", "area_m2": area, "direction": direction, "frame": "world",
-              "point_m": point, "static": static_n / area, "harmonics": shifted(phase, sign),
-              "note": (f"{name} = {name}s {'-' if sign < 0 else '+'} p_dyn(t - {phase:.3f} rad at "
-                       f"the fundamental) x {area:.4g} m^2")}
+              "point_m": point, "static": static_n / area, "harmonics": shifted(stn, sign),
+              "note": (f"{name} = {name}s {'-' if sign < 0 else '+'} {ratio:.3f} p_dyn(t - {phase:.3f} "
+                       f"rad at the fundamental) x {area:.4g} m^2 ({ac.model} acoustic model)")}
         if dyn.csv is not None:
-            ld["csv"] = {**dyn.csv, "scale": sign * float(dyn.csv.get("scale", 1.0))}
+            ld["csv"] = {**dyn.csv, "scale": sign * ratio * float(dyn.csv.get("scale", 1.0))}
         loads[name] = ld
     if dyn.csv is not None and (psi or xi):
-        assumptions.append("a measured pressure CSV is applied without delay at F2 and F3 (psi, xi apply to harmonics only)")
+        assumptions.append("a measured pressure CSV is applied without delay at F2 and F3, scaled by "
+                           "the fundamental's amplitude ratio (psi, xi apply to harmonics only)")
     pressure_meta = {"a2_m2": a2_area, "a3_m2": a3_area, "a2_ratio": a2_area / op.a1_m2,
                      "a3_ratio": a3_area / op.a1_m2, "psi_rad": psi, "xi_rad": xi,
-                     "sound_speed_liner_m_s": c_liner, "sound_speed_tp_m_s": c_tp}
+                     "f2_amplitude_ratio": st2[0][0] if harm else 1.0,
+                     "f3_amplitude_ratio": st3[0][0] if harm else 1.0,
+                     "sound_speed_liner_m_s": c_liner, "sound_speed_tp_m_s": c_tp,
+                     "acoustics": acoustics.summary(spec) if harm else {"model": ac.model}}
 
     accelerometers = spec.accelerometers or _default_accelerometers(L, T, st, hula, x_tp0, x_tp1,
                                                                     r_out)

@@ -224,20 +224,41 @@ class DynamicPressure(Strict):
     csv: dict | None = None
 
 
+class Acoustics(Strict):
+    """The acoustic model of the dynamic pressure along the liner + TP duct
+    (``combviz.combustor.acoustics``): the amplitude ratio and phase at F2 and F3."""
+    model: Literal["standing", "travelling"] = "standing"
+    shape: Literal["forced", "mode"] = "forced"
+    exit_condition: Literal["choked", "closed", "open"] = "choked"
+    # Mach number entering the first-stage nozzle (choked exit, Marble-Candel reflection)
+    exit_mach: Q("", ge=0, le=1) = 0.17
+    # the exit's reflection coefficient p-/p+ directly (overrides exit_condition)
+    exit_reflection: float | None = Field(None, ge=-1, le=1)
+    # the flame's compact volume source (shape "forced"), from the head along the axis
+    source_x_m: Q("m", ge=0) = 0.20
+    # uncertainty of the mean gas temperatures (added to liner_/tp_gas_temperature_k)
+    liner_temperature_offset_k: Q("K", ge=-1500, le=1500) = 0.0
+    tp_temperature_offset_k: Q("K", ge=-1500, le=1500) = 0.0
+    # explicit station amplitude ratios |p(s)/p_head| (None: from the model)
+    f2_amplitude_ratio: float | None = Field(None, ge=0, le=20)
+    f3_amplitude_ratio: float | None = Field(None, ge=0, le=20)
+
+
 class OperatingPoint(Strict):
     dynamic_pressure: DynamicPressure = DynamicPressure()
     a1_m2: Q("m**2", gt=0) = 0.0995
     # None: from the geometry (a2: the TP inlet bore; a3: the aft frame, height x 2 pi r / cans)
     a2_ratio: float | None = Field(None, ge=0)
     a3_ratio: float | None = Field(None, ge=0)
-    # None: the acoustic delay of a travelling wave from the head, omega x / c, with the speed of
-    # sound c = sqrt(gamma R T) of the liner gas to the interface and of the TP gas beyond it
+    # None: from the acoustic model (acoustics.model: the standing-wave field of the duct, or the
+    # delay omega x / c of a travelling wave from the head), c = sqrt(gamma R T)
     psi_rad: Q("rad") | None = None
     xi_rad: Q("rad") | None = None
     liner_gas_temperature_k: Q("K", gt=0) = 1923.15
     tp_gas_temperature_k: Q("K", gt=0) = 1358.15
     gamma: float = Field(1.3, gt=1, lt=1.7)
     gas_constant_j_per_kg_k: Q("J/(kg*K)", gt=0) = 287.0
+    acoustics: Acoustics = Acoustics()
     f1_static_n: Q("N") = 0.0
     f2_static_n: Q("N") = 0.0
     f3_static_n: Q("N") = 0.0

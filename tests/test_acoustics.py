@@ -182,3 +182,112 @@ def test_a_complex_reflection_moves_the_mode_off_the_real_axis_with_decay():
     # uniform-duct estimate of the decay: |R| = e^{-2 alpha L/c_mean}, alpha = 2 pi Im f
     assert lossy.imag > 0
     assert abs(lossy.real / lossless.real - 1) < 0.02
+
+
+# ------------------------------------------------------------------ wired into the combustor
+
+
+def _ms9e_raw(**acoustics):
+    import copy
+
+    from combviz.spec.load import load_session
+
+    raw = copy.deepcopy(load_session("sessions/ms9e_baseline.toml", install=False).raw_design)
+    raw.setdefault("operating_point", {}).setdefault("acoustics", {}).update(acoustics)
+    return raw
+
+
+def _build(raw):
+    from combviz.combustor.build import build_design
+    from combviz.combustor.spec import CombustorSpec
+
+    return build_design(CombustorSpec.model_validate(raw))
+
+
+HEAD_PP_PA = 1.8 * 6894.757  # 1.8 psi peak-to-peak (reference)
+
+
+def _pp(h):
+    from combviz.units import to_si
+
+    return to_si(h["peak_to_peak"], "Pa")
+
+
+def test_the_combustor_duct_takes_each_segment_its_own_gas_temperature():
+    """Uniform area (a2 = a3 = 1), closed exit: the MS9E's natural frequencies are the tan/tan
+    roots of a liner of 1.0 m at the liner gas temperature and a TP of 0.7 m (to the aft frame
+    at 1.7 m) at the TP's: c = sqrt(gamma R T) computed here.  A swap of the two temperatures
+    (1923 vs 1358 K) moves them by several per cent."""
+    from combviz.combustor.spec import CombustorSpec
+
+    raw = _ms9e_raw(exit_condition="closed")
+    raw["operating_point"].update(a2_ratio=1.0, a3_ratio=1.0)
+    spec = CombustorSpec.model_validate(raw)
+    c_l = math.sqrt(1.3 * 287.0 * (1650 + 273.15))
+    c_t = math.sqrt(1.3 * 287.0 * (1085 + 273.15))
+    truth = _tan_tan_roots(1.0, 0.0995, c_l, 0.7, 0.0995, c_t, 800.0)
+    got = ac.natural_frequencies(ac.combustor_duct(spec), ac.exit_reflection(spec), 800.0)
+    assert [f.real for f in got] == pytest.approx(truth, rel=1e-6)
+
+
+def test_the_travelling_model_keeps_the_previous_delays_and_the_head_amplitude():
+    """psi = omega x_tp0 / c_liner, xi = omega (x_tp0 / c_liner + L_TP / c_TP), ratio 1."""
+    d = _build(_ms9e_raw(model="travelling"))
+    w = 2 * math.pi * 175.0
+    c_l = math.sqrt(1.3 * 287.0 * 1923.15)
+    c_t = math.sqrt(1.3 * 287.0 * 1358.15)
+    meta = d["meta"]["pressure_loads"]
+    assert meta["psi_rad"] == pytest.approx(w * 0.9 / c_l, rel=1e-9)
+    assert meta["xi_rad"] == pytest.approx(w * (0.9 / c_l + 0.8 / c_t), rel=1e-9)
+    for name in ("F1", "F2", "F3"):
+        assert _pp(d["loads"][name]["harmonics"][0]) == pytest.approx(HEAD_PP_PA, rel=1e-4)
+
+
+def test_the_standing_model_scales_and_delays_each_station_and_explicit_values_override():
+    """F2 = + ratio p(t - psi) on the inlet end, F3 = - ratio p(t - xi) on the aft frame (the
+    minus a turn by pi), with (ratio, phase) of the model at the station; psi_rad and
+    f3_amplitude_ratio given explicitly win."""
+    from combviz.combustor.spec import CombustorSpec
+
+    raw = _ms9e_raw()
+    spec = CombustorSpec.model_validate(raw)
+    d = _build(raw)
+    r2, p2 = ac.station_pressure(spec, 0.9)
+    r3, p3 = ac.station_pressure(spec, 1.7)
+    assert r3 > 1.5 * r2 > 0  # the exit's pressure differs from the TP inlet's: not one amplitude
+    h2, h3 = d["loads"]["F2"]["harmonics"][0], d["loads"]["F3"]["harmonics"][0]
+    assert _pp(h2) == pytest.approx(r2 * HEAD_PP_PA, rel=1e-4)
+    assert _pp(h3) == pytest.approx(r3 * HEAD_PP_PA, rel=1e-4)
+    assert h2["phase_rad"] == pytest.approx(p2, abs=1e-12)
+    assert h3["phase_rad"] == pytest.approx(p3 + math.pi, abs=1e-12)
+    raw["operating_point"]["psi_rad"] = 0.5
+    raw["operating_point"]["acoustics"]["f3_amplitude_ratio"] = 0.7
+    d2 = _build(raw)
+    assert d2["loads"]["F2"]["harmonics"][0]["phase_rad"] == pytest.approx(0.5)
+    assert _pp(d2["loads"]["F2"]["harmonics"][0]) == pytest.approx(r2 * HEAD_PP_PA, rel=1e-4)
+    assert _pp(d2["loads"]["F3"]["harmonics"][0]) == pytest.approx(0.7 * HEAD_PP_PA, rel=1e-4)
+
+
+def test_a_closed_exit_gives_phases_of_zero_or_pi_and_a_lossy_one_does_not():
+    """Real end conditions: a standing field, in phase or in anti-phase everywhere; the choked
+    exit (R = 0.95) absorbs and the phases move off 0 and pi."""
+    from combviz.combustor.spec import CombustorSpec
+
+    for shape in ("forced", "mode"):
+        spec = CombustorSpec.model_validate(_ms9e_raw(exit_condition="closed", shape=shape))
+        for s in (0.4, 0.9, 1.7):
+            phase = ac.station_pressure(spec, s)[1] % (2 * math.pi)
+            assert min(abs(phase), abs(phase - math.pi), abs(phase - 2 * math.pi)) < 1e-9
+    lossy = CombustorSpec.model_validate(_ms9e_raw())
+    phase = ac.station_pressure(lossy, 0.9)[1] % (2 * math.pi)
+    assert min(abs(phase), abs(phase - math.pi)) > 0.05
+
+
+def test_a_flame_source_beyond_the_duct_is_one_clear_error():
+    from combviz.errors import InputError
+    from combviz.spec.load import expand_template
+
+    with pytest.raises(InputError, match="operating_point.acoustics.source_x_m"):
+        from pathlib import Path
+
+        expand_template(_ms9e_raw(source_x_m=2.5), file=Path("ms9e.toml"))

@@ -310,6 +310,10 @@ def station_pressure(spec, s_m: float, frequency_hz: float | None = None) -> tup
         f_n = nearest_mode(spec, frequency_hz, duct=duct)
         p = mode_shape(duct, f_n, [s_m])[0]
     else:
+        if ac.source_x_m >= duct.length_m:
+            raise ValueError(f"operating_point.acoustics.source_x_m = {ac.source_x_m:.4g} m is beyond "
+                             f"the duct's exit at {duct.length_m:.4g} m; expected the flame inside the "
+                             "liner (0.05-0.40 m from the head)")
         p = forced_response(duct, frequency_hz, exit_reflection(spec), ac.source_x_m, [s_m])[0]
     return float(abs(p)), float(-cmath.phase(p))
 

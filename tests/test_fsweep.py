@@ -219,7 +219,10 @@ def test_resume_completes_without_recomputing_done_points(tmp_path, client):
 def test_harmonics_rules_and_the_combustor_drive():
     """scale moves every harmonic with the fundamental, fundamental only those at f0;
     amplitudes and phases are kept.  The MS9E's drive is its dynamic pressure: at 350 Hz
-    F1-F3 pulsate at 350 Hz with the same amplitude and the acoustic delays doubled."""
+    F1-F3 pulsate at 350 Hz with each station's amplitude ratio and phase of the acoustic
+    model at 350 Hz (the standing field is re-solved at the moved frequency)."""
+    from combviz.combustor import acoustics
+    from combviz.combustor.spec import CombustorSpec
     from combviz.spec.load import load_session, read_toml
     from combviz.studies.evaluate import absolute_session, session_from_raw
     from combviz.studies.fsweep import find_drive, moved_harmonics
@@ -240,13 +243,16 @@ def test_harmonics_rules_and_the_combustor_drive():
     moved = {k: moved_harmonics(v, 350.0, 175.0, "scale") for k, v in drive.lists.items()}
     raw = absolute_session(read_toml(base), sess.path.parent)
     at350 = session_from_raw(raw, moved, install=False).design
-    for name in ("F1", "F2", "F3"):
+    spec = CombustorSpec.model_validate(sess.raw_design)
+    head = sess.design.loads["F1"].harmonics_si()[0][0]
+    for name, s_m, turn in (("F1", 0.0, math.pi), ("F2", 0.9, 0.0), ("F3", 1.7, math.pi)):
         (a0, f_0, ph0), = sess.design.loads[name].harmonics_si()
         (a1, f_1, ph1), = at350.loads[name].harmonics_si()
-        assert (f_0, f_1) == (175.0, 350.0) and a1 == pytest.approx(a0)
-    d0 = sess.design.loads["F2"].harmonics_si()[0][2]
-    d1 = at350.loads["F2"].harmonics_si()[0][2]
-    assert d1 == pytest.approx(2 * d0)  # psi = omega x / c: the wave's delay doubles
+        assert f_0 == 175.0 and f_1 == 350.0
+        for f, a, ph in ((175.0, a0, ph0), (350.0, a1, ph1)):
+            ratio, delay = acoustics.station_pressure(spec, s_m, f)
+            assert a == pytest.approx(ratio * head, rel=1e-9)
+            assert math.remainder(ph - delay - turn, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
 
 
 # ------------------------------------------------------------------------- bad input

@@ -184,10 +184,13 @@ def ms9e():
 
 def test_pressure_resultants_from_the_geometry_by_hand():
     """F2 acts on the TP's inlet end (its bore section), F3 on its aft frame (height x 2 pi r /
-    14); the phases are travelling-wave delays omega x / c with c = sqrt(gamma R T); the
-    dynamic pressure pushes the dome and the aft frame upstream (phase + pi) and the TP's
+    14); under the travelling-wave alternative (operating_point.acoustics.model) the phases
+    are delays omega x / c with c = sqrt(gamma R T) (the standing model: tests/test_acoustics.py);
+    the dynamic pressure pushes the dome and the aft frame upstream (phase + pi) and the TP's
     inlet end downstream; F2 along the combustor axis (no lateral part)."""
     import tomllib
+
+    from combviz.studies.evaluate import session_with
 
     with open("assets/designs/ms9e.toml", "rb") as fh:
         spec = tomllib.load(fh)
@@ -197,7 +200,8 @@ def test_pressure_resultants_from_the_geometry_by_hand():
     f = 175.0
     c_liner = math.sqrt(1.3 * 287.0 * (1650 + 273.15))
     c_tp = math.sqrt(1.3 * 287.0 * (1085 + 273.15))
-    loads = load_session("sessions/ms9e_uncalibrated.toml").design.loads  # the design's own gas temperatures
+    loads = session_with("sessions/ms9e_uncalibrated.toml",  # the design's own gas temperatures
+                         {"operating_point.acoustics.model": "travelling"}, install=False).design.loads
     assert spec["transition_piece"]["length_m"] == 0.80
     assert loads["F2"].area_m2 == pytest.approx(math.pi * r_bore**2, rel=1e-9)
     assert loads["F3"].area_m2 == pytest.approx(0.20 * 2 * math.pi * 0.89 / 14, rel=1e-9)
@@ -212,10 +216,15 @@ def test_pressure_resultants_from_the_geometry_by_hand():
     assert phase["F3"] == pytest.approx(xi + math.pi, rel=1e-9)
 
 
-def test_ms9eu_phases_follow_its_longer_tp(ms9e):
-    """Same calibrated liner gas (the MS9E-U takes the MS9E calibration), a TP 381 mm longer
-    with its own firing temperature: xi grows by omega (L_u / c_u - L / c)."""
-    u = load_session("sessions/ms9eu_baseline.toml").design
+def test_ms9eu_phases_follow_its_longer_tp():
+    """Travelling-wave alternative: same calibrated liner gas (the MS9E-U takes the MS9E
+    calibration), a TP 381 mm longer with its own firing temperature: xi grows by
+    omega (L_u / c_u - L / c)."""
+    from combviz.studies.evaluate import session_with
+
+    trav = {"operating_point.acoustics.model": "travelling"}
+    ms9e = session_with("sessions/ms9e_baseline.toml", trav, install=False).design
+    u = session_with("sessions/ms9eu_baseline.toml", trav, install=False).design
     c_tp_u = math.sqrt(1.3 * 287.0 * (1124 + 273.15))
     c_tp = math.sqrt(1.3 * 287.0 * (1085 + 273.15))
     d_xi = (u.loads["F3"].harmonics_si()[0][2] - ms9e.loads["F3"].harmonics_si()[0][2])

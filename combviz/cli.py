@@ -488,6 +488,7 @@ def cmd_attribute(args) -> int:
     from combviz.studies.commands import _done_line, _interrupted
 
     rep = run_attribute(args.session_a, args.session_b, args.out, groups=args.group,
+                        split_acoustics=args.split_acoustics,
                         scheduler=args.scheduler, workers=args.workers, resume=args.resume,
                         quiet=args.quiet)
     print(_done_line(rep, f"attribution {rep['a']['label']} -> {rep['b']['label']}: "
@@ -540,6 +541,11 @@ def _register_attribute(sub) -> None:
     a.add_argument("--group", action="append", metavar="NAME=KEY[,KEY...]",
                    help="apply these differing key paths (or the tables holding them) as one "
                         "change NAME (repeatable; the rest keep the default grouping)")
+    a.add_argument("--split-acoustics", action="store_true",
+                   help="also split every change that moves the station pressures (F2, F3 "
+                        "amplitude ratio and phase of the acoustic model) into its acoustic "
+                        "part (the pressures alone) and its structural part (the rest, the "
+                        "pressures held)")
     _common(a, out_help="output folder (default runs/attribute_<A>_vs_<B>)")
     a.set_defaults(func=cmd_attribute)
 

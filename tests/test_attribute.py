@@ -233,6 +233,65 @@ def test_one_change_add_equals_total_equals_minus_remove(tmp_path, scheduler):
     assert moved >= 3  # the damper changes the wear: the equalities are not 0 == 0
 
 
+def test_split_acoustics_separates_what_moves_the_station_pressures():
+    """--split-acoustics on the MS9E -> MS9E-U: the TP's length, its gas temperature and the
+    liner wall (the TP inlet bore's area) move the station pressures and get an acoustic and a
+    structural part; the masses and the forward support do not.  The acoustic part's points
+    apply the changed point's station pressures (F2, F3 ratio and phase) and nothing else, the
+    structural part's the change with the reference's pressures held."""
+    from combviz.studies.attribute import PIN_KEYS, prepare
+
+    prep = prepare(BASELINE, MS9EU, split_acoustics=True)
+    names = {c.name for c in prep["parts"]}
+    split = {"transition_piece.length_m", "operating_point.tp_gas_temperature_k",
+             "liner.wall_thickness_m"}
+    assert names == {f"{n}: {w} part" for n in split for w in ("acoustic", "structural")}
+    pins = prep["station_pins"]
+    n = "transition_piece.length_m"
+    for lab, ref in (("A + ", "A"), ("B - ", "B")):
+        for k in PIN_KEYS:
+            assert pins[f"{lab}{n}: acoustic part"][k] == pytest.approx(pins[f"{lab}{n}"][k], abs=1e-12)
+            assert pins[f"{lab}{n}: structural part"][k] == pytest.approx(pins[ref][k], abs=1e-12)
+    ac = next(p for p in prep["points"] if p.label == f"A + {n}: acoustic part")
+    assert set(ac.overrides) <= {*PIN_KEYS, "operating_point.acoustics"}
+    st = next(p for p in prep["points"] if p.label == f"A + {n}: structural part")
+    assert st.overrides["transition_piece.length_m"] == pytest.approx(1.181)
+    # the longer TP moves F3's pressure (amplitude ratio, phase) differently from F2's
+    assert pins[f"A + {n}"][PIN_KEYS[3]] != pytest.approx(pins["A"][PIN_KEYS[3]], rel=1e-3)
+    assert len(prep["points"]) == 2 + 2 * 6 + 4 * 3
+
+
+def test_split_acoustics_of_a_purely_acoustic_change(tmp_path, scheduler):
+    """A change of the exit's Mach number acts only through the station pressures: its
+    structural part (the change with A's pressures held) is A itself, zero, and its acoustic
+    part (A with the changed pressures) equals the whole change, both to 1e-5 of A's value
+    (the pinned phase is the model's, a rounding apart: harmonic phase psi f / f0 with f = f0;
+    the stick-slip run carries a 1e-16 difference to ~1e-8 of a load)."""
+    from combviz.studies.attribute import run_attribute
+
+    a = _session(tmp_path, "ac_a")
+    b = _session(tmp_path, "ac_b", {"operating_point.acoustics.exit_mach": 0.30})
+    rep = run_attribute(a, b, tmp_path / "out", scheduler=scheduler, quiet=True,
+                        split_acoustics=True)
+    assert rep["points"] == 4 + 4 and rep["failed"] == 0
+    c = "operating_point.acoustics.exit_mach"
+    moved = 0
+    for g in {r["group"] for r in rep["rows"]}:
+        mine = {(r["change"], r["direction"]): r for r in rep["rows"] if r["group"] == g}
+        for q, ref in (("delta_load_n", "load_ref_n"),
+                       ("delta_rubbing_velocity_m_s", "rubbing_velocity_ref_m_s"),
+                       ("delta_lv_w", "lv_ref_w")):
+            for d in ("add", "remove"):
+                assert mine[(f"{c}: structural part", d)][q] == pytest.approx(
+                    0.0, abs=1e-5 * abs(mine[(c, "add")][ref])), (g, q, d)
+                assert mine[(f"{c}: acoustic part", d)][q] == pytest.approx(
+                    mine[(c, d)][q], abs=1e-5 * abs(mine[(c, "add")][ref])), (g, q, d)
+            # the parts are not in the interaction: one change, add = total
+            assert mine[("interaction", "add")][q] == 0.0
+        moved += mine[(c, "add")]["delta_lv_w"] != 0
+    assert moved >= 3
+
+
 # ------------------------------------------------------------------------- bad input
 
 

@@ -27,7 +27,20 @@
    V = L·V / L and L·V (``evaluate.group_values``), and the inspection interval with what sets
    it.  A row is load-driven when |d ln L| > |d ln V| (d ln x = ln(x_point / x_reference)),
    else velocity-driven.
-5. **Physical path**: the group's rubbing velocity splits exactly into the relative
+5. **Acoustic and structural parts** (``--split-acoustics``).  A change may act both on the
+   structure and, through the acoustic model (``operating_point.acoustics``), on the dynamic
+   pressure at F2 and F3: the TP's length is its mass and geometry and the duct's length.  For
+   every change that moves a station's pressure (``meta.pressure_loads``: F2's and F3's
+   amplitude ratio and phase), two more points each way: **acoustic part** - the reference
+   with the station pressures (``operating_point.psi_rad``, ``xi_rad``,
+   ``acoustics.f2_amplitude_ratio``, ``f3_amplitude_ratio``) pinned to those of the point with
+   the change, its structure unchanged; **structural part** - the point with the change, its
+   station pressures pinned to the reference's.  Their sum differs from the whole change by
+   the interaction of the two.  Exact for a single harmonic; with several, the pinned phase is
+   the fundamental's, delayed in proportion for the others, and the ratio the fundamental's.
+   Only where neither design states its phases or ratios (the model sets them).  The parts
+   are reported beside the changes and left out of the interaction sums.
+6. **Physical path**: the group's rubbing velocity splits exactly into the relative
    translations and rotations of its two bodies (``combviz.motion``); the row names the part
    whose load-weighted mean size changed most, and how the same part of each body's own motion
    changed (the part with the other body held still): which body's motion the change acts
@@ -495,22 +508,24 @@ def _sum(vals) -> float | None:
     return None if any(v is None for v in vals) else float(sum(vals))
 
 
-def attribution_rows(changes: list[Change], figs: dict[str, dict]) -> list[dict]:
+def attribution_rows(changes: list[Change], figs: dict[str, dict],
+                     parts: list[Change] | None = None) -> list[dict]:
     """One row per change x direction x group, then per group the total A -> B and the
-    interactions at A and at B."""
+    interactions at A and at B.  ``parts``: the acoustic and structural parts of changes
+    (``--split-acoustics``), rows of their own, not in the interaction sums."""
     a, b = figs["A"], figs["B"]
     groups = list(dict.fromkeys([*(a.get("groups") or {}), *(b.get("groups") or {})]))
     rows: list[dict] = []
     for g in groups:
         a_vals = _group_vals(a, g)
-        mine = []
-        for c in changes:
-            mine.append(_row(c.name, c.keys, "add", g, "A", f"A + {c.name}", a,
-                             figs[f"A + {c.name}"], a_vals))
-            mine.append(_row(c.name, c.keys, "remove", g, "B", f"B - {c.name}", b,
-                             figs[f"B - {c.name}"], a_vals))
+        mine, extra = [], []
+        for c, out in [*((c, mine) for c in changes), *((c, extra) for c in parts or [])]:
+            out.append(_row(c.name, c.keys, "add", g, "A", f"A + {c.name}", a,
+                            figs[f"A + {c.name}"], a_vals))
+            out.append(_row(c.name, c.keys, "remove", g, "B", f"B - {c.name}", b,
+                            figs[f"B - {c.name}"], a_vals))
         total = _row("A -> B total", [], "total", g, "A", "B", a, b, a_vals)
-        rows += mine + [total]
+        rows += mine + extra + [total]
         for direction, sign in (("add", 1.0), ("remove", -1.0)):
             sel = [r for r in mine if r["direction"] == direction]
             inter = {"change": "interaction", "keys": "", "direction": direction, "group": g,
@@ -737,8 +752,52 @@ def attribution_figure(rows: list[dict], *, title: str):
 # ------------------------------------------------------------------------------- the command
 
 
+PIN_KEYS = ("operating_point.psi_rad", "operating_point.xi_rad",
+            "operating_point.acoustics.f2_amplitude_ratio",
+            "operating_point.acoustics.f3_amplitude_ratio")
+_PIN_META = ("psi_rad", "xi_rad", "f2_amplitude_ratio", "f3_amplitude_ratio")
+
+
+def station_pins(design) -> dict[str, float]:
+    """The station pressures a built combustor design applies (its ``meta.pressure_loads``),
+    as the values of ``PIN_KEYS`` that reproduce them."""
+    meta = (design.meta or {}).get("pressure_loads") or {}
+    return {k: float(meta[m]) for k, m in zip(PIN_KEYS, _PIN_META, strict=True)}
+
+
+def _pins_differ(x: dict, y: dict) -> bool:
+    return any(not math.isclose(x[k], y[k], rel_tol=1e-9, abs_tol=1e-12) for k in PIN_KEYS)
+
+
+def acoustic_parts(changes: list[Change], pins: dict[str, dict], spec_a: dict, spec_b: dict
+                   ) -> tuple[list[Change], list[str]]:
+    """The acoustic and structural part of every change that moves the station pressures.
+    ``pins``: point label -> station_pins of A, B and every change's add / remove point."""
+    notes: list[str] = []
+    stated = [k for k in PIN_KEYS for sp in (spec_a, spec_b) if get_by_path(sp, k) is not None]
+    if stated:
+        return [], [f"--split-acoustics: not applied, the designs state {sorted(set(stated))} "
+                    "(the acoustic model does not set them)"]
+    parts: list[Change] = []
+    for c in changes:
+        add, rem = pins[f"A + {c.name}"], pins[f"B - {c.name}"]
+        if not (_pins_differ(add, pins["A"]) or _pins_differ(rem, pins["B"])):
+            continue
+        parts.append(Change(f"{c.name}: acoustic part", PIN_KEYS, dict(rem), dict(add)))
+        parts.append(Change(f"{c.name}: structural part", (*c.keys, *PIN_KEYS),
+                            {**c.a, **pins["B"]}, {**c.b, **pins["A"]}))
+        notes.append(f"'{c.name}' moves the station pressures: F2 ratio / phase "
+                     f"{add[PIN_KEYS[2]]:.3f} / {add[PIN_KEYS[0]]:+.3f} rad (A + it) against "
+                     f"{pins['A'][PIN_KEYS[2]]:.3f} / {pins['A'][PIN_KEYS[0]]:+.3f} rad (A), F3 "
+                     f"{add[PIN_KEYS[3]]:.3f} / {add[PIN_KEYS[1]]:+.3f} against "
+                     f"{pins['A'][PIN_KEYS[3]]:.3f} / {pins['A'][PIN_KEYS[1]]:+.3f}")
+    if not parts:
+        notes.append("--split-acoustics: no change moves the station pressures")
+    return parts, notes
+
+
 def prepare(session_a: str | Path, session_b: str | Path,
-            groups: list[str] | None = None) -> dict:
+            groups: list[str] | None = None, *, split_acoustics: bool = False) -> dict:
     """Load and check both sessions, find the changes, build and check every point.  Raises
     InputError for bad input before anything is written."""
     from combviz.spec.load import load_session, read_toml
@@ -766,21 +825,44 @@ def prepare(session_a: str | Path, session_b: str | Path,
                           own_b=raws["B"].get("overrides"), file_a=str(pa), file_b=str(pb))
     files = {"A": pa, "B": pb}
     specs = {"A": spec_a, "B": spec_b}
-    for pt in points:  # resolve every point now: a value the design refuses is bad input
-        o = {**pt.overrides}
-        label = f"{files[pt.session]} ({pt.label})"
-        try:
-            sess = session_from_raw(raws[pt.session], o, {**run, **pt.run},
-                                    name=files[pt.session].stem, label=label, install=False)
-        except InputError as exc:
-            if pt.change is None:
-                raise
-            what = "added alone to A" if pt.direction == "add" else "removed alone from B"
-            raise InputError(f"the change '{pt.change.name}' {what} is not a valid design "
-                             f"({exc.detail})", file=exc.file, key=exc.key, value=exc.value,
-                             expected="the values it depends on in one change: --group "
-                                      "NAME=KEY,KEY") from None
-        check_point(pt, sess, spec_ref=specs[pt.session], file=label)
+    pins: dict[str, dict] = {}
+
+    def resolve(pts) -> None:  # resolve every point now: a value the design refuses is bad input
+        for pt in pts:
+            o = {**pt.overrides}
+            label = f"{files[pt.session]} ({pt.label})"
+            try:
+                sess = session_from_raw(raws[pt.session], o, {**run, **pt.run},
+                                        name=files[pt.session].stem, label=label, install=False)
+            except InputError as exc:
+                if pt.change is None:
+                    raise
+                what = "added alone to A" if pt.direction == "add" else "removed alone from B"
+                raise InputError(f"the change '{pt.change.name}' {what} is not a valid design "
+                                 f"({exc.detail})", file=exc.file, key=exc.key, value=exc.value,
+                                 expected="the values it depends on in one change: --group "
+                                          "NAME=KEY,KEY") from None
+            check_point(pt, sess, spec_ref=specs[pt.session], file=label)
+            pins[pt.label] = station_pins(sess.design)
+
+    resolve(points)
+    parts: list[Change] = []
+    if split_acoustics:
+        parts, split_notes = acoustic_parts(changes, pins, spec_a, spec_b)
+        notes = [*notes, *split_notes]
+        extra = build_points(parts, raw_a=sa.raw_design, raw_b=sb.raw_design, spec_a=spec_a,
+                             spec_b=spec_b, own_a=raws["A"].get("overrides"),
+                             own_b=raws["B"].get("overrides"), file_a=str(pa),
+                             file_b=str(pb))[2:]
+        resolve(extra)
+        for c in parts:  # the acoustic part's point has the changed point's station pressures
+            if c.name.endswith("acoustic part"):
+                base = c.name[: -len(": acoustic part")]
+                for d, lab in (("A +", "A + "), ("B -", "B - ")):
+                    if _pins_differ(pins[f"{lab}{c.name}"], pins[f"{lab}{base}"]):
+                        raise RuntimeError(f"point '{lab}{c.name}' does not reproduce the "
+                                           f"station pressures of '{lab}{base}' ({d})")
+        points = [*points, *extra]
     token = hashlib.sha1(json.dumps([raws, run, [(c.name, c.keys) for c in changes]],
                                     sort_keys=True, default=str).encode()).hexdigest()[:12]
     jobs = []
@@ -793,16 +875,18 @@ def prepare(session_a: str | Path, session_b: str | Path,
                                         "change": pt.change.name if pt.change else None,
                                         "direction": pt.direction}))
     return {"a": sa, "b": sb, "path_a": pa, "path_b": pb, "spec_a": spec_a, "spec_b": spec_b,
-            "changes": changes, "run": run, "run_notes": notes, "points": points, "jobs": jobs}
+            "changes": changes, "parts": parts, "run": run, "run_notes": notes,
+            "points": points, "jobs": jobs, "station_pins": pins}
 
 
 def run_attribute(session_a: str | Path, session_b: str | Path, out_dir: str | Path | None = None,
                   *, groups: list[str] | None = None, scheduler: str | None = None,
-                  workers: int | None = None, resume: bool = False, quiet: bool = False) -> dict:
+                  workers: int | None = None, resume: bool = False, quiet: bool = False,
+                  split_acoustics: bool = False) -> dict:
     from combviz.fileio import atomic_save_figure, atomic_write_text
     from combviz.studies.tables import write_csv, write_json
 
-    prep = prepare(session_a, session_b, groups)
+    prep = prepare(session_a, session_b, groups, split_acoustics=split_acoustics)
     sa, sb = prep["a"], prep["b"]
     from combviz.outdir import check_dir, default_dir, study_dir
 
@@ -818,7 +902,7 @@ def run_attribute(session_a: str | Path, session_b: str | Path, out_dir: str | P
     for m in missing:  # interrupted or lost: analysed as failed points, finish with --resume
         figs[m] = {"error": "not run (interrupted or lost): rerun with --resume"}
     changes = prep["changes"]
-    rows = attribution_rows(changes, figs)
+    rows = attribution_rows(changes, figs, prep["parts"])
     interval = []
     for p in prep["points"]:
         ih, who = _interval(figs[p.label])
@@ -836,7 +920,9 @@ def run_attribute(session_a: str | Path, session_b: str | Path, out_dir: str | P
     rep = {
         "a": {"session": str(prep["path_a"]), "label": la, "name": sa.name},
         "b": {"session": str(prep["path_b"]), "label": lb, "name": sb.name},
-        "changes": [{"name": c.name, "keys": list(c.keys), "a": c.a, "b": c.b} for c in changes],
+        "changes": [{"name": c.name, "keys": list(c.keys), "a": c.a, "b": c.b}
+                    for c in [*changes, *prep["parts"]]],
+        "station_pressures": prep["station_pins"],
         "run": prep["run"], "run_notes": prep["run_notes"],
         "points": len(prep["points"]), "computed": stats.done, "skipped": stats.skipped,
         "failed": len(errors), "errors": errors, "interrupted": stats.interrupted,

@@ -236,6 +236,12 @@ def cmd_run(args) -> int:
                 row += (f" {d3(v.get('wear_depth_mm'))} {d3(v.get('max_wear_depth_mm'))}"
                         f" {f(v.get('limit_mm'), '9.3f')}"
                         f" {f(v.get('hours_to_limit'), '11,.0f')} {v.get('driver') or '-':>8}")
+                if v.get("worn_through"):  # the depth above is clipped at the part
+                    from combviz.wear.life import through_text
+
+                    row += "  " + through_text(v.get("worn_through_at_h"))
+                elif v.get("worn_through_junctions"):
+                    row += f"  {len(v['worn_through_junctions'])} junction(s) worn through"
             lines.append(row)
     if summ.get("ensemble"):
         from combviz.studies.ensemble import run_lines

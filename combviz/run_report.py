@@ -19,7 +19,13 @@ def interval_text(set_by) -> str | None:
                  f"worst junction {set_by.get('junction')}"]
     else:
         extra = [f"{k} {set_by[k]}" for k in ("component", "junction") if set_by.get(k)]
-    return f"{group} ({', '.join(extra)})" if extra else group
+    text = f"{group} ({', '.join(extra)})" if extra else group
+    if set_by.get("worn_through") or set_by.get("set_by") == "worn_through":
+        from combviz.wear.life import through_text
+
+        text += "; " + through_text(set_by.get("worn_through_at_h")
+                                    or set_by.get("hours_to_wear_through"))
+    return text
 
 
 def report_summary(summary: dict, design) -> dict:

@@ -152,8 +152,13 @@ def test_depth_past_the_part_and_a_missing_limit_are_flagged(tmp_path):
     assert 1.0 < depth < 2.0  # built to exceed the 1 mm part
     lim, nolim, bare = (w.components[n] for n in ("lim", "nolim", "bare"))
     assert lim["exceeds_part"] and nolim["exceeds_part"] and bare["exceeds_part"] is None
-    assert f"depth {depth:.3g} mm" in lim["status"] and "exceeds the part (1 mm)" in lim["status"]
-    assert "no limit — depth exceeds the part" in nolim["status"]
+    # worn through (issue 21 item 6): the depth shown is the part's, the hour it wears through
+    # is the service hours x part / depth (the depth grows linearly over a footprint)
+    through = f"worn through at {8000.0 * 1.0 / depth:,.0f} h"
+    assert lim["wear_depth_mm"] == pytest.approx(1.0, rel=1e-12)
+    assert lim["worst_junction_wear_depth_mm"] == pytest.approx(1.0, rel=1e-12)
+    assert lim["status"].startswith(f"lim: {through} (junction lim, its 1 mm part")
+    assert nolim["status"].startswith(f"nolim: no limit — {through}")
     assert "no wear limit" in bare["status"]
     assert "deeper than the part" not in lim["status"]
     for c in (lim, nolim, bare):
@@ -165,7 +170,7 @@ def test_depth_past_the_part_and_a_missing_limit_are_flagged(tmp_path):
                         worst_finger="", worst_map=None, finger1_series=None, title="t")
     text = path.read_text()
     assert "## Components: limits and life" in text
-    assert "exceeds the part (1 mm)" in text and "no limit — depth exceeds the part" in text
+    assert through in text and "no limit — worn through at" in text
 
 
 def _ms9e(overrides=None):

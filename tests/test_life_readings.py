@@ -101,25 +101,29 @@ def test_a_crown_or_no_footprint_keeps_the_per_junction_criterion():
 
 
 # --------------------------------------------------------------------------- part status
-def _c(part, lim, d, hours=1234.0, depth=None):
+def _c(part, lim, d, hours=1234.0, depth=None, through=5678.0):
     return {"part_size_mm": part, "limit_mm": lim, "worst_junction_wear_depth_mm": d,
-            "worst_junction": "j7", "hours_to_limit": hours,
+            "worst_junction": "j7", "hours_to_limit": hours, "hours_to_wear_through": through,
             "wear_depth_mm": d if depth is None else depth}
 
 
-def test_a_depth_past_the_part_is_flagged_with_its_numbers():
-    s = life.part_status("stop", _c(25.0, 1.5, 27.0), 8000.0)
+def test_a_depth_at_the_part_is_worn_through_with_its_hour():
+    """A depth reaching the part (the analysis passes it clipped: = part) is worn through, and
+    the status names the hour it wears through, never the depth past the part."""
+    s = life.part_status("stop", _c(25.0, 1.5, 25.0), 8000.0)
     assert s["exceeds_part"] is True
-    assert "27 mm (junction j7) after 8,000 h exceeds the part (25 mm)" in s["status"]
+    assert s["status"].startswith("stop: worn through at 5,678 h (junction j7, its 25 mm part")
     assert "1.5 mm limit is reached at 1,234 h" in s["status"]
-    s = life.part_status("stop", _c(25.0, 1.5, 27.0, hours=math.inf), 8000.0)
+    s = life.part_status("stop", _c(25.0, 1.5, 25.0, hours=math.inf), 8000.0)
     assert s["status"].endswith("reached at -")
 
 
-def test_within_the_part_no_status_and_the_edge_is_not_past():
+def test_within_the_part_no_status_and_the_edge_is_worn_through():
     assert life.part_status("nozzle", _c(6.0, 1.52, 1.2), 8000.0) == {"exceeds_part": False,
                                                                         "status": None}
-    assert life.part_status("nozzle", _c(6.0, 1.52, 6.0), 8000.0)["exceeds_part"] is False
+    # reaching the wall is wearing through it (>=, not >)
+    assert life.part_status("nozzle", _c(6.0, 1.52, 6.0), 8000.0)["exceeds_part"] is True
+    assert life.part_status("nozzle", _c(6.0, 1.52, 5.999), 8000.0)["exceeds_part"] is False
 
 
 def test_no_limit_and_no_part():
@@ -129,8 +133,8 @@ def test_no_limit_and_no_part():
                            "against a limit or a part size")
     s = life.part_status("seal", _c(3.0, None, 0.4), 8000.0)
     assert s["status"].endswith("not checked against a limit") and s["exceeds_part"] is False
-    s = life.part_status("seal", _c(3.0, None, 4.0), 8000.0)
-    assert s["status"].startswith("seal: no limit — depth exceeds the part: 4 mm (junction j7)")
+    s = life.part_status("seal", _c(3.0, None, 3.0), 8000.0)
+    assert s["status"].startswith("seal: no limit — worn through at 5,678 h (junction j7; part 3 mm")
     s = life.part_status("seal", _c(None, None, None, depth=None), 8000.0)
     assert "depth unknown" in s["status"]
 
@@ -140,8 +144,8 @@ def test_a_limit_deeper_than_the_part_is_said():
     assert s["status"] == "lug: its limit 3 mm is deeper than the part (2 mm)"
     s = life.part_status("lug", _c(2.0, 2.0, 0.5), 8000.0)
     assert s["status"] is None
-    s = life.part_status("lug", _c(2.0, 3.0, 2.5), 8000.0)  # both: worn through, limit too deep
-    assert s["status"].startswith("lug: depth 2.5 mm (junction j7) after 8,000 h exceeds the part")
+    s = life.part_status("lug", _c(2.0, 3.0, 2.0), 8000.0)  # both: worn through, limit too deep
+    assert s["status"].startswith("lug: worn through at 5,678 h (junction j7, its 2 mm part")
     assert s["status"].endswith("; its limit 3 mm is deeper than the part (2 mm)")
 
 

@@ -201,16 +201,21 @@ def test_footprint_map_is_the_table_depth_and_a_part_too_thin_is_an_error():
     cell = (m["size_m"][0] / m["cells"][0]) * (m["size_m"][1] / m["cells"][1])
     assert m["depth_m"].sum() * cell == pytest.approx(j["wear_volume_mm3"] * 1e-9, rel=1e-9)
     assert not m["part"]["errors"]
-    # a 0.1 mm part worn ~deeper: an error in the map, the run's warnings and the report
+    # a 0.1 mm part worn ~deeper: worn through; the map clips at the part (issue 21 item 6),
+    # and says so in the map, the run's warnings and the report
     thin = _analysed(part_size=1e-4)
-    assert thin.maps["pad"]["max_depth_m"] > 1e-4
+    assert thin.maps["pad"]["max_depth_m"] == pytest.approx(1e-4, rel=1e-12)
+    assert thin.maps["pad"]["part"]["raw_peak_depth_m"] > 1e-4
+    assert thin.junctions["pad"]["worn_through"] is True
+    assert thin.junctions["pad"]["wear_depth_mm"] == pytest.approx(0.1, rel=1e-12)
     errs = thin.maps["pad"]["part"]["errors"]
-    assert errs and "exceeds the part's thickness" in errs[0]
+    assert errs and "worn through the part's thickness" in errs[0]
+    assert "worn through at" in errs[0] and "clipped at the part" in errs[0]
     assert any(x.startswith("error: wear map pad") for x in thin.warnings)
     from combviz.report.report import _part_maps_lines
 
     text = "\n".join(_part_maps_lines(thin.maps, {}))
-    assert "Wear-map errors" in text and "exceeds the part's thickness" in text
+    assert "Wear-map errors" in text and "worn through the part's thickness" in text
 
 
 # --------------------------------------------------------------------------- the MS9E

@@ -196,6 +196,8 @@ def build_design(spec: CombustorSpec) -> dict:
     components = {
         "nozzle": {
             "limit_m": col.limit_m, "footprint_area_m2": col.worn_width_m * col.worn_length_m,
+            # worn through: the nozzle tube's wall, (OD - ID) / 2 (wear_parts.nozzle)
+            "part_size_m": 0.5 * (col.nozzle_outer_diameter_m - col.nozzle_inner_diameter_m),
             "note": ("reference: limit 0.06 in over a 90 deg arc; footprint the worn width "
                      "0.50 in x about 4 in, one junction (the collar on its two nozzle spheres)")},
         "floating_seal": {

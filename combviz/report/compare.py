@@ -78,6 +78,15 @@ def _unique_names(name_a: str, name_b: str) -> tuple[str, str]:
     return name_a, name_b
 
 
+def _through(group: dict) -> str:
+    """'; worn through at N h' for a group whose part is worn through, else ''."""
+    if not group.get("worn_through"):
+        return ""
+    from combviz.wear.life import through_text
+
+    return "; " + through_text(group.get("worn_through_at_h"))
+
+
 def comparison_rows(a: dict, b: dict) -> list[dict]:
     """One row per compared quantity: quantity, group, unit, a, b, change_pct, conclusion
     (values in the CSV unit), plus the markdown strings a_md, b_md."""
@@ -100,10 +109,13 @@ def comparison_rows(a: dict, b: dict) -> list[dict]:
             word = conclusion(p, more, less, a=va, b=vb)
             if g not in ga or g not in gb:
                 word = "group only in " + ("B" if g not in ga else "A")
+            a_md, b_md = md(va), md(vb)
+            if key == "hours_to_limit":  # a part worn through says so, with its hour
+                a_md, b_md = a_md + _through(da), b_md + _through(db)
             rows.append({"quantity": q, "group": g, "unit": unit,
                          "a": None if va is None else va * scale,
                          "b": None if vb is None else vb * scale,
-                         "change_pct": p, "a_md": md(va), "b_md": md(vb), "conclusion": word})
+                         "change_pct": p, "a_md": a_md, "b_md": b_md, "conclusion": word})
     ia, ib = number(a.get("inspection_interval_h")), number(b.get("inspection_interval_h"))
     p = change_pct(ia, ib)
     rows.append({"quantity": "inspection_interval", "group": "", "unit": "h", "a": ia, "b": ib,

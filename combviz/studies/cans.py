@@ -140,6 +140,11 @@ def can_rows(records: list[dict], service_h: float) -> list[dict]:
                 row["hula_worst_finger"] = c.get("worst_junction")
             row[f"{prefix}_hours_to_limit"] = c.get("hours_to_limit")
             row[f"{prefix}_severity"] = severity(c.get("hours_to_limit"), service_h)
+            # the depth above is clipped at the part; a part worn through says when
+            row[f"{prefix}_worn_through_at_h"] = (c.get("worn_through_at_h")
+                                                  if c.get("worn_through") else None)
+            if c.get("worn_through"):
+                row[f"{prefix}_severity"] = "worn through"
             row[f"{prefix}_limit_mm"] = c.get("limit_mm")
         row.update({
             "service_hours": service_h,

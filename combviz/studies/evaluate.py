@@ -120,6 +120,8 @@ def point_figures(res, wear) -> dict:
                 "limit_mm": _finite(w.get("limit_mm")),
                 "hours_to_limit": _finite(w.get("hours_to_limit")),
                 "driver": w.get("driver"),
+                "worn_through": w.get("worn_through"),
+                "worn_through_at_h": _finite(w.get("worn_through_at_h")),
             })
         for c, w in wear.components.items():
             components[c] = {"hours_to_limit": _finite(w.get("hours_to_limit")),
@@ -130,7 +132,11 @@ def point_figures(res, wear) -> dict:
                                  w.get("worst_junction_wear_depth_mm")),
                              "worst_junction_hours_to_limit": _finite(
                                  w.get("worst_junction_hours_to_limit")),
-                             "exceeds_part": w.get("exceeds_part"), "status": w.get("status")}
+                             "exceeds_part": w.get("exceeds_part"), "status": w.get("status"),
+                             "part_size_mm": _finite(w.get("part_size_mm")),
+                             "worn_through": w.get("worn_through"),
+                             "worn_through_at_h": _finite(w.get("worn_through_at_h")),
+                             "hours_to_wear_through": _finite(w.get("hours_to_wear_through"))}
         out["inspection_interval_h"] = _finite(wear.inspection_interval_h)
         out["depth_basis"] = wear.depth_basis
         sb = wear.interval_set_by or {}

@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Patch, Wedge
 from matplotlib.ticker import NullFormatter
 
-SEVERITY_COLOURS = {"severe": "#C44E52", "mild": "#E8A33D", "light": "#55A868", "n/a": "#BBBBBB"}
+SEVERITY_COLOURS = {"worn through": "#6B1F24", "severe": "#C44E52", "mild": "#E8A33D", "light": "#55A868", "n/a": "#BBBBBB"}
 
 
 def _figure(w: float, h: float, layout: str | None = "constrained") -> Figure:
@@ -97,7 +97,7 @@ def can_ring(rows: list[dict], *, service_h: float, thresholds: str, title: str 
     ax.set_ylim(-2.75, 2.15)  # room for the legend below the ring
     ax.text(0, 2.07, "top (12 o'clock)", ha="center", fontsize=8, color="#555555")
     ax.text(0, -2.07, "bottom", ha="center", fontsize=8, color="#555555")
-    handles = [Patch(color=SEVERITY_COLOURS[s], label=s) for s in ("severe", "mild", "light")]
+    handles = [Patch(color=SEVERITY_COLOURS[s], label=s) for s in ("worn through", "severe", "mild", "light")]
     order = "; ".join(f"{'outer band' if k == 0 else 'centre' if k == len(comps) - 1 else 'next'}: "
                       f"{label} ({ch})" for k, (_, label, _, ch) in enumerate(comps))
     ax.legend(handles=handles, loc="lower center", fontsize=8, frameon=False, ncols=3,

@@ -56,9 +56,12 @@ from combviz.wear.hardness import DEFAULT_HARDNESS_PA, DEFAULT_HARDNESS_SOURCE, 
 from combviz.wear.life import (
     DEPTH_BASES,
     exact_rate,
+    check_depths,
     interval,
+    life_hours,
     part_status,
     reading,
+    through_reading,
     to_mm,
     worst_junction,
 )
@@ -319,6 +322,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         depth = geo.depth_from_volume(volume, comp)
         rate_h = rate * 3600.0
         hours = geo.hours_to_limit(rate_h, comp)
+        thr = through_reading(comp, to_mm(depth), rate_h, service_h)
         # position: load-weighted mean contact point in the wearing body's frame
         pts_wear = pa_all[:, i] if w.side == "a" else pb_all[:, i]
         wl = load if load.sum() > 0 else np.ones_like(load)
@@ -350,9 +354,11 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "sampled_rate_mm3_per_h": sampled * 3600.0 * M3_TO_MM3,
             "sampled_rate_rel_diff": rel,
             "wear_volume_mm3": volume * M3_TO_MM3,
-            "wear_depth_mm": to_mm(depth),
+            "wear_depth_mm": thr["depth_mm"],  # clipped at the part (worn_through)
             "limit_mm": to_mm(comp.limit_m) if comp is not None and comp.limit_m else None,
             "hours_to_limit": hours,
+            "worn_through": thr["worn_through"],
+            "hours_to_wear_through": thr["hours_to_wear_through"],
             "driver": None,  # the junction's, filled below
         }
         rows.append(row)
@@ -406,6 +412,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
                 "holds"
             )
         hours = geo.hours_to_limit(rate * 3600.0, comp)
+        thr = through_reading(comp, to_mm(depth), rate * 3600.0, service_h)
         feat = drv.combine(
             [samples[s["contact"]]["feat"] for s in subs],
             [max(s["mean_load_n"], 0.0) for s in subs],
@@ -420,17 +427,16 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "mean_lv_w": lv,
             "wear_rate_mm3_per_h": rate * 3600.0 * M3_TO_MM3,
             "wear_volume_mm3": vol * M3_TO_MM3,
-            "wear_depth_mm": to_mm(depth),
+            "wear_depth_mm": thr["depth_mm"],  # clipped at the part
             "depth_model": geo.depth_model(comp),
             "limit_mm": to_mm(comp.limit_m) if comp is not None and comp.limit_m else None,
             "hours_to_limit": hours,
             "service_hours": service_h,
-            "part_size_mm": to_mm(comp.part_size_m) if comp is not None else None,
-            "exceeds_part": (
-                depth > comp.part_size_m
-                if comp is not None and comp.part_size_m is not None and depth is not None
-                else None
-            ),
+            "part_size_mm": thr["part_size_mm"],
+            "exceeds_part": thr["worn_through"],  # depth >= part: worn through
+            "worn_through": thr["worn_through"],
+            "worn_through_at_h": thr["worn_through_at_h"],
+            "hours_to_wear_through": thr["hours_to_wear_through"],
             "_feat": feat,
         }
     # driver: medians over wearing junctions
@@ -494,7 +500,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         comp = design.components.get(next(iter(comps))) if len(comps) == 1 else None
         mean_rate_m3_h = float(np.mean([j["wear_rate_mm3_per_h"] for j in js])) / M3_TO_MM3
         mean_vol_m3 = float(np.mean([j["wear_volume_mm3"] for j in js])) / M3_TO_MM3
-        rd = reading(basis, comp, mean_vol_m3, mean_rate_m3_h, wj)
+        rd = reading(basis, comp, mean_vol_m3, mean_rate_m3_h, wj, service_h)
         gout[g] = {
             "mean_load_n": mean_load,
             "mean_rubbing_velocity_m_s": fig["mean_rubbing_velocity_m_s"],
@@ -504,6 +510,10 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "service_hours": service_h,
             "limit_mm": wj["limit_mm"],
             "hours_to_limit": rd["hours"],
+            "worn_through": rd["worn_through"],
+            "worn_through_at_h": rd["worn_through_at_h"],
+            "hours_to_wear_through": rd["hours_to_wear_through"],
+            "worn_through_junctions": sorted(n for n in jns if jout[n]["worn_through"]),
             "driver": d["driver"],
             # extras
             "wear": True,
@@ -537,8 +547,9 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         rate_m3_h = sum(j["wear_rate_mm3_per_h"] for j in js.values()) / M3_TO_MM3
         # the component's reading: total worn volume over the component's footprint
         # (n junctions x the per-junction footprint) = mean junction volume over one footprint
-        rd = reading(basis, comp, vol_m3 / n, rate_m3_h / n, wj)
-        both = {b: reading(b, comp, vol_m3 / n, rate_m3_h / n, wj) for b in DEPTH_BASES}
+        rd = reading(basis, comp, vol_m3 / n, rate_m3_h / n, wj, service_h)
+        both = {b: reading(b, comp, vol_m3 / n, rate_m3_h / n, wj, service_h)
+                for b in DEPTH_BASES}
         foot = comp.footprint_area_m2
         c = {
             "limit_mm": to_mm(comp.limit_m),
@@ -559,15 +570,23 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "depth_basis_applied": rd["applied"],
             "wear_depth_mm": rd["depth_mm"],
             "hours_to_limit": rd["hours"],
+            "worn_through": rd["worn_through"],
+            "worn_through_at_h": rd["worn_through_at_h"],
+            "hours_to_wear_through": rd["hours_to_wear_through"],
+            "worn_through_junctions": sorted(n for n in js if jout[n]["worn_through"]),
             "component_wear_depth_mm": rd["mean_depth_mm"],
             "component_hours_to_limit": rd["mean_hours"],
             "worst_junction": worst,
             "worst_junction_wear_depth_mm": wj["wear_depth_mm"],
             "worst_junction_hours_to_limit": wj["hours_to_limit"],
+            "worst_junction_hours_to_wear_through": wj["hours_to_wear_through"],
+            "life_h": life_hours(rd["hours"], rd["hours_to_wear_through"]),
             "max_wear_depth_mm": wj["wear_depth_mm"],
             "by_basis": {
                 b: {"wear_depth_mm": r["depth_mm"], "hours_to_limit": r["hours"],
-                    "applied": r["applied"]}
+                    "applied": r["applied"], "worn_through": r["worn_through"],
+                    "worn_through_at_h": r["worn_through_at_h"],
+                    "hours_to_wear_through": r["hours_to_wear_through"]}
                 for b, r in both.items()
             },
             "exceeds_limit_within_service": (
@@ -609,6 +628,8 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
     out.junctions = jout
     out.groups = gout
     out.components = cout
+    # the sanity check: no output carries a depth beyond its part (raises DepthBeyondPart)
+    check_depths({**out.summary(), "contacts": rows})
     return out
 
 
@@ -718,6 +739,15 @@ def _build_maps(design, rows, samples, means, dt_sample, service_h,
                 f"{name}: {lost / vol:.1%} of its worn volume falls outside map '{key}'"
             )
     for m in maps.values():
+        # no depth beyond the part: the map clips at the part size of its contacts' component
+        parts = [design.components[c].part_size_m for c in
+                 {design.contacts[n].wear.component for n in m["contacts"]} if c
+                 and design.components.get(c) is not None
+                 and design.components[c].part_size_m is not None]
+        if parts:
+            m["part_size_m"] = min(parts)
+            m["worn_through"] = bool(m["depth_m"].max() >= m["part_size_m"])
+            m["depth_m"] = np.minimum(m["depth_m"], m["part_size_m"])
         du = m["size_m"][0] / m["cells"][0]
         dv = m["size_m"][1] / m["cells"][1]
         m["volume_m3"] = float(m["depth_m"].sum() * du * dv)

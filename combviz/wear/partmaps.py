@@ -232,6 +232,21 @@ def build_part_maps(design, rows: list[dict], jout: dict, maps: dict, samples: d
         # the generic deposits' notes on this map no longer apply: the part's map replaces them
         warnings[:] = [w for w in warnings if f"falls outside map '{key}'" not in w]
         m["depth_m"] = part.pop("_depth")
+        # worn through: the map clips at the part (its thickness or travel); the errors below
+        # name the part it reached
+        size = part_limit_m(part)
+        part["raw_peak_depth_m"] = float(m["depth_m"].max())
+        if size is not None:
+            part["part_size_m"] = size if part.get("part_size_m") is None else part["part_size_m"]
+            part["worn_through"] = bool(part["raw_peak_depth_m"] >= size)
+            m["depth_m"] = np.minimum(m["depth_m"], size)
+            for k in ("table_depth_m", "uniform_depth_m", "cut_depth_m"):
+                if part.get(k) is not None:
+                    part[k] = min(part[k], size)
+            if part["worn_through"]:
+                h = j.get("worn_through_at_h") or j.get("hours_to_wear_through")
+                part["worn_through_text"] = ("worn through at " + (f"{h:,.0f} h" if h is not None
+                                             and math.isfinite(h) else "-"))
         du = m["size_m"][0] / m["cells"][0]
         dv = m["size_m"][1] / m["cells"][1]
         m["volume_m3"] = float(m["depth_m"].sum() * du * dv)
@@ -350,8 +365,12 @@ def _footprint(spec, comp, u, v, p, volume, table) -> dict:
     part_size = comp.part_size_m if comp.part_size_m is not None else spec.get("part_size_m")
     shows = (f"{p['junction']}: the junction's worn volume ({1e9 * volume:.4g} mm³ after "
              f"{p['service_hours']:,.0f} h) over its footprint {_fmt(to_mm(fu), nd=4)} × "
-             f"{_fmt(to_mm(fv), nd=4)}, uniform: "
-             f"V / A = {_fmt(to_mm(depth_m), nd=4)} = the table's depth")
+             f"{_fmt(to_mm(fv), nd=4)}, uniform: ")
+    if part_size is not None and depth_m >= part_size:  # never a depth beyond the part
+        shows += (f"V / A reaches the part ({_fmt(to_mm(part_size), nd=4)}): worn through, "
+                  "clipped at the part = the table's depth")
+    else:
+        shows += f"V / A = {_fmt(to_mm(depth_m), nd=4)} = the table's depth"
     return {
         "_depth": depth, "footprint_m": [fu, fv], "footprint_area_m2": area,
         "uniform_depth_m": depth_m, "part_size_m": part_size,
@@ -365,10 +384,22 @@ def _footprint(spec, comp, u, v, p, volume, table) -> dict:
     }
 
 
+def part_limit_m(part: dict) -> float | None:
+    """The depth at which the part a map shows is gone: the least of its part size
+    (``part_size_m``), a finger's thickness and a crown's height above the liner; None when the
+    part gives none."""
+    sizes = [part.get("part_size_m")]
+    if part["kind"] == "crown":
+        sizes += [part.get("thickness_m"), part.get("crown_height_m")]
+    sizes = [float(x) for x in sizes if x]
+    return min(sizes) if sizes else None
+
+
 def _errors(key: str, part: dict, comp) -> list[str]:
-    """A peak deeper than the part: the part's thickness, a crown's height above the liner."""
+    """A (raw, before the clip) peak reaching the part: its thickness, a crown's height above
+    the liner.  The map is clipped there: the part is worn through."""
     out = []
-    peak = part["peak_depth_m"]
+    peak = part.get("raw_peak_depth_m", part["peak_depth_m"])
     sizes = []
     if part.get("part_size_m") is not None:  # the component's part_size_m, else the part's own
         sizes.append((part["part_size_m"], part.get("part_what") or "the part's thickness"))
@@ -377,10 +408,11 @@ def _errors(key: str, part: dict, comp) -> list[str]:
             sizes.append((part["thickness_m"], "the finger's thickness"))
         sizes.append((part["crown_height_m"], "the crown's height above the liner"))
     for size, what in sizes:
-        if peak > size:
-            out.append(f"wear map {key}: peak depth {1e3 * peak:.3g} mm exceeds {what} "
-                       f"({1e3 * size:.3g} mm): the part is worn through, the wear model does not "
-                       "hold there")
+        if peak >= size:
+            out.append(f"wear map {key}: worn through {what} ({1e3 * size:.3g} mm): "
+                       + (part.get("worn_through_text") or "worn through")
+                       + "; the map is clipped at the part")
+            break
     return out
 
 

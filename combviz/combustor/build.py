@@ -91,6 +91,37 @@ def gravity_vector(inst) -> list[float]:
     return [g * s * math.cos(theta), -g * math.sin(theta), -g * c * math.cos(theta)]
 
 
+def can_axes_in_machine(inst) -> np.ndarray:
+    """(3, 3) rows x_c, y_c, z_c of can ``can_position``'s frame in the machine frame (X
+    downstream, Y, Z up), consistent with :func:`gravity_vector`: e_r = cos(theta) Z -
+    sin(theta) Y, x_c = cos(c) X - sin(c) e_r, z_c = sin(c) X + cos(c) e_r, y_c = z_c x x_c."""
+    theta = 2.0 * math.pi * (inst.can_position - 1) / inst.cans
+    c, s = math.cos(inst.cant_rad), math.sin(inst.cant_rad)
+    big_x, big_y, big_z = np.eye(3)
+    e_r = math.cos(theta) * big_z - math.sin(theta) * big_y
+    x_c = c * big_x - s * e_r
+    z_c = s * big_x + c * e_r
+    return np.array([x_c, np.cross(z_c, x_c), z_c])
+
+
+def machine_to_can(v_yz, inst) -> tuple[float, float]:
+    """A cross-axis vector given in the machine frame ((Y, Z): horizontal and vertical up, as
+    seen at the top can) -> its (y, z) in can ``can_position``'s frame: the projection of
+    v = v_Y Y + v_Z Z on the can's y_c and z_c (its small axial part, sin(c) v_Z, is not a
+    cross-axis offset and is dropped)."""
+    ax = can_axes_in_machine(inst)
+    v = np.array([0.0, float(v_yz[0]), float(v_yz[1])])
+    return float(v @ ax[1]), float(v @ ax[2])
+
+
+def misalignment_in_can(mis, inst):
+    """The misalignment with every machine-frame offset (``mis.frames``) expressed in the can's
+    frame at ``inst.can_position``; can-frame offsets unchanged (they turn with the can)."""
+    upd = {k: machine_to_can(getattr(mis, k), inst)
+           for k, f in mis.frames.model_dump().items() if f == "machine"}
+    return mis.model_copy(update=upd) if upd else mis
+
+
 def clock_angle_deg(inst) -> float:
     return 360.0 * (inst.can_position - 1) / inst.cans
 
@@ -149,6 +180,8 @@ def build_design(spec: CombustorSpec) -> dict:
     """The generic design (raw dict) of a combustor spec."""
     L, T, st, col, hula, fs = spec.liner, spec.transition_piece, spec.stops, spec.collar, spec.hula, spec.floating_seals
     mis, op = spec.misalignment, spec.operating_point
+    # machine-frame offsets (a sag, a casing bow) stay fixed in the machine as the can turns
+    mis = misalignment_in_can(mis, spec.installation)
     r_liner = L.diameter_m / 2
     # the reference's 356 mm is the flow diameter (its 0.0995 m^2 section): the fingers and stop
     # brackets sit on the outer surface, one wall thickness out

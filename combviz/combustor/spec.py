@@ -208,8 +208,30 @@ class FloatingSeals(Strict):
     material: str | None = None  # elastic constants of edge and faces (for Mindlin friction)
 
 
+Frame = Literal["can", "machine"]
+
+
+class MisalignmentFrames(Strict):
+    """The frame each cross-axis offset lives in (issue 21 item 5).
+
+    "can": the offset is a manufacturing or assembly tolerance of a part mounted on the can (the
+    fuel nozzle on the end cover against the stops on the casing, the TP bore against the TP's
+    own supports, the liner in the TP): it turns with the can, so its (y, z) are the can's (z
+    the can's outward radial) at every can position.  "machine": the offset comes from gravity
+    or the machine's casing (a sag, a thermal bow of the casing): it is fixed in the machine,
+    its (y, z) are the machine's horizontal and vertical (up) as seen at the top can, projected
+    on each can's section (``combustor.build.misalignment_in_can``).  The TP-against-nozzle
+    offsets (axial, lateral at the aft frame) are per-can by definition and have no choice."""
+
+    liner_tp_offset_m: Frame = "can"
+    liner_tp_tilt_rad: Frame = "can"
+    tp_bore_offset_m: Frame = "can"
+    fuel_nozzle_offset_m: Frame = "can"
+
+
 class Misalignment(Strict):
-    """Offsets (y, z) and tilts (about y, about z) in the combustor frame."""
+    """Offsets (y, z) and tilts (about y, about z); each in the frame ``frames`` gives it (the
+    can's by default: see MisalignmentFrames)."""
 
     liner_tp_offset_m: Vec2M = (0.0, 0.0)
     liner_tp_tilt_rad: Vec2Rad = (0.0, 0.0)
@@ -217,6 +239,7 @@ class Misalignment(Strict):
     tp_nozzle_offset_m: Vec2M = (0.0, 0.0)
     tp_nozzle_tilt_rad: Vec2Rad = (0.0, 0.0)
     fuel_nozzle_offset_m: Vec2M = (0.0, 0.0)
+    frames: MisalignmentFrames = MisalignmentFrames()
 
 
 class DynamicPressure(Strict):

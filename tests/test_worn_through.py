@@ -248,3 +248,19 @@ def test_the_ms9eu_outputs_show_no_depth_beyond_a_part(tmp_path, capsys):
         for d in raws:
             for s in _printed(d):
                 assert not _shows(s, t), f"compare {name} shows the unclipped depth {s}"
+
+
+def test_the_replay_clips_at_the_part_too():
+    """The recording's wear frames (record.wear_track): a part's map and a contact's depth at
+    the volume so far are clipped at the part (the component's part_size_m first, else the
+    part's own)."""
+    from combviz.record.wear_track import _clipped
+    from combviz.wear.partmaps import spec_limit_m
+
+    stop = SimpleNamespace(part_size_m=0.025)
+    assert spec_limit_m({"kind": "footprint", "part_size_m": 0.030}, stop) == 0.025
+    assert spec_limit_m({"kind": "footprint", "part_size_m": 0.005},
+                        SimpleNamespace(part_size_m=None)) == 0.005
+    assert _clipped(0.127, stop) == 0.025 and _clipped(0.003, stop) == 0.003
+    assert _clipped(0.127, SimpleNamespace(part_size_m=None)) == 0.127
+    assert _clipped(None, stop) is None

@@ -38,7 +38,7 @@ from combviz.wear import geometry as geo
 from combviz.wear.analysis import uv_velocity
 from combviz.wear.hardness import resolve_hardness
 from combviz.wear.maps import deposit
-from combviz.wear.partmaps import principal_direction, render_part, stroke_along
+from combviz.wear.partmaps import principal_direction, render_part, spec_limit_m, stroke_along
 
 DEFAULT_PATCH_RADIUS_M = 1e-3
 
@@ -254,13 +254,17 @@ class WearTrack:
                 depth[key] = render_part(pt["spec"], pt["component"], *pt["uv"],
                                          centre=pt["centre"], direction=pt["direction"],
                                          stroke_m=pt["stroke"], volume_m3=v_now)
+                lim = spec_limit_m(pt["spec"], pt["component"])
+                if lim is not None:  # worn through: the replay's map clips at the part too
+                    np.minimum(depth[key], lim, out=depth[key])
                 changed.add(key)
             t = min(self.window_start_s + (f + 1) * self.frame_s, self.t_last)
             yield Frame(
                 t_s=t,
                 maps={k: depth[k].copy() for k in sorted(changed)},
                 volume_m3={tr.name: float(vol_so_far[j]) for j, tr in enumerate(self.tracked)},
-                depth_m={tr.name: geo.depth_from_volume(float(vol_so_far[j]), tr.component)
+                depth_m={tr.name: _clipped(geo.depth_from_volume(float(vol_so_far[j]),
+                                                                 tr.component), tr.component)
                          for j, tr in enumerate(self.tracked)},
             )
 
@@ -331,3 +335,9 @@ class WearTrack:
                 a = geo.hertz_radius(self.design, ct, mean_load) or DEFAULT_PATCH_RADIUS_M
             radii.append(a)
         return radii, profiles
+
+
+def _clipped(depth_m, comp):
+    """A depth as the part can show it: at most the component's ``part_size_m`` (worn through)."""
+    size = getattr(comp, "part_size_m", None)
+    return depth_m if depth_m is None or size is None else min(depth_m, size)

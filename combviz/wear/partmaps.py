@@ -395,6 +395,14 @@ def part_limit_m(part: dict) -> float | None:
     return min(sizes) if sizes else None
 
 
+def spec_limit_m(spec: dict, comp) -> float | None:
+    """:func:`part_limit_m` of a part described by ``meta["wear_parts"]`` (``spec``) and its
+    component (whose ``part_size_m`` comes first): the depth at which the part is gone."""
+    size = getattr(comp, "part_size_m", None)
+    return part_limit_m({**spec, "part_size_m": size if size is not None
+                         else spec.get("part_size_m")})
+
+
 def _errors(key: str, part: dict, comp) -> list[str]:
     """A (raw, before the clip) peak reaching the part: its thickness, a crown's height above
     the liner.  The map is clipped there: the part is worn through."""

@@ -345,3 +345,65 @@ def test_max_evaluations_0_reports_at_the_start_values(tmp_path):
     assert rep["evaluations"] == 3 and rep["optimizer"].startswith("none")
     assert rep["residuals"][0]["residual"] == pytest.approx(0.6 / 1.2 - 1, abs=1e-9)
     assert rep["identifiability"]["singular_values"][0] == pytest.approx(0.5 / 1.2, rel=1e-3)
+
+
+def test_ensemble_candidates_draw_the_uncertain_inputs_and_keep_only_those_that_fit():
+    """Drawn inputs (the acoustic model's exit Mach number, say): each candidate draws x
+    uniformly in 0.1..0.3 beside its step along the undetermined direction; the closed-form
+    model's residual (x - 0.17) / 0.3 rejects draws beyond 0.2 from 0.17 at a 10 % tolerance.
+    Every member carries its draw, within range and within what the targets admit, and the
+    draws differ between members; the free parameters are stepped as without draws."""
+    from combviz.studies.calibrate import Drawn, Targets, _ensemble
+
+    def model(u, x):
+        return np.array([4 * (u[0] - 0.5), 0.1 * ((u[1] - 0.5) / 0.25) ** 2, (x - 0.17) / 0.3])
+
+    seen = []
+
+    def run_many(us, extras):
+        seen.extend(e["x"] for e in extras)
+        return [model(u, e["x"]) for u, e in zip(us, extras, strict=True)]
+
+    sig, best = np.array([0.25, 0.25]), np.array([0.5, 0.5])
+    ident = identifiability(np.array([[4.0, 0.0], [0.0, 0.0]]), sig, ["a", "b"], tolerance=0.1)
+    tg = Targets(values={}, parameters=[], max_evaluations=1, run={}, path=None, tolerance=0.1,
+                 ensemble_min_distance=0.2, ensemble_budget=60,
+                 drawn=(Drawn("x", 0.10, 0.30, "exit Mach number"),))
+    members, search = _ensemble(4, tg, best, sig, ident, run_many,
+                                lambda u: {"a": float(u[0]), "b": float(u[1])}, 1, lambda _m: None)
+    assert len(members) == 4 and search["drawn"] == {"x": [0.10, 0.30]}
+    assert min(seen) >= 0.10 and max(seen) <= 0.30 and max(seen) - min(seen) > 0.1
+    assert any(abs(x - 0.17) > 0.03 for x in seen)  # some draws were rejected by their run
+    xs = [m["overrides"]["x"] for m in members]
+    assert len(set(xs)) == 4
+    for m in members:
+        u = np.array([m["overrides"]["a"], m["overrides"]["b"]])
+        assert np.max(np.abs(model(u, m["overrides"]["x"]))) <= 0.1
+        assert u[0] == pytest.approx(0.5)
+
+
+def test_the_shipped_targets_draw_the_acoustic_inputs_and_refuse_a_drawn_free_parameter(tmp_path):
+    from pathlib import Path
+
+    import tomli_w
+
+    repo = Path(__file__).resolve().parents[1]
+    tg = read_targets(repo / "assets" / "targets" / "ms9e.toml")
+    got = {d.key: (d.lo, d.hi) for d in tg.drawn}
+    assert got == {"operating_point.acoustics.exit_mach": (0.10, 0.30),
+                   "operating_point.acoustics.source_x_m": (0.05, 0.40),
+                   "operating_point.acoustics.liner_temperature_offset_k": (-600.0, 100.0),
+                   "operating_point.acoustics.tp_temperature_offset_k": (-50.0, 150.0)}
+    bad = {"targets": {"hula_top": {"mean_load_n": 100.0}},
+           "parameters": {"hula.lost_preload_n": {"min": 0, "max": 80, "prior": 30, "prior_min": 0,
+                                                  "prior_max": 60, "reason": "stress relaxation"}},
+           "drawn": {"hula.lost_preload_n": {"min": 0, "max": 50, "reason": "drawn and fitted"}}}
+    p = tmp_path / "t.toml"
+    p.write_text(tomli_w.dumps(bad))
+    with pytest.raises(InputError, match="may not also be a free parameter"):
+        read_targets(p)
+    bad["drawn"] = {"operating_point.acoustics.exit_mach": {"min": 0.3, "max": 0.1,
+                                                            "reason": "reversed range"}}
+    p.write_text(tomli_w.dumps(bad))
+    with pytest.raises(InputError, match="min < max"):
+        read_targets(p)

@@ -52,6 +52,19 @@ Targets file (TOML)::
     fd_step = 0.03                      # finite-difference step in the unit box
     run = { duration_s = 0.3, ramp_s = 0.08, steady_window_s = 0.1 }   # runs during the fit
 
+    [drawn."operating_point.acoustics.exit_mach"]   # an uncertain input, not fitted:
+    min = 0.10                          # each --ensemble candidate draws it uniformly in min..max
+    max = 0.30                          # (seeded); the best fit keeps the design's value
+    reason = "Mach number entering the first-stage nozzle (ms9e.toml)"
+    unit = ""                           # optional unit of min, max
+
+Drawn inputs are the uncertain inputs the targets cannot determine and the model does not fit
+(the acoustic model's exit reflection, flame position, gas temperatures): the ensemble carries
+their uncertainty.  A candidate member is the best fit stepped along the weakly determined
+directions and a fresh draw of every drawn input; it is kept only if it still meets the targets
+(its run decides: the linear screen sees only the free parameters), and its overrides hold both.
+A drawn input may not also be a free parameter or a robust point's key.
+
 Accelerometer values are those of ``combviz correlate`` (combviz.correlate.signals.features):
 the mean removed, over the steady window; their residuals are relative like the others and
 they are weighted, reported and written the same way (``group`` = the accelerometer's name).
@@ -160,6 +173,15 @@ class Parameter:
 
 
 @dataclass(frozen=True)
+class Drawn:
+    """An uncertain input drawn uniformly in lo..hi (SI) by each ensemble candidate."""
+    key: str
+    lo: float
+    hi: float
+    reason: str = ""
+
+
+@dataclass(frozen=True)
 class Targets:
     values: dict[tuple[str, str], float]  # (group, quantity) -> SI value
     parameters: list[Parameter]
@@ -182,6 +204,7 @@ class Targets:
     ensemble_budget: int = 0  # parameter sets tried for --ensemble N (0: 6 N)
     ensemble_min_distance: float = 0.5  # Euclidean distance between members, in prior sigmas
     ensemble_margin: float | None = None  # members within the best fit's residuals + this
+    drawn: tuple[Drawn, ...] = ()  # uncertain inputs each ensemble candidate draws
 
 
 def _number(st: dict, key: str, default, path: Path, *, kind=float, lo=None, hi=None,
@@ -290,10 +313,10 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
     path = Path(path)
     raw = read_toml(path)
     unknown = set(raw) - {"targets", "accelerometers", "parameters", "settings", "name",
-                          "description", "source"}
+                          "description", "source", "drawn"}
     if unknown:
         raise InputError("unknown key", file=str(path), key=sorted(unknown)[0],
-                         expected="targets, accelerometers, parameters, settings, name, "
+                         expected="targets, accelerometers, parameters, drawn, settings, name, "
                                   "description, source")
     values = {}
     weights = {}
@@ -362,6 +385,7 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
             if key in free:
                 raise InputError("a robust point may not set a free parameter", file=str(path),
                                  key=f"settings.robust.{j}.{key}")
+    drawn = _read_drawn(raw.get("drawn") or {}, path, free | {k for r in robust for k in r})
     return Targets(values, params, _number(st, "max_evaluations", 200, path, kind=int, lo=0),
                    dict(st.get("run") or {}), path,
                    weights={k: weights.get(k, 1.0) for k in values},
@@ -377,7 +401,49 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
                    ensemble_budget=_number(st, "ensemble_budget", 0, path, kind=int, lo=0),
                    ensemble_min_distance=_number(st, "ensemble_min_distance", 0.5, path, lo=0.0),
                    ensemble_margin=(None if st.get("ensemble_margin") is None else
-                                    _number(st, "ensemble_margin", 0.05, path, lo=0.0)))
+                                    _number(st, "ensemble_margin", 0.05, path, lo=0.0)),
+                   drawn=drawn)
+
+
+def _read_drawn(tables: dict, path: Path, taken: set) -> tuple[Drawn, ...]:
+    """The [drawn."key"] tables: min < max (in ``unit``), a reason; not a free parameter.
+    Whether each key applies to the session is checked when a member is applied
+    (studies.ensemble)."""
+    if not isinstance(tables, dict):
+        raise InputError("expected [drawn.\"key.path\"] tables", file=str(path), key="drawn")
+    out = []
+    for key, spec in tables.items():
+        k = f'drawn."{key}"'
+        if not isinstance(spec, dict):
+            raise InputError("expected a table with min, max and reason", file=str(path), key=k)
+        extra = set(spec) - {"min", "max", "unit", "reason", "note"}
+        if extra:
+            raise InputError("unknown key", file=str(path), key=f"{k}.{sorted(extra)[0]}",
+                             expected="min, max, unit, reason")
+        if key in taken:
+            raise InputError("a drawn input may not also be a free parameter or a robust "
+                             "point's key", file=str(path), key=k)
+        unit = spec.get("unit", "")
+        vals = {}
+        for what in ("min", "max"):
+            if what not in spec:
+                raise InputError(f"a drawn input needs its range ({what} missing)",
+                                 file=str(path), key=f"{k}.{what}", expected="min < max")
+            try:
+                vals[what] = to_si(spec[what], unit)
+            except (TypeError, ValueError) as exc:
+                raise InputError(str(exc), file=str(path), key=f"{k}.{what}",
+                                 value=spec[what]) from None
+        if not (math.isfinite(vals["min"]) and math.isfinite(vals["max"])
+                and vals["min"] < vals["max"]):
+            raise InputError("expected min < max", file=str(path), key=f"{k}.min",
+                             value=[vals["min"], vals["max"]])
+        reason = str(spec.get("reason", spec.get("note", "")))
+        if len(reason) < 10:
+            raise InputError("every drawn input needs a reason (why its range is physical)",
+                             file=str(path), key=f"{k}.reason")
+        out.append(Drawn(key, vals["min"], vals["max"], reason))
+    return tuple(out)
 
 
 def identifiability(j_targets: np.ndarray, sigma_unit: np.ndarray, names: list[str], *,
@@ -564,8 +630,11 @@ def calibrate(session_path: str | Path, targets_path: str | Path, out_path: str 
     # boundary that can move with a parameter step, a jump of ~0.1 % in the finite differences
     fit_run = {"stop_when_steady": False, **(tg.run or {})}
 
-    def run_many(us: list) -> list[np.ndarray]:
-        args = [(session_path, {**over_of(u), **mb}, fit_run) for u in us for mb in members]
+    def run_many(us: list, extras: list[dict] | None = None) -> list[np.ndarray]:
+        """Run each parameter set (with its drawn inputs ``extras``, ensemble candidates)."""
+        ex = extras or [{}] * len(us)
+        args = [(session_path, {**over_of(u), **e, **mb}, fit_run)
+                for u, e in zip(us, ex, strict=True) for mb in members]
         results = list(pool.map(_evaluate, args)) if pool else [_evaluate(a) for a in args]
         out = []
         for j, u in enumerate(us):
@@ -791,9 +860,11 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
     def dist(a) -> float:
         return float(np.linalg.norm(a))
 
+    drawn = tuple(tg.drawn)
+    draw_rng = np.random.default_rng([tg.seed, 21])  # its own stream: the steps stay as they were
     while len(members) < n and runs < budget:
         size = min(budget - runs, max(workers, 2 * (n - len(members))))
-        batch, batch_z, attempts = [], [], 0
+        batch, batch_z, batch_x, attempts = [], [], [], 0
         while len(batch) < size and attempts < 200 * size:
             attempts += 1
             u = np.clip(u_best + scale * (basis @ rng.standard_normal(len(weak))) * sig_u, 0.0, 1.0)
@@ -805,18 +876,19 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
                 continue
             batch.append(u)
             batch_z.append(zc)
+            batch_x.append({d.key: float(draw_rng.uniform(d.lo, d.hi)) for d in drawn})
         if not batch:
             if scale > floor:  # nothing distinct and predicted to fit at this scale: smaller steps
                 scale = max(floor, 0.5 * scale)
                 continue
             break
-        results = run_many(batch)
+        results = run_many(batch, batch_x) if drawn else run_many(batch)
         runs += len(batch)
         ok = 0
-        for u, zc, res in zip(batch, batch_z, results, strict=True):
+        for u, zc, x, res in zip(batch, batch_z, batch_x, results, strict=True):
             worst = float(np.max(np.abs(res)))
             if bool(np.all(np.abs(res) <= lim)) and len(members) < n:
-                members.append({"max_abs_residual": worst, "overrides": free_of(u)})
+                members.append({"max_abs_residual": worst, "overrides": {**free_of(u), **x}})
                 kept_z.append(zc)
                 ok += 1
         say(f"ensemble: {len(members)} of {n} members after {runs} parameter sets "
@@ -830,6 +902,7 @@ def _ensemble(n: int, tg: Targets, u_best: np.ndarray, sig_u: np.ndarray, ident:
                              else f"every residual within max(tolerance, the best fit's + "
                                   f"{tg.ensemble_margin:g})"),
               "weak_directions": len(weak), "min_distance_prior_sigma": dmin,
+              "drawn": {d.key: [d.lo, d.hi] for d in drawn},
               "closest_pair_prior_sigma": min(dists) if dists else None,
               "closest_to_best_prior_sigma": min((dist(z) for z in kept_z), default=None)}
     return members, search

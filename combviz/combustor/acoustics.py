@@ -63,7 +63,8 @@ import numpy as np
 # (reference), written down only so the volume velocities have a physical scale
 P_MEAN_PA = 1.19e6
 # the TP's area varies from its inlet bore to the aft frame: a chain of this many uniform
-# segments (the station ratios change by < 1e-3 from 32 to 256 segments on the MS9E)
+# segments (from 32 to 256 segments the station ratios change by 2e-4 relative on the MS9E and
+# 1.4e-3 at the MS9E-U's F2, which sits near a pressure node; the phases by < 1.2e-3 rad)
 TP_SEGMENTS = 32
 
 
@@ -168,38 +169,82 @@ def forced_response(duct: Duct, frequency_hz: float, reflection: complex, source
     return p
 
 
-def exit_mismatch(duct: Duct, omega: complex, reflection: complex) -> complex:
+def _exit_from_head(duct: Duct, omega) -> tuple[np.ndarray, np.ndarray]:
+    """(p, U) at the exit of the field with p = 1, U = 0 at the head, for an array of (complex)
+    angular frequencies at once (the segment matrices applied elementwise)."""
+    w = np.atleast_1d(np.asarray(omega, dtype=complex))
+    if len(w) <= 16:  # a few frequencies (bisection, secant): plain complex arithmetic is faster
+        zs = [duct.impedance(i) for i in range(len(duct.lengths_m))]
+        segs = list(zip(duct.lengths_m / duct.sound_speeds_m_s, zs, strict=True))
+        ps, us = [], []
+        for om in w.tolist():
+            p, u = 1.0 + 0j, 0j
+            for tau, z in segs:
+                c, sn = cmath.cos(om * tau), cmath.sin(om * tau)
+                p, u = c * p - 1j * z * sn * u, -1j * sn * p / z + c * u
+            ps.append(p)
+            us.append(u)
+        return np.array(ps), np.array(us)
+    p, u = np.ones_like(w), np.zeros_like(w)
+    for i, length in enumerate(duct.lengths_m):
+        kl = w / duct.sound_speeds_m_s[i] * length
+        c, sn, z = np.cos(kl), np.sin(kl), duct.impedance(i)
+        p, u = c * p - 1j * z * sn * u, -1j * sn * p / z + c * u
+    return p, u
+
+
+def exit_mismatch(duct: Duct, omega, reflection: complex):
     """The exit condition's residual of the field with p = 1, U = 0 at the head:
-    p (1 - R) - Z U (1 + R), zero at a natural frequency."""
-    p, u = field(duct, omega, (1.0, 0.0), [duct.length_m])[0]
+    p (1 - R) - Z U (1 + R), zero at a natural frequency (array in, array out)."""
+    p, u = _exit_from_head(duct, omega)
     return p * (1.0 - reflection) - duct.impedance(len(duct.lengths_m) - 1) * u * (1.0 + reflection)
+
+
+_MODES_CACHE: dict = {}
 
 
 def natural_frequencies(duct: Duct, reflection: complex, f_max_hz: float, *, step_hz: float = 1.0
                         ) -> list[complex]:
+    """Cached by the duct and the arguments (one build asks for the same modes up to three
+    times: F2, F3, the summary); see ``_natural_frequencies``."""
+    key = (tuple(duct.lengths_m), tuple(duct.areas_m2), tuple(duct.sound_speeds_m_s), duct.gamma,
+           complex(reflection), float(f_max_hz), float(step_hz))
+    if key not in _MODES_CACHE:
+        if len(_MODES_CACHE) > 256:
+            _MODES_CACHE.clear()
+        _MODES_CACHE[key] = _natural_frequencies(duct, reflection, f_max_hz, step_hz=step_hz)
+    return list(_MODES_CACHE[key])
+
+
+def _natural_frequencies(duct: Duct, reflection: complex, f_max_hz: float, *, step_hz: float = 1.0
+                         ) -> list[complex]:
     """The natural frequencies (Hz, complex: the imaginary part is the decay rate / 2 pi, > 0 when
     the exit absorbs) below ``f_max_hz`` with a closed head and the exit reflection R.  The
     lossless duct's (R -> +1 or -1 by the sign of R) real roots are bracketed on a grid of
-    ``step_hz`` and refined, then followed to R by a complex secant iteration."""
+    ``step_hz`` and bisected, then followed to R by a complex secant iteration."""
     r = complex(reflection)
     r0 = 1.0 if r.real >= 0 else -1.0
-    part = (lambda z: z.imag) if r0 > 0 else (lambda z: z.real)  # lossless: p real, U imaginary
+
+    def part(f):  # lossless: p real, U imaginary on the real axis
+        g = exit_mismatch(duct, 2 * math.pi * np.asarray(f, float), r0)
+        return g.imag if r0 > 0 else g.real
+
     fs = np.arange(step_hz, f_max_hz + step_hz, step_hz)
-    g = np.array([part(exit_mismatch(duct, 2 * math.pi * f, r0)) for f in fs])
+    g = part(fs)
+    idx = np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]
+    a, b = fs[idx], fs[idx + 1]
+    ga = g[idx]
+    for _ in range(60):  # bisection of every bracket at once
+        mid = 0.5 * (a + b)
+        gm = part(mid)
+        same = np.sign(gm) == np.sign(ga)
+        a, ga, b = np.where(same, mid, a), np.where(same, gm, ga), np.where(same, b, mid)
     roots = []
-    for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
-        a, b = fs[i], fs[i + 1]
-        ga = g[i]
-        for _ in range(60):  # bisection on the real lossless function
-            mid = 0.5 * (a + b)
-            gm = part(exit_mismatch(duct, 2 * math.pi * mid, r0))
-            if np.sign(gm) == np.sign(ga):
-                a, ga = mid, gm
-            else:
-                b = mid
-        f = complex(0.5 * (a + b))
+    for f0 in 0.5 * (a + b):
+        f = complex(f0)
         if r != r0:
-            f = _secant(lambda z: exit_mismatch(duct, 2 * math.pi * z, r), f, f * (1 + 1e-3) + 0.1j)
+            f = _secant(lambda z: complex(exit_mismatch(duct, 2 * math.pi * z, r)[0]), f,
+                        f * (1 + 1e-3) + 0.1j)
         roots.append(f)
     return roots
 
@@ -213,7 +258,7 @@ def _secant(fun, x0: complex, x1: complex, tol: float = 1e-10, it: int = 100) ->
         x0, f0, x1, f1 = x1, f1, x2, fun(x2)
         if abs(x1 - x0) < tol * max(1.0, abs(x1)):
             return x1
-    if abs(f1) > 1e-6 * max(1.0, abs(fun(x1.real))):
+    if abs(f1) > 1e-6 * max(1.0, abs(fun(complex(x1.real)))):
         raise ValueError("duct: the natural frequency did not converge")
     return x1
 
@@ -321,9 +366,10 @@ def station_pressure(spec, s_m: float, frequency_hz: float | None = None) -> tup
 def nearest_mode(spec, frequency_hz: float, *, duct: Duct | None = None) -> complex:
     """The duct's natural frequency (Hz, complex) nearest ``frequency_hz``."""
     duct = duct or combustor_duct(spec)
-    modes = natural_frequencies(duct, exit_reflection(spec), 4.0 * frequency_hz + 200.0)
+    f_max = max(1000.0, 4.0 * frequency_hz + 200.0)
+    modes = natural_frequencies(duct, exit_reflection(spec), f_max)
     if not modes:
-        raise ValueError(f"the liner + TP duct has no natural mode below {4 * frequency_hz + 200:.4g} Hz")
+        raise ValueError(f"the liner + TP duct has no natural mode below {f_max:.4g} Hz")
     return min(modes, key=lambda f: abs(f.real - frequency_hz))
 
 

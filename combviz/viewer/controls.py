@@ -165,7 +165,7 @@ def controls_for(spec, *, hardness_tables: tuple[str, ...] = ()) -> list[Control
     for name, what in (("liner_gas_temperature_k", "liner"), ("tp_gas_temperature_k", "TP")):
         add(Control(f"operating_point.{name}", f"gas temperature, {what} (°C)", f,
                     f"operating_point.{name}", "°C", 1.0, 273.15, min=100.0, max=2500.0, step=1.0,
-                    hint="its speed of sound sets the acoustic delays of F2 and F3"))
+                    hint="its speed of sound sets the acoustic field at F2 and F3 (amplitude, phase)"))
     for k in (1, 2, 3):
         add(Control(f"operating_point.f{k}_static_n", f"static load F{k} (N)", f,
                     f"operating_point.f{k}_static_n", "N", min=-50000.0, max=50000.0, step=1.0))

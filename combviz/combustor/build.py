@@ -514,8 +514,8 @@ def build_design(spec: CombustorSpec) -> dict:
     a3_area = op.a1_m2 * op.a3_ratio if op.a3_ratio is not None else T.aft_frame_height_m * exit_w
     # amplitude ratios and phases: the acoustic model (operating_point.acoustics), explicit
     # psi_rad, xi_rad, acoustics.f2/f3_amplitude_ratio override
-    c_liner = math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * op.liner_gas_temperature_k)
-    c_tp = math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * op.tp_gas_temperature_k)
+    c_liner, c_tp = (math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * t)
+                     for t in acoustics.gas_temperatures_k(spec))  # with acoustics.*_offset_k
     st2 = station(pos["F2"], op.psi_rad, ac.f2_amplitude_ratio)
     st3 = station(pos["F3"], op.xi_rad, ac.f3_amplitude_ratio)
     st1 = [(1.0, 0.0)] * len(harm)

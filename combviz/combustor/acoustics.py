@@ -80,7 +80,8 @@ class Duct:
     def __post_init__(self):
         n = len(self.lengths_m)
         if not (len(self.areas_m2) == len(self.sound_speeds_m_s) == n and n > 0):
-            raise ValueError("duct: lengths_m, areas_m2 and sound_speeds_m_s need one value per segment")
+            raise ValueError("duct: lengths_m, areas_m2 and sound_speeds_m_s need one value per "
+                             "segment")
         if (np.any(np.asarray(self.lengths_m) <= 0) or np.any(np.asarray(self.areas_m2) <= 0)
                 or np.any(np.asarray(self.sound_speeds_m_s) <= 0)):
             raise ValueError("duct: every segment length, area and speed of sound must be > 0")
@@ -141,8 +142,8 @@ def field(duct: Duct, omega: complex, state0, s_m, *, s0_m: float = 0.0) -> np.n
 
 def exit_state(duct: Duct, reflection: complex) -> np.ndarray:
     """(p, U) at the exit of a unit incident wave p+ = 1: p = 1 + R, Z U = 1 - R."""
-    return np.array([1.0 + reflection, (1.0 - reflection) / duct.impedance(len(duct.lengths_m) - 1)],
-                    dtype=complex)
+    z_exit = duct.impedance(len(duct.lengths_m) - 1)
+    return np.array([1.0 + reflection, (1.0 - reflection) / z_exit], dtype=complex)
 
 
 def forced_response(duct: Duct, frequency_hz: float, reflection: complex, source_m: float, s_m
@@ -151,7 +152,8 @@ def forced_response(duct: Duct, frequency_hz: float, reflection: complex, source
     ``source_m``: U = 0 at the head, the exit reflection R, p continuous at the source."""
     omega = 2 * math.pi * frequency_hz
     if not 0.0 <= source_m < duct.length_m:
-        raise ValueError(f"duct: the source at {source_m:.4g} m is outside the duct 0..{duct.length_m:.4g} m")
+        raise ValueError(f"duct: the source at {source_m:.4g} m is outside the duct "
+                         f"0..{duct.length_m:.4g} m")
     end = duct.length_m
     up_src = field(duct, omega, (1.0, 0.0), [source_m])[0, 0]
     down_src = field(duct, omega, exit_state(duct, reflection), [source_m], s0_m=end)[0, 0]
@@ -165,7 +167,8 @@ def forced_response(duct: Duct, frequency_hz: float, reflection: complex, source
         p[up] = field(duct, omega, (1.0, 0.0), s_arr[up])[:, 0]
     if np.any(~up):
         scale = up_src / down_src
-        p[~up] = scale * field(duct, omega, exit_state(duct, reflection), s_arr[~up], s0_m=end)[:, 0]
+        down = field(duct, omega, exit_state(duct, reflection), s_arr[~up], s0_m=end)
+        p[~up] = scale * down[:, 0]
     return p
 
 
@@ -297,7 +300,8 @@ def combustor_duct(spec) -> Duct:
                 for t in gas_temperatures_k(spec))
     l_tp = pos["F3"] - pos["liner_exit"]
     if l_tp <= 0:
-        raise ValueError("the TP ends before the liner's aft end (transition_piece.length_m <= overlap_m)")
+        raise ValueError("the TP ends before the liner's aft end (transition_piece.length_m <= "
+                         "overlap_m)")
     frac = (np.arange(TP_SEGMENTS) + 0.5) / TP_SEGMENTS
     lengths = np.concatenate([[L.length_m], np.full(TP_SEGMENTS, l_tp / TP_SEGMENTS)])
     areas = np.concatenate([[op.a1_m2], a_in + (a_out - a_in) * frac])
@@ -356,9 +360,9 @@ def station_pressure(spec, s_m: float, frequency_hz: float | None = None) -> tup
         p = mode_shape(duct, f_n, [s_m])[0]
     else:
         if ac.source_x_m >= duct.length_m:
-            raise ValueError(f"operating_point.acoustics.source_x_m = {ac.source_x_m:.4g} m is beyond "
-                             f"the duct's exit at {duct.length_m:.4g} m; expected the flame inside the "
-                             "liner (0.05-0.40 m from the head)")
+            raise ValueError(f"operating_point.acoustics.source_x_m = {ac.source_x_m:.4g} m is "
+                             f"beyond the duct's exit at {duct.length_m:.4g} m; expected the flame "
+                             "inside the liner (0.05-0.40 m from the head)")
         p = forced_response(duct, frequency_hz, exit_reflection(spec), ac.source_x_m, [s_m])[0]
     return float(abs(p)), float(-cmath.phase(p))
 

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from combviz.combustor.spec import CombustorSpec
+from combviz.units import to_si
 
 HULA_SECTOR_RAD = math.radians(22.5)
 # default liner-stop wear limit as a fraction of the block thickness (stops.wear_limit_m unset):
@@ -145,6 +146,170 @@ def _inertia(i) -> dict:
     return {"xx": i.xx, "yy": i.yy, "zz": i.zz, "xy": i.xy, "xz": i.xz, "yz": i.yz}
 
 
+def tp_segment_names(n: int) -> list[str]:
+    """Body names of the TP's rigid segments, inlet first: the inlet segment keeps the name
+    "tp" (the hula bore, the forward support, F2), the exit segment is "tp_aft" (the aft mount,
+    the floating seals, F3)."""
+    if n == 1:
+        return ["tp"]
+    mids = ["tp_mid"] if n == 3 else [f"tp_{k + 2}" for k in range(n - 2)]
+    return ["tp", *mids, "tp_aft"]
+
+
+def tp_centreline(spec: CombustorSpec, s_m):
+    """(point, unit tangent, unit normal) of the TP's centreline at arc length s_m from its
+    inlet, in the combustor frame.
+
+    Bend model: a circular arc of the TP's length L (transition_piece.length_m) starting on
+    the can axis at the inlet (x_tp0, 0, 0) along x and turning by the cant angle c in the
+    x-z plane onto the machine axis (``machine_axes``): radius R = L / c,
+    p(s) = p0 + R sin(s/R) x + R (1 - cos(s/R)) z, t(s) = (cos(s/R), 0, sin(s/R)),
+    n(s) = (-sin(s/R), 0, cos(s/R)).  The exit sits L (1 - cos c) / c off the inlet's axis
+    (91 mm for the MS9E's 0.80 m, 134 mm for the MS9E-U's 1.181 m) and L sin(c) / c along it.
+    Alternatives (not built): straight-bend-straight (a shorter arc between two straight
+    legs, which puts the exit further off the axis for the same L), or a centreline fitted to
+    a drawing; the reference gives no TP geometry beyond the turn and the 381 mm."""
+    L, T = spec.liner, spec.transition_piece
+    c = spec.installation.cant_rad
+    x0 = L.length_m - T.overlap_m
+    s = float(s_m)
+    if c < 1e-9:
+        return np.array([x0 + s, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    r = T.length_m / c
+    a = s / r
+    p = np.array([x0 + r * math.sin(a), 0.0, r * (1.0 - math.cos(a))])
+    return p, np.array([math.cos(a), 0.0, math.sin(a)]), np.array([-math.sin(a), 0.0, math.cos(a)])
+
+
+def tp_inertia_tensor(T) -> np.ndarray:
+    """The reference TP inertia about its COM in the combustor frame (products per
+    ``T.products``, as a design body's)."""
+    i = T.inertia_kg_m2
+    sg = -1.0 if T.products == "integral" else 1.0
+    return np.array([[i.xx, sg * i.xy, sg * i.xz], [sg * i.xy, i.yy, sg * i.yz],
+                     [sg * i.xz, sg * i.yz, i.zz]])
+
+
+def _tp_section(spec: CombustorSpec, s_m: float) -> dict:
+    """Section properties of the TP duct at arc length s_m: the inlet a thin tube of the hula
+    bore's radius (mean line r_bore + t/2), the exit a thin box of the aft frame's height x
+    width (the first-stage nozzle's annular sector as a rectangle); between them each property
+    varies linearly with s (model choice: the real transition is a lofted shell; a linear
+    blend of A, I, J is its simplest first-order stand-in)."""
+    L, T, hula = spec.liner, spec.transition_piece, spec.hula
+    from combviz.laws.beam import box_section, tube_section
+
+    t = T.wall_thickness_m
+    r_bore = L.diameter_m / 2 + L.wall_thickness_m + hula.finger_height_m + hula.sphere_radius_m
+    a_c, i_c, j_c = tube_section(r_bore + t / 2, t)
+    h = T.aft_frame_height_m
+    w = 2 * math.pi * T.exit_mean_radius_m / spec.installation.cans
+    a_b, i_h, i_w, j_b = box_section(h, w, t)
+    f = min(max(s_m / T.length_m, 0.0), 1.0)
+    mix = lambda u, v: float((1 - f) * u + f * v)  # noqa: E731
+    return {"area_m2": mix(a_c, a_b), "i_radial_m4": mix(i_c, i_h), "i_lateral_m4": mix(i_c, i_w),
+            "j_m4": mix(j_c, j_b), "flow_area_m2": mix(math.pi * r_bore**2, h * w)}
+
+
+def tp_segments(spec: CombustorSpec) -> dict:
+    """The TP cut into ``transition_piece.segments`` rigid bodies along its centreline arc, and
+    the beam bushings joining them.
+
+    Mass split (model choice): equal masses M/n (a duct of uniform mass per length cut into
+    equal lengths).  COMs: the reference COM C sits on the centreline at s = com_fraction x L;
+    segment i's COM is C + (m_i - mean(m)), m_i its mid-arc point, so the total COM is C exactly
+    (and each segment's COM is at its mid-arc shifted by the same offset).  Inertia about each
+    segment's COM: I_i = (I_ref - sum_k m_k (|d_k|^2 1 - d_k d_k^T)) / n with d_k = c_k - C, so
+    that the parallel-axis sum returns the reference tensor I_ref about C exactly.  Refused if a
+    segment's tensor is not a physical inertia (the reference's moments too small for the
+    segments' spread).
+
+    Beam bushings: joint k at s = k L / n, axes (tangent, lateral y, normal = t x y); length
+    l = L / n between the segment centres; stiffnesses ``laws.beam.beam_joint_stiffness`` of
+    the section there (``_tp_section``); damping c = 2 zeta sqrt(k m') per rate, m' the
+    reduced mass M/(2n) (translations) or the reduced smallest principal moment (rotations)."""
+    from combviz.laws.beam import beam_joint_stiffness
+
+    T = spec.transition_piece
+    n = T.segments
+    names = tp_segment_names(n)
+    big_l, m_tot = T.length_m, T.mass_kg
+    c_tot = tp_centreline(spec, T.com_fraction * big_l)[0]
+    mids = np.array([tp_centreline(spec, (k + 0.5) * big_l / n)[0] for k in range(n)])
+    coms = c_tot + mids - mids.mean(axis=0)
+    m = m_tot / n
+    i_ref = tp_inertia_tensor(T)
+    spread = sum(m * (float(d @ d) * np.eye(3) - np.outer(d, d)) for d in coms - c_tot)
+    i_seg = (i_ref - spread) / n
+    w = np.linalg.eigvalsh(i_seg)
+    if w[0] <= 0 or w[0] + w[1] < w[2] * (1 - 1e-9):
+        raise ValueError(
+            f"transition_piece.segments = {n}: the reference inertia leaves each of the {n} "
+            f"segments (mass {m:.3g} kg, COMs {np.linalg.norm(coms[0] - coms[-1]):.3g} m apart) "
+            f"principal moments {w.round(4).tolist()} kg m^2, not a physical body; use fewer "
+            "segments")
+    segs = [{"name": nm, "mass_kg": m, "com_m": coms[k], "inertia": i_seg,
+             "s_range_m": (k * big_l / n, (k + 1) * big_l / n)} for k, nm in enumerate(names)]
+    e, nu, zeta = T.youngs_modulus_pa, T.poisson_ratio, T.structural_damping_ratio
+    g_mod = e / (2 * (1 + nu))
+    joints = []
+    ln = big_l / n
+    for k in range(n - 1):
+        s_j = (k + 1) * ln
+        p, t, nrm = tp_centreline(spec, s_j)
+        y = np.array([0.0, 1.0, 0.0])
+        sec = _tp_section(spec, s_j)
+        # shear coefficient 0.5: the classical thin-walled tube value (Timoshenko), the box's
+        # web share ~ h / (h + w) = 0.33 at the aft frame: 0.5 is kept all along (the shear
+        # springs carry ~ 1 % of the bending deflection over l = L/2)
+        trans, rot = beam_joint_stiffness(e, g_mod, 0.5, sec["area_m2"], sec["i_lateral_m4"],
+                                          sec["i_radial_m4"], sec["j_m4"], ln)
+        # rotation about y (axis 2 of the rows t, y, n) bends in the radial plane: I_radial;
+        # about n bends laterally: I_lateral.  beam_joint_stiffness(.., i_1, i_2, ..) returns
+        # (torsion, E i_1 / l, E i_2 / l) about (t, axis 1, axis 2): axis 1 = y needs i_radial
+        trans, rot = beam_joint_stiffness(e, g_mod, 0.5, sec["area_m2"], sec["i_radial_m4"],
+                                          sec["i_lateral_m4"], sec["j_m4"], ln)
+        m_red = m / 2
+        i_red = float(np.linalg.eigvalsh(i_seg)[0]) / 2
+        joints.append({
+            "name": f"tp_beam_{k + 1}", "body_a": names[k], "body_b": names[k + 1],
+            "point_m": p, "axes": np.array([t, y, np.cross(t, y)]), "s_m": s_j,
+            "stiffness_n_per_m": trans, "rotational_stiffness_n_m_per_rad": rot,
+            "damping_n_s_per_m": 2 * zeta * np.sqrt(trans * m_red),
+            "rotational_damping_n_m_s_per_rad": 2 * zeta * np.sqrt(rot * i_red),
+            "section": sec, "length_m": ln,
+        })
+    return {"segments": segs, "joints": joints, "com_m": c_tot}
+
+
+def tp_segment_at(spec: CombustorSpec, s_m: float) -> str:
+    """Name of the TP segment holding arc length s_m (the exit face belongs to the last)."""
+    n = spec.transition_piece.segments
+    k = min(int(max(s_m, 0.0) / spec.transition_piece.length_m * n), n - 1)
+    return tp_segment_names(n)[k]
+
+
+def _station_pressure(spec: CombustorSpec, s_m: float) -> tuple[float, float]:
+    """(amplitude ratio, phase delay at the fundamental, rad) of the dynamic pressure at the
+    station s_m along the duct's centreline from the head end (the liner's axis to the TP
+    inlet at x_tp0, then the TP's arc), relative to the head-end signal.
+
+    THE one place every pressure station takes its dynamic pressure from (F1, the dead annulus,
+    F2, the TP's cut faces, F3), so that an acoustic model (the ``acoustics`` work of issue 21)
+    replaces this function alone.  Today: a travelling wave from the head, ratio 1 and delay
+    omega (min(s, x_tp0) / c_liner + max(s - x_tp0, 0) / c_tp), c = sqrt(gamma R T) of the
+    liner and TP gases -- the assumption the product used before (psi, xi of F2, F3)."""
+    op, L, T = spec.operating_point, spec.liner, spec.transition_piece
+    harm = op.dynamic_pressure.harmonics
+    if not harm:
+        return 1.0, 0.0
+    x_tp0 = L.length_m - T.overlap_m
+    c_liner = math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * op.liner_gas_temperature_k)
+    c_tp = math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * op.tp_gas_temperature_k)
+    omega = 2 * math.pi * harm[0].frequency_hz
+    return 1.0, omega * (min(s_m, x_tp0) / c_liner + max(s_m - x_tp0, 0.0) / c_tp)
+
+
 def build_design(spec: CombustorSpec) -> dict:
     """The generic design (raw dict) of a combustor spec."""
     L, T, st, col, hula, fs = spec.liner, spec.transition_piece, spec.stops, spec.collar, spec.hula, spec.floating_seals
@@ -174,11 +339,23 @@ def build_design(spec: CombustorSpec) -> dict:
                   "note": "inertia axes = combustor axes (x along the liner axis)"},
     }
     x_tp0 = L.length_m - T.overlap_m  # TP inlet
-    x_tp1 = x_tp0 + T.length_m  # TP aft frame (exit plane) along the combustor axis
-    exit_c = np.array([x_tp1, 0.0, 0.0])
-    bodies["tp"] = {"mass_kg": T.mass_kg, "com_m": [x_tp0 + T.com_fraction * T.length_m, 0.0, 0.0],
-                    "inertia_kg_m2": _inertia(T.inertia_kg_m2), "products": T.products,
-                    "note": "inertia axes = combustor axes (the reference's own axes mapped in the design file)"}
+    # the bent TP (tp_centreline): its exit centroid on the machine axis after the turn
+    exit_c, _, _ = tp_centreline(spec, T.length_m)
+    x_tp1 = float(exit_c[0])
+    tp_split = tp_segments(spec)
+    tp_names = [sg["name"] for sg in tp_split["segments"]]
+    tp_aft = tp_names[-1]
+    for sg in tp_split["segments"]:
+        it = sg["inertia"]
+        bodies[sg["name"]] = {
+            "mass_kg": sg["mass_kg"], "com_m": _l(sg["com_m"]),
+            "inertia_kg_m2": {"xx": it[0, 0], "yy": it[1, 1], "zz": it[2, 2], "xy": it[0, 1],
+                              "xz": it[0, 2], "yz": it[1, 2]},
+            "products": "tensor",
+            "note": (f"TP segment s = {sg['s_range_m'][0]:.3f}-{sg['s_range_m'][1]:.3f} m of the "
+                     f"{T.segments}-segment bent TP (combustor/build.py tp_segments: equal masses, "
+                     "the reference's total mass, COM and inertia about the COM exactly); inertia "
+                     "axes = combustor axes")}
 
     contacts: dict[str, dict] = {}
     # ------------------------------------------------------------------ components (wear limits)
@@ -358,21 +535,45 @@ def build_design(spec: CombustorSpec) -> dict:
     # ------------------------------------------------------------------ TP supports
     fsup = T.forward_support
     sgn = 1.0 if fsup.position == "outer" else -1.0
-    p_fs = [x_tp0 + fsup.x_from_tp_inlet_m, 0.0, sgn * fsup.radial_offset_m]
+    # on the bent centreline at s = x_from_tp_inlet_m, radial_offset_m out along the section's
+    # normal to the TP's outer (machine-outer) or inner side; its axes are the machine's: free
+    # along the machine axis (thermal growth, reference "free axially"), stiff along the
+    # machine's radial (exit_radial) and lateral.  The radial line of action through the outer
+    # and the inner point differ (they lie on the section normal, 13 deg off the machine
+    # radial): the lever arm about the bend and the aft mount moves by 2 r sin(c - s/R).
+    p_c, _, n_fs = tp_centreline(spec, fsup.x_from_tp_inlet_m)
+    p_fs = _l(p_c + sgn * fsup.radial_offset_m * n_fs)
     springs = {
         "tp_forward_support": {
-            "kind": "bushing", "body_a": "ground", "body_b": "tp", "point_a_m": p_fs, "point_b_m": p_fs,
+            "kind": "bushing", "body_a": "ground", "body_b": tp_segment_at(spec, fsup.x_from_tp_inlet_m),
+            "point_a_m": p_fs, "point_b_m": p_fs,
+            "axes": [_l(machine_x), [0.0, 1.0, 0.0], _l(exit_radial)],
             "stiffness_n_per_m": [0.0, fsup.lateral_stiffness_n_per_m, fsup.radial_stiffness_n_per_m],
             "damping_n_s_per_m": [0.0, fsup.damping_n_s_per_m, fsup.damping_n_s_per_m],
-            "note": f"forward support at the {fsup.position} radius: radial and lateral only, free axially",
+            "note": (f"forward support at the {fsup.position} radius: machine-radial and lateral "
+                     "only, free along the machine axis"),
         }
     }
+    for bj in tp_split["joints"]:
+        springs[bj["name"]] = {
+            "kind": "bushing", "body_a": bj["body_a"], "body_b": bj["body_b"],
+            "point_a_m": _l(bj["point_m"]), "point_b_m": _l(bj["point_m"]),
+            "axes": [_l(r) for r in bj["axes"]],
+            "stiffness_n_per_m": _l(bj["stiffness_n_per_m"]),
+            "damping_n_s_per_m": _l(bj["damping_n_s_per_m"]),
+            "rotational_stiffness_n_m_per_rad": _l(bj["rotational_stiffness_n_m_per_rad"]),
+            "rotational_damping_n_m_s_per_rad": _l(bj["rotational_damping_n_m_s_per_rad"]),
+            "note": (f"beam bushing of the TP duct at s = {bj['s_m']:.3f} m (laws/beam.py): "
+                     f"l = {bj['length_m']:.3f} m, wall {1e3 * T.wall_thickness_m:g} mm, "
+                     f"E {T.youngs_modulus_pa / 1e9:g} GPa; axes tangent, lateral, normal; "
+                     "axial EA/l, shear 0.5 GA/l; torsion GJ/l, bending EI/l"),
+        }
     am = T.aft_mount
     hinge = _l(exit_radial) if am.hinge_axis == "radial" else [0.0, 1.0, 0.0]
     other = [0.0, 1.0, 0.0] if am.hinge_axis == "radial" else _l(exit_radial)
     joints = {
         "tp_aft_mount": {
-            "type": "chain", "parent": "ground", "child": "tp",
+            "type": "chain", "parent": "ground", "child": tp_aft,
             "origin_m": _l(exit_c + am.radial_offset_m * exit_radial),
             "chain": [{"type": "slider", "axis": _l(machine_x)},
                       {"type": "slider", "axis": [0.0, 1.0, 0.0]},
@@ -430,7 +631,7 @@ def build_design(spec: CombustorSpec) -> dict:
             edge_t = exit_c + 0.004 * e1 + s * (half_h + fs.edge_radius_m) * e3 + y * e2
             mid_t = exit_c + 0.004 * e1 + s * half_h * e3
             contacts[f"{body}_tp_{j + 1}"] = {
-                "type": "sphere_plane", "body_a": body, "body_b": "tp",
+                "type": "sphere_plane", "body_a": body, "body_b": tp_aft,
                 "group": "floating_seal", "junction": f"{which}_seal_tp",
                 "a": {"center_m": _l(edge_t), "radius_m": fs.edge_radius_m},
                 "b": {"point_m": _l(edge_t - s * fs.edge_radius_m * e3), "normal": _l(s * e3)},
@@ -459,13 +660,16 @@ def build_design(spec: CombustorSpec) -> dict:
     dyn = op.dynamic_pressure
     harm = [h.model_dump(exclude_none=True) for h in dyn.harmonics]
 
-    def shifted(delay_rad: float, sign: float) -> list[dict]:
-        """The pressure harmonics delayed (delay_rad at the fundamental, proportional to each
-        harmonic's frequency) and, for a surface the pressure pushes against the load's
-        direction, turned by pi."""
+    def shifted(delay_rad: float, sign: float, ratio: float = 1.0) -> list[dict]:
+        """The pressure harmonics scaled by the station's amplitude ratio, delayed (delay_rad at
+        the fundamental, proportional to each harmonic's frequency) and, for a surface the
+        pressure pushes against the load's direction, turned by pi."""
         out = []
         for h in harm:
             h2 = dict(h)
+            for key in ("amplitude", "peak_to_peak"):
+                if key in h2 and ratio != 1.0:
+                    h2[key] = to_si(h2[key], "Pa") * ratio
             h2["phase_rad"] = (float(h.get("phase_rad", 0.0)) + delay_rad * h["frequency_hz"] / harm[0]["frequency_hz"]
                                + (math.pi if sign < 0 else 0.0))
             out.append(h2)
@@ -476,12 +680,14 @@ def build_design(spec: CombustorSpec) -> dict:
     a2_area = op.a1_m2 * op.a2_ratio if op.a2_ratio is not None else math.pi * r_bore**2
     exit_w = 2 * math.pi * T.exit_mean_radius_m / spec.installation.cans
     a3_area = op.a1_m2 * op.a3_ratio if op.a3_ratio is not None else T.aft_frame_height_m * exit_w
-    # phases: a travelling acoustic wave from the head, delay omega x / c
     c_liner = math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * op.liner_gas_temperature_k)
     c_tp = math.sqrt(op.gamma * op.gas_constant_j_per_kg_k * op.tp_gas_temperature_k)
-    omega = 2 * math.pi * harm[0]["frequency_hz"] if harm else 0.0
-    psi = op.psi_rad if op.psi_rad is not None else omega * x_tp0 / c_liner
-    xi = op.xi_rad if op.xi_rad is not None else omega * (x_tp0 / c_liner + T.length_m / c_tp)
+    # every station's dynamic pressure from _station_pressure (s along the duct from the head)
+    s_f2, s_f3 = x_tp0, x_tp0 + T.length_m
+    r2, psi = _station_pressure(spec, s_f2)
+    r3, xi = _station_pressure(spec, s_f3)
+    psi = op.psi_rad if op.psi_rad is not None else psi
+    xi = op.xi_rad if op.xi_rad is not None else xi
     a3 = spec.installation.cant_rad if op.f3_angle_rad is None else op.f3_angle_rad
     f3_dir = np.array([math.cos(a3) * math.cos(op.f3_yaw_rad), math.cos(a3) * math.sin(op.f3_yaw_rad),
                        math.sin(a3)])
@@ -489,31 +695,56 @@ def build_design(spec: CombustorSpec) -> dict:
                        math.cos(op.f2_angle_rad) * math.sin(op.f2_yaw_rad), math.sin(op.f2_angle_rad)])
     # the dynamic (internal) pressure pushes the liner's dome upstream (against F1's +x), the TP's
     # inlet end downstream (+x) and the TP's aft end upstream (against F3's exit direction): the
-    # walls of a duct carry p (A_in x_in - A_out x_out); the static loads keep their directions
-    stations = (
-        ("F1", "liner", op.a1_m2, op.f1_static_n, 0.0, -1.0, [0.0, *op.f1_offset_m], [1.0, 0.0, 0.0]),
-        ("F2", "tp", a2_area, op.f2_static_n, psi, 1.0, [x_tp0, *op.f2_offset_m], _l(f2_dir)),
-        ("F3", "tp", a3_area, op.f3_static_n, xi, -1.0,
+    # walls of a duct carry p (A_in t_in - A_out t_out) -- a closed surface under a uniform
+    # pressure has zero resultant force and moment, so the walls' wrench is exactly the end
+    # faces' forces at their centroids, reversed.  Cut into segments, each segment's walls carry
+    # p (A_a t_a - A_b t_b) of its own end sections: at each beam joint the segment before gets
+    # -p A_j t_j and the one after +p A_j t_j ("TPcut_k"), A_j the flow section there (linear
+    # from A2 to A3 along the arc).  Summed over the segments this is the bend's wall resultant,
+    # p (A2 x - A3 t_exit), whose cross-axis part p A3 sin(c) ~ p A c is carried by the bent
+    # walls of the segment(s) where the turn is.  The dead annulus: the hot gas behind the hula
+    # seal pushes the liner's aft end upstream over the sealed section the dome (a1) leaves:
+    # pi (r_bore^2 - r_in^2) (the annulus between the liner and the TP bore plus the wall's end
+    # face) at the hula plane.  Static loads keep today's values and directions (F1s, F2s, F3s at
+    # the faces; none on the cuts and the annulus: the reference gives no static loads, the
+    # assumed F1s / F3s are nets).
+    r_in = L.diameter_m / 2
+    a_ann = math.pi * (r_bore**2 - r_in**2)
+    r1, ph1 = _station_pressure(spec, 0.0)
+    r_ann, ph_ann = _station_pressure(spec, x_h)
+    stations = [
+        ("F1", "liner", op.a1_m2, op.f1_static_n, ph1, -1.0, r1, [0.0, *op.f1_offset_m], [1.0, 0.0, 0.0]),
+        ("annulus", "liner", a_ann, 0.0, ph_ann, -1.0, r_ann, [x_h, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        ("F2", "tp", a2_area, op.f2_static_n, psi, 1.0, r2, [x_tp0, *op.f2_offset_m], _l(f2_dir)),
+        ("F3", tp_aft, a3_area, op.f3_static_n, xi, -1.0, r3,
          _l(exit_c + np.array([0.0, *op.f3_offset_m])), _l(f3_dir)),
-    )
-    for name, body, area, static_n, phase, sign, point, direction in stations:
+    ]
+    for k, bj in enumerate(tp_split["joints"]):
+        f = bj["s_m"] / T.length_m
+        a_j = (1 - f) * a2_area + f * a3_area
+        r_j, ph_j = _station_pressure(spec, x_tp0 + bj["s_m"])
+        t_j = bj["axes"][0]
+        stations.append((f"TPcut_{k + 1}_fwd", bj["body_a"], a_j, 0.0, ph_j, -1.0, r_j, _l(bj["point_m"]), _l(t_j)))
+        stations.append((f"TPcut_{k + 1}_aft", bj["body_b"], a_j, 0.0, ph_j, 1.0, r_j, _l(bj["point_m"]), _l(t_j)))
+    for name, body, area, static_n, phase, sign, ratio, point, direction in stations:
         if area <= 0:
             continue
         ld = {"body": body, "kind": "pressure", "area_m2": area, "direction": direction, "frame": "world",
-              "point_m": point, "static": static_n / area, "harmonics": shifted(phase, sign),
-              "note": (f"{name} = {name}s {'-' if sign < 0 else '+'} p_dyn(t - {phase:.3f} rad at "
-                       f"the fundamental) x {area:.4g} m^2")}
+              "point_m": point, "static": static_n / area, "harmonics": shifted(phase, sign, ratio),
+              "note": (f"{name} = {name}s {'-' if sign < 0 else '+'} {ratio:g} p_dyn(t - {phase:.3f} "
+                       f"rad at the fundamental) x {area:.4g} m^2")}
         if dyn.csv is not None:
-            ld["csv"] = {**dyn.csv, "scale": sign * float(dyn.csv.get("scale", 1.0))}
+            ld["csv"] = {**dyn.csv, "scale": sign * ratio * float(dyn.csv.get("scale", 1.0))}
         loads[name] = ld
     if dyn.csv is not None and (psi or xi):
         assumptions.append("a measured pressure CSV is applied without delay at F2 and F3 (psi, xi apply to harmonics only)")
-    pressure_meta = {"a2_m2": a2_area, "a3_m2": a3_area, "a2_ratio": a2_area / op.a1_m2,
+    pressure_meta = {"a2_m2": a2_area, "a3_m2": a3_area, "annulus_m2": a_ann, "a2_ratio": a2_area / op.a1_m2,
                      "a3_ratio": a3_area / op.a1_m2, "psi_rad": psi, "xi_rad": xi,
                      "sound_speed_liner_m_s": c_liner, "sound_speed_tp_m_s": c_tp}
 
-    accelerometers = spec.accelerometers or _default_accelerometers(L, T, st, hula, x_tp0, x_tp1,
-                                                                    r_out)
+    accelerometers = spec.accelerometers or _default_accelerometers(L, T, st, hula, x_tp0, exit_c,
+                                                                    r_out, tp_aft, machine_x,
+                                                                    exit_radial)
 
     # the wearing parts' shapes, for wear maps shaped like the parts (combviz.wear.partmaps)
     wear_parts = {
@@ -562,7 +793,8 @@ def build_design(spec: CombustorSpec) -> dict:
     return design
 
 
-def _default_accelerometers(L, T, st, hula, x_tp0, x_tp1, r_out) -> dict:
+def _default_accelerometers(L, T, st, hula, x_tp0, exit_c, r_out, tp_aft="tp", machine_x=None,
+                            exit_radial=None) -> dict:
     """The test's twelve accelerometers where a combustor design names none: the three axes
     (x axial, y lateral, z radial) at four stations on the outer surface at 12 o'clock, where
     a test engineer mounts them (the built-in designs list the same entries explicitly,
@@ -584,7 +816,8 @@ def _default_accelerometers(L, T, st, hula, x_tp0, x_tp1, r_out) -> dict:
          "its stops (the last station outside the TP)"),
         ("tp_inlet", "tp", [x_tp0 + T.overlap_m + 0.05, 0.0, r_tp], "the antinode of the TP "
          "rocking on its aft mount (farthest from the hinge)"),
-        ("tp_aft", "tp", [x_tp1 - 0.03, 0.0, 0.5 * T.aft_frame_height_m], "the aft mount's "
+        ("tp_aft", tp_aft, _l(exit_c - 0.03 * machine_x + 0.5 * T.aft_frame_height_m * exit_radial),
+         "the aft mount's "
          "motion and the floating seals' drive"),
     )
     out = {}

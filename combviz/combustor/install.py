@@ -49,6 +49,8 @@ GROUP_KEYS = {
 }
 # and what loads them while settling: the weights of the bodies it joins, the static loads
 BODY_KEYS = {"liner": "liner.mass_kg", "tp": "transition_piece.mass_kg",
+             "tp_mid": "transition_piece.mass_kg", "tp_aft": "transition_piece.mass_kg",
+             **{f"tp_{k}": "transition_piece.mass_kg" for k in (2, 3)},
              "outer_seal": "floating_seals.outer.mass_kg",
              "inner_seal": "floating_seals.inner.mass_kg"}
 

@@ -93,6 +93,14 @@ class TransitionPiece(MovingPart):
     exit_mean_radius_m: Q("m", gt=0) = 0.89
     forward_support: ForwardSupport = ForwardSupport()
     aft_mount: AftMount
+    # the TP as a bent, flexible duct (combustor/build.py, _tp_geometry): its centreline a circular
+    # arc of length length_m turning by the cant angle, cut into ``segments`` rigid bodies of equal
+    # length and mass joined by beam bushings (laws/beam.py) of the duct's section
+    segments: int = Field(2, ge=1, le=4)
+    wall_thickness_m: Q("m", gt=0, le=0.01) = 1.6e-3
+    youngs_modulus_pa: Q("Pa", gt=0) = 1.6e11
+    poisson_ratio: float = Field(0.3, gt=0, lt=0.5)
+    structural_damping_ratio: float = Field(0.01, ge=0, le=0.2)
 
 
 class Friction(Strict):

@@ -45,7 +45,10 @@ AC_FN, AC_V, AC_S, AC_FNV, AC_FNS, AC_POW, AC_DELTA, AC_N = 0, 1, 2, 3, 4, 5, 6,
 NAC = 8
 # springs
 SP_PA, SP_PB, SP_K, SP_C, SP_L0, SP_PRE, SP_AX = 0, 3, 6, 9, 12, 13, 14  # SP_AX: 9 values
-NSP = 23
+# bushing rotational stiffness and damping about its three axes (N m/rad, N m s/rad), and the
+# assembly relative orientation C0 = R_a0^T R_b0 of the two bodies' local frames (9 values, rows)
+SP_KR, SP_CR, SP_C0 = 23, 26, 29
+NSP = 38
 SI_KIND, SI_A, SI_B = 0, 1, 2
 # loads
 MAXH = 8
@@ -319,6 +322,58 @@ def _assemble_one(bs, ci, co, w, i):
     _add_wrench(w, bs, ci[i, CI_B], px, py, pz, -fx, -fy, -fz)
 
 
+@numba.njit(inline="always", **JIT)
+def _bushing_torque(bs, rot, sp, i, a, b, w):
+    """Rotational part of a bushing: tau_b = -sum_k (kr_k theta_k + cr_k omega_k) e_k, tau_a =
+    -tau_b.  theta is the small relative rotation of b against a since the assembly: with the
+    local-frame relative orientation C = R_a^T R_b and its assembly value C0, E = C C0^T is the
+    rotation of b relative to a expressed in a's frame, and theta_local = vee((E - E^T) / 2)
+    (= sin|theta| times the axis: exact to O(theta^3)).  theta_k, omega_k are its and the
+    relative angular velocity's components on the bushing axes e_k (fixed to a)."""
+    # C = R_a^T R_b
+    c00 = c01 = c02 = c10 = c11 = c12 = c20 = c21 = c22 = 0.0
+    for m in range(3):
+        c00 += rot[a, m, 0] * rot[b, m, 0]
+        c01 += rot[a, m, 0] * rot[b, m, 1]
+        c02 += rot[a, m, 0] * rot[b, m, 2]
+        c10 += rot[a, m, 1] * rot[b, m, 0]
+        c11 += rot[a, m, 1] * rot[b, m, 1]
+        c12 += rot[a, m, 1] * rot[b, m, 2]
+        c20 += rot[a, m, 2] * rot[b, m, 0]
+        c21 += rot[a, m, 2] * rot[b, m, 1]
+        c22 += rot[a, m, 2] * rot[b, m, 2]
+    o = SP_C0
+    # E[r, s] = sum_m C[r, m] C0[s, m]
+    e21 = c20 * sp[i, o + 3] + c21 * sp[i, o + 4] + c22 * sp[i, o + 5]
+    e12 = c10 * sp[i, o + 6] + c11 * sp[i, o + 7] + c12 * sp[i, o + 8]
+    e02 = c00 * sp[i, o + 6] + c01 * sp[i, o + 7] + c02 * sp[i, o + 8]
+    e20 = c20 * sp[i, o + 0] + c21 * sp[i, o + 1] + c22 * sp[i, o + 2]
+    e10 = c10 * sp[i, o + 0] + c11 * sp[i, o + 1] + c12 * sp[i, o + 2]
+    e01 = c00 * sp[i, o + 3] + c01 * sp[i, o + 4] + c02 * sp[i, o + 5]
+    tlx, tly, tlz = 0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01)
+    # to world
+    twx = rot[a, 0, 0] * tlx + rot[a, 0, 1] * tly + rot[a, 0, 2] * tlz
+    twy = rot[a, 1, 0] * tlx + rot[a, 1, 1] * tly + rot[a, 1, 2] * tlz
+    twz = rot[a, 2, 0] * tlx + rot[a, 2, 1] * tly + rot[a, 2, 2] * tlz
+    wrx, wry, wrz = bs[b, 10] - bs[a, 10], bs[b, 11] - bs[a, 11], bs[b, 12] - bs[a, 12]
+    tx = ty = tz = 0.0
+    for k in range(3):
+        ex, ey, ez = _dir_world(rot, a, sp, i, SP_AX + 3 * k)
+        tk = -sp[i, SP_KR + k] * (twx * ex + twy * ey + twz * ez) \
+            - sp[i, SP_CR + k] * (wrx * ex + wry * ey + wrz * ez)
+        tx += tk * ex
+        ty += tk * ey
+        tz += tk * ez
+    if b != 0:
+        w[b, 3] += tx
+        w[b, 4] += ty
+        w[b, 5] += tz
+    if a != 0:
+        w[a, 3] -= tx
+        w[a, 4] -= ty
+        w[a, 5] -= tz
+
+
 @numba.njit(**JIT)
 def spring_forces(bs, rot, sp, si, w):
     for i in range(sp.shape[0]):
@@ -355,6 +410,9 @@ def spring_forces(bs, rot, sp, si, w):
                 fz += fk * ez
             _add_wrench(w, bs, b, pbx, pby, pbz, fx, fy, fz)
             _add_wrench(w, bs, a, pbx, pby, pbz, -fx, -fy, -fz)
+            if (sp[i, SP_KR] + sp[i, SP_KR + 1] + sp[i, SP_KR + 2] + sp[i, SP_CR] + sp[i, SP_CR + 1]
+                    + sp[i, SP_CR + 2]) > 0.0:
+                _bushing_torque(bs, rot, sp, i, a, b, w)
 
 
 @numba.njit(inline="always", **JIT)

@@ -513,9 +513,21 @@ def _pack(design: Design, infos: dict[str, BodyInfo], dt_s: float, dfile: str):
             sp[i, K.SP_K:K.SP_K + 3] = s.vec("stiffness_n_per_m")
             sp[i, K.SP_C:K.SP_C + 3] = s.vec("damping_n_s_per_m")
             rot = np.eye(3) if ia is None else ia.rot0
-            # row k: assembly axis k expressed in body a's local (COM-principal) frame
-            sp[i, K.SP_AX:K.SP_AX + 9] = np.array([rot.T @ e for e in np.eye(3)]).ravel()
+            rot_b = np.eye(3) if ib is None else ib.rot0
+            axes = np.eye(3) if s.axes is None else np.asarray(s.axes, float)
+            # row k: bushing axis k expressed in body a's local (COM-principal) frame
+            sp[i, K.SP_AX:K.SP_AX + 9] = np.array([rot.T @ e for e in axes]).ravel()
+            sp[i, K.SP_KR:K.SP_KR + 3] = s.rotational_stiffness_n_m_per_rad
+            sp[i, K.SP_CR:K.SP_CR + 3] = s.rotational_damping_n_m_s_per_rad
+            sp[i, K.SP_C0:K.SP_C0 + 9] = (rot.T @ rot_b).ravel()
             kmax = max(s.vec("stiffness_n_per_m"))
+            krmax = max(s.rotational_stiffness_n_m_per_rad)
+            if krmax > 0:
+                # the rotational mode on the lighter body's smallest principal moment
+                i_min = min(min(x.moments) if x is not None else math.inf for x in (ia, ib))
+                if math.isfinite(i_min):
+                    stability.append((f"springs.{name}.rotational", dt_s * math.sqrt(krmax / i_min)))
+                    _check_stable(f"springs.{name}.rotational", krmax, i_min, dt_s, dfile)
         m = min(masses.get(s.body_a, math.inf), masses.get(s.body_b, math.inf))
         if kmax > 0 and math.isfinite(m):
             stability.append((f"springs.{name}", dt_s * math.sqrt(kmax / m)))

@@ -323,10 +323,32 @@ class Spring(Strict):
     damping_n_s_per_m: Q("N*s/m", ge=0) | _vec3("N*s/m") = 0.0
     free_length_m: Q("m", ge=0) | None = None
     preload_n: Q("N") = 0.0
+    # a bushing's three axes (rows, unit, orthogonal, in the assembly frame); None: x, y, z
+    axes: tuple[_vec3(""), _vec3(""), _vec3("")] | None = Field(
+        None, description="bushing only: its three axes (orthonormal rows, assembly frame), fixed "
+        "to body_a; the stiffness, damping and rotational values act along/about them "
+        "(default: the assembly x, y, z)")
+    rotational_stiffness_n_m_per_rad: _vec3("N*m/rad") = Field(
+        (0.0, 0.0, 0.0), description="bushing only: torque per radian of small relative rotation "
+        "of body_b against body_a about each axis (e.g. a beam's bending EI/l and torsion GJ/l)")
+    rotational_damping_n_m_s_per_rad: _vec3("N*m*s/rad") = Field(
+        (0.0, 0.0, 0.0), description="bushing only: torque per rad/s of relative angular "
+        "velocity about each axis")
     note: str = ""
 
     @model_validator(mode="after")
     def _check(self):
+        if self.kind == "axial" and (self.axes is not None
+                                     or any(self.rotational_stiffness_n_m_per_rad)
+                                     or any(self.rotational_damping_n_m_s_per_rad)):
+            raise ValueError("axes and rotational stiffness/damping belong to a bushing "
+                             "(kind = 'bushing'), not an axial spring")
+        if min(self.rotational_stiffness_n_m_per_rad) < 0 or min(self.rotational_damping_n_m_s_per_rad) < 0:
+            raise ValueError("rotational stiffness and damping must be >= 0")
+        if self.axes is not None:
+            ax = np.asarray(self.axes, float)
+            if np.abs(ax @ ax.T - np.eye(3)).max() > 1e-6:
+                raise ValueError(f"bushing axes {ax.tolist()} are not orthonormal rows")
         if self.body_a == self.body_b:
             raise ValueError(f"body_a and body_b are the same body '{self.body_a}'")
         for name in ("stiffness_n_per_m", "damping_n_s_per_m"):

@@ -289,6 +289,18 @@ def tp_segment_at(spec: CombustorSpec, s_m: float) -> str:
     return tp_segment_names(n)[k]
 
 
+def tp_segment_of_point(spec: CombustorSpec, point_m) -> str:
+    """The TP segment a point (combustor frame) belongs to: by the arc length of its
+    projection on the centreline arc (the angle about the arc's centre (x_tp0, 0, R))."""
+    T, c = spec.transition_piece, spec.installation.cant_rad
+    x0 = spec.liner.length_m - T.overlap_m
+    p = np.asarray(point_m, float)
+    if c < 1e-9:
+        return tp_segment_at(spec, float(p[0] - x0))
+    r = T.length_m / c
+    return tp_segment_at(spec, math.atan2(p[0] - x0, r - p[2]) * r)
+
+
 def _station_pressure(spec: CombustorSpec, s_m: float) -> tuple[float, float]:
     """(amplitude ratio, phase delay at the fundamental, rad) of the dynamic pressure at the
     station s_m along the duct's centreline from the head end (the liner's axis to the TP
@@ -742,7 +754,11 @@ def build_design(spec: CombustorSpec) -> dict:
                      "a3_ratio": a3_area / op.a1_m2, "psi_rad": psi, "xi_rad": xi,
                      "sound_speed_liner_m_s": c_liner, "sound_speed_tp_m_s": c_tp}
 
-    accelerometers = spec.accelerometers or _default_accelerometers(L, T, st, hula, x_tp0, exit_c,
+    accelerometers = {
+        # an accelerometer on the TP ("tp", "tp_mid", "tp_aft") sits on the segment under its point
+        k: ({**a, "body": tp_segment_of_point(spec, [to_si(v, "m") for v in a["point_m"]])}
+            if str(a.get("body", "")).startswith("tp") and "point_m" in a else a)
+        for k, a in spec.accelerometers.items()} or _default_accelerometers(L, T, st, hula, x_tp0, exit_c,
                                                                     r_out, tp_aft, machine_x,
                                                                     exit_radial)
 

@@ -442,8 +442,14 @@ def test_combustor_meshes_from_the_design_geometry(ms9e):
             "first_stage_nozzle"} <= set(names)
     for p in parts:
         assert p.faces.max() < len(p.vertices) and p.vertices.shape[1] == 3
-        assert (p.opacity < 1.0) == (p.body == "ground" or p.name == "tp"), p.name
+        assert (p.opacity < 1.0) == (p.body == "ground" or p.name in ("tp", "tp_aft")), p.name
         assert p.body in ("ground", *sess.design.bodies)
+    # the bent TP: one translucent part per segment on its own body, the aft one ending at the
+    # exit after the 13 deg turn (its centreline 91 mm off the inlet's axis)
+    assert [p.body for p in parts if p.name.startswith("tp")] == ["tp", "tp_aft"]
+    aft = next(p for p in parts if p.name == "tp_aft")
+    ring = aft.vertices[-64:] + np.array(sess.design.bodies["tp_aft"].com_m)
+    assert ring.mean(axis=0)[2] == pytest.approx(0.0904, abs=2e-3)
     liner = next(p for p in parts if p.name == "liner")
     com = np.array(sess.design.bodies["liner"].com_m)
     r = np.linalg.norm((liner.vertices + com)[:, 1:], axis=1)

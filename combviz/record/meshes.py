@@ -26,6 +26,8 @@ BODY_COLORS = {
     "ground": (150, 150, 150, 255),
     "liner": (120, 150, 200, 255),
     "tp": (215, 150, 90, 255),
+    "tp_mid": (200, 135, 80, 255),  # the bent TP's segments in shades of the TP's colour
+    "tp_aft": (190, 125, 70, 255),
 }
 _OTHER_COLORS = [(110, 180, 120, 255), (180, 120, 190, 255), (200, 190, 90, 255),
                  (90, 180, 190, 255)]
@@ -96,10 +98,20 @@ def combustor_shells(raw_design: dict | None) -> list[tuple[str, str, trimesh.Tr
                                 axis=x_axis)
     r_in = r_liner + hula.finger_height_m + hula.sphere_radius_m  # the hula bore
     r_out = T.aft_frame_height_m / 2
-    x0 = L.length_m - T.overlap_m
-    tp = shell_of_revolution([(r_in, 0.0), (r_in, T.overlap_m), (r_out, T.length_m)],
-                             axis_origin=[x0, 0.0, 0.0], axis=x_axis)
-    return [("shell", "liner", liner), ("shell", "tp", tp)]
+    # the bent TP (combustor.build.tp_centreline): a cone frustum per rigid segment, on the
+    # chord of its arc, attached to that segment's body
+    from combviz.combustor.build import tp_centreline, tp_segment_names
+
+    out = [("shell", "liner", liner)]
+    names = tp_segment_names(T.segments)
+    for i, body in enumerate(names):
+        s0, s1 = i * T.length_m / len(names), (i + 1) * T.length_m / len(names)
+        p0, p1 = tp_centreline(spec, s0)[0], tp_centreline(spec, s1)[0]
+        rad = lambda s: r_in + (r_out - r_in) * max(0.0, s - T.overlap_m) / (T.length_m - T.overlap_m)  # noqa: E731
+        seg = shell_of_revolution([(rad(s0), 0.0), (rad(s1), float(np.linalg.norm(p1 - p0)))],
+                                  axis_origin=p0, axis=p1 - p0)
+        out.append(("shell", body, seg))
+    return out
 
 
 # --------------------------------------------------------------------------- contact features

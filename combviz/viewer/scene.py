@@ -347,19 +347,28 @@ def combustor_parts(spec, design) -> list[Part]:
         centre = np.array([x_h, 0.0, 0.0]) + (r_bore - 0.0015) * er
         parts.append(_part(f"finger_{k + 1:02d}", "liner",
                            box(centre, [0.03, 0.5 * width, 0.0012], axes), FINGER, com["liner"]))
-    # transition piece: round inlet lofted to a rounded-rectangle aft frame
+    # transition piece: round inlet lofted to a rounded-rectangle aft frame along its bent
+    # centreline (combustor.build.tp_centreline), one part per rigid segment on its own body
+    from combviz.combustor.build import tp_centreline, tp_segment_names
+
     x0 = L.length_m - T.overlap_m
-    x1 = x0 + T.length_m
     n = 64
     half_h = T.aft_frame_height_m / 2 + 0.01
-    rings = []
-    for s in np.linspace(0.0, 1.0, 9):
-        x = x0 + s * T.length_m
-        circle = tube(x, x, r_bore + 0.003, n=n)[0][:n]
-        rect = _rounded_rect_ring(x, 0.24, half_h, n)
-        w = 0.5 - 0.5 * math.cos(math.pi * s)
-        rings.append((1 - w) * circle + w * rect)
-    parts.append(_part("tp", "tp", loft(rings), TP, com["tp"], 0.45))
+    names = [b for b in tp_segment_names(T.segments) if b in com] or ["tp"]
+    y_hat = np.array([0.0, 1.0, 0.0])
+
+    def ring(f):
+        p, _, nrm = tp_centreline(spec, f * T.length_m)
+        circle = tube(0.0, 0.0, r_bore + 0.003, n=n)[0][:n]
+        rect = _rounded_rect_ring(0.0, 0.24, half_h, n)
+        w = 0.5 - 0.5 * math.cos(math.pi * f)
+        loc = (1 - w) * circle + w * rect
+        return p + np.outer(loc[:, 1], y_hat) + np.outer(loc[:, 2], nrm)
+
+    k = len(names)
+    for i, body in enumerate(names):
+        fs_ = np.linspace(i / k, (i + 1) / k, max(2, 9 // k + 1))
+        parts.append(_part(body, body, loft([ring(f) for f in fs_]), TP, com[body], 0.45))
     # floating seals
     mx, er_exit = machine_axes(spec.installation.cant_rad)
     axes = np.array([mx, [0.0, 1.0, 0.0], er_exit])
@@ -373,7 +382,7 @@ def combustor_parts(spec, design) -> list[Part]:
     parts.append(_part("fuel_nozzle", "ground",
                        tube(-0.25, col.x_m + col.sphere_spacing_m, col.sphere_radius_m, n=32),
                        GROUND, zero, GROUND_OPACITY + 0.2))
-    exit_c = np.array([x1, 0.0, 0.0])
+    exit_c = tp_centreline(spec, T.length_m)[0]
     parts.append(_part("first_stage_nozzle", "ground",
                        box(exit_c + 0.03 * mx, [0.01, 0.3, half_h + 0.05], axes), GROUND, zero,
                        GROUND_OPACITY))
@@ -383,7 +392,8 @@ def combustor_parts(spec, design) -> list[Part]:
                            axes), GROUND, zero, GROUND_OPACITY + 0.2))
     fsup = T.forward_support
     sgn = 1.0 if fsup.position == "outer" else -1.0
-    p_fs = np.array([x0 + fsup.x_from_tp_inlet_m, 0.0, sgn * (fsup.radial_offset_m + 0.03)])
+    p_c, _, n_fs = tp_centreline(spec, fsup.x_from_tp_inlet_m)
+    p_fs = p_c + sgn * (fsup.radial_offset_m + 0.03) * n_fs
     parts.append(_part("forward_support", "ground", box(p_fs, [0.02, 0.03, 0.03]), GROUND, zero,
                        GROUND_OPACITY + 0.2))
     return parts

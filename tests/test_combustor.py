@@ -49,7 +49,10 @@ def test_hula_groups_by_angle():
 
 def test_ms9e_model_holds_every_junction():
     d, _, _ = load_design("ms9e")
-    assert set(d.bodies) == {"liner", "tp", "inner_seal", "outer_seal"}
+    # the TP as two rigid segments of its bent duct (inlet "tp", exit "tp_aft")
+    assert set(d.bodies) == {"liner", "tp", "tp_aft", "inner_seal", "outer_seal"}
+    assert d.joints["tp_aft_mount"].child == "tp_aft"
+    assert d.springs["tp_beam_1"].body_a == "tp" and d.springs["tp_beam_1"].body_b == "tp_aft"
     fingers = [n for n in d.contacts if n.startswith("finger_")]
     assert len(fingers) == 44
     f1 = d.contacts["finger_01"]
@@ -101,7 +104,7 @@ def test_ms9eu_differs_only_where_the_reference_says():
     assert changed == ALLOWED_MS9EU_CHANGES
     du, _, _ = load_design("ms9e_u")
     assert du.springs["tp_forward_support"].point_a_m[2] < 0  # inner radius
-    assert du.bodies["tp"].mass_kg == pytest.approx(53.48, rel=1e-3)
+    assert du.bodies["tp"].mass_kg + du.bodies["tp_aft"].mass_kg == pytest.approx(53.48, rel=1e-3)
 
 
 def test_ms9eu_baseline_reuses_the_calibrated_ms9e_values():

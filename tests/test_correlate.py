@@ -110,7 +110,9 @@ def test_combustor_designs_carry_the_tests_twelve_accelerometers(name):
     want = {f"{s}_{a}" for s in ("liner_head", "liner_aft", "tp_inlet", "tp_aft") for a in "xyz"}
     assert set(acc) == want
     assert sum(a.body == "liner" for a in acc.values()) == 6
-    assert sum(a.body == "tp" for a in acc.values()) == 6
+    # on the bent TP's two segments: the inlet station on "tp", the aft frame's on "tp_aft"
+    assert sum(a.body == "tp" for a in acc.values()) == 3
+    assert sum(a.body == "tp_aft" for a in acc.values()) == 3
     for n, a in acc.items():
         assert len(a.note) > 40, n  # the reason beside each
         axis = "xyz".index(n[-1])
@@ -122,9 +124,13 @@ def test_combustor_designs_carry_the_tests_twelve_accelerometers(name):
     assert set(rule) == want
     for n in want:
         assert np.allclose(acc[n].point_m, rule[n]["point_m"], atol=1e-3), n
-    # the aft frame station moves with the TP's length (the MS9E-U's is 381 mm longer)
+    # the aft frame station moves with the TP's length (the MS9E-U's is 381 mm longer) along
+    # its bent centreline (a 13 deg arc from the inlet at x = 0.9 m): 30 mm ahead of the exit
+    # along the machine axis, half the 0.20 m frame out along the machine radial
+    c, big_l = math.radians(13), (0.80 if name == "ms9e" else 0.80 + 0.381)
     x_aft = acc["tp_aft_z"].point_m[0]
-    assert x_aft == pytest.approx(1.67 if name == "ms9e" else 1.67 + 0.381, abs=1e-6)
+    assert x_aft == pytest.approx(0.9 + big_l * math.sin(c) / c - 0.03 * math.cos(c)
+                                  - 0.1 * math.sin(c), abs=1e-4)
 
 
 def test_accelerometers_are_overridable_from_a_session(tmp_path):

@@ -309,3 +309,47 @@ def test_too_many_segments_for_the_reference_inertia_is_refused():
 
     with pytest.raises(ValueError, match="transition_piece.segments = 4"):
         build_design(_spec("ms9e_u", segments=4))
+
+
+@pytest.mark.parametrize("position", ["outer", "inner"])
+def test_forward_support_position_moves_the_tp_pitch_mode_as_its_lever_predicts(position):
+    """The MS9E-U's TP alone (one rigid segment, no gravity, no liner or seals) on its aft
+    mount (slider along the machine axis X with Kz; the lateral slider and the radial hinge
+    stuck on their break-away friction; free pitch about the lateral pin at O) and its forward
+    support (k_r along the machine radial e_r at P, free along X).  In (u along X, pitch theta):
+    M = [[m, m X.(y x d_C)], [., m |y x d_C|^2 + I_yy]], K = diag(Kz, k_r (X.(P - O))^2), d_C the
+    COM from O (written out here from the reference mass and inertia, the arc and the support's
+    geometry).  The inner lug's longer arm raises the pitch mode: +7.9 % (132.5 -> 143.0 Hz).
+    combviz's modes (central differences of its own kernel) within 1e-3 of the closed form;
+    swapping outer and inner, or a support along the section normal (the lines of action
+    through the two lugs would coincide), fails."""
+    from combviz.combustor.build import build_design
+    from combviz.modes.compute import compute_modes
+
+    base = _spec("ms9e_u", segments=1)
+    spec = _spec("ms9e_u", segments=1, forward_support={
+        **base.transition_piece.forward_support.model_dump(), "position": position})
+    d = build_design(spec)
+    raw = {"name": "tp_on_its_mounts", "gravity": {"vector_m_s2": [0.0, 0.0, 0.0]},
+           "bodies": {"tp": d["bodies"]["tp"]}, "springs": d["springs"], "joints": d["joints"],
+           "run": {"dt_s": 5e-5, "duration_s": 0.1}}
+    res = compute_modes(load_design_dict(raw, file=Path("<test>"), install=False), max_hz=5000)
+    # the closed form, by hand
+    c, big_l = math.radians(13), 1.181
+    big_x, e_r = np.array([math.cos(c), 0, math.sin(c)]), np.array([-math.sin(c), 0, math.cos(c)])
+    r_arc, x0 = big_l / c, 0.9
+    arc = lambda s: np.array([x0 + r_arc * math.sin(s / r_arc), 0, r_arc * (1 - math.cos(s / r_arc))])  # noqa: E731
+    normal = lambda s: np.array([-math.sin(s / r_arc), 0, math.cos(s / r_arc)])  # noqa: E731
+    o = arc(big_l) - 0.05 * e_r  # aft mount radial_offset_m = -0.05
+    p = arc(0.10) + (1 if position == "outer" else -1) * 0.20 * normal(0.10)
+    m, i_yy = 117.9 * LB, 29042 * LBIN2
+    d_c = arc(0.45 * big_l) - o
+    yxd = np.array([d_c[2], 0.0, -d_c[0]])
+    mass = np.array([[m, m * big_x @ yxd], [m * big_x @ yxd, m * yxd @ yxd + i_yy]])
+    kz = 65700 * 4.4482216152605 / 0.0254
+    stiff = np.diag([kz, 2.0e7 * float(big_x @ (p - o)) ** 2])
+    import scipy.linalg
+
+    f_cf = np.sqrt(scipy.linalg.eigh(stiff, mass, eigvals_only=True)) / (2 * math.pi)
+    np.testing.assert_allclose(np.sort(res.frequencies_hz), f_cf, rtol=1e-3)
+    assert f_cf[1] == pytest.approx(132.5 if position == "outer" else 143.0, abs=0.2)

@@ -201,8 +201,10 @@ def test_tutorial_check_and_runs(tmp_path, capsys):
                      "--no-record"]) == 0
         figs[name] = f = _figures(capsys.readouterr().out, ("foot", "pad"))
         summ = json.loads((tmp_path / name / "summary.json").read_text())
-        for group in ("foot", "pad"):  # load, V, L*V, depth, ..., hours to the limit
-            assert len(f[group]) >= 5 and all(math.isfinite(x) and x > 0 for x in f[group]), f
+        for group in ("foot", "pad"):  # load, V, L*V, V_rub, slip %, fretting, depth, ... hours
+            # (the fretting energy is 0 for contacts that slide in every cycle)
+            assert len(f[group]) >= 5 and all(math.isfinite(x) and x >= 0 for x in f[group]), f
+            assert f[group][0] > 0 and f[group][1] > 0 and f[group][-1] > 0, f
             assert f[group][0] == pytest.approx(summ["groups"][group]["mean_load_n"], abs=0.01)
         assert math.isfinite(f["interval"]) and f["interval"] > 0
         assert f["interval"] == pytest.approx(summ["inspection_interval_h"], abs=0.5)

@@ -77,10 +77,11 @@ def test_coulomb_saturates():
 
 def test_archard_study_form():
     # K L V / (3 H): 5e-4 * 162.6 N * 2.3e-3 m/s / (3 * 0.78e9 Pa)
-    rate = wear.archard(162.6, 2.3e-3, 0.0, {"k": 5e-4, "hardness_pa": 0.78e9})
+    # V is the slip speed by default (third argument); the rubbing speed only as an opt-in
+    rate = wear.archard(162.6, 0.0, 2.3e-3, {"k": 5e-4, "hardness_pa": 0.78e9})
     assert rate == pytest.approx(5e-4 * 162.6 * 2.3e-3 / (3 * 0.78e9))
-    assert wear.archard(162.6, 2.3e-3, 1e-3, {"k": 5e-4, "hardness_pa": 0.78e9,
-                                               "velocity": "slip"}) == pytest.approx(rate / 2.3)
+    assert wear.archard(162.6, 1e-3, 2.3e-3, {"k": 5e-4, "hardness_pa": 0.78e9,
+                                               "velocity": "rubbing"}) == pytest.approx(rate / 2.3)
 
 
 def test_the_kernel_cache_is_keyed_by_every_compiled_source(tmp_path, monkeypatch):

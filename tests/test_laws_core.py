@@ -170,9 +170,10 @@ def test_orthotropic_coefficient_by_direction():
 
 
 def test_archard_speeds_vectors_and_the_chosen_velocity():
-    """K L V / (3 H) on the rubbing speed (norm of the (u, v) vector, or a 1-D speed), on the
-    slip speed with velocity = "slip"; orthotropic needs vectors; an unknown velocity is refused."""
-    p = {"k": 3e-4, "hardness_pa": 1e9}
+    """K L V / (3 H) on the slip speed by default (norm of the (u, v) vector, or a 1-D speed),
+    on the rubbing speed only with the opt-in velocity = "rubbing"; orthotropic needs vectors;
+    an unknown velocity is refused."""
+    p = {"k": 3e-4, "hardness_pa": 1e9, "velocity": "rubbing"}
     load = np.array([10.0, 20.0])
     rub = np.array([[3.0, 4.0], [0.0, 1.0]])
     slip = np.array([[1.0, 0.0], [0.0, 0.0]])
@@ -181,6 +182,9 @@ def test_archard_speeds_vectors_and_the_chosen_velocity():
     assert wear.archard(load, np.array([-5.0, 1.0]), slip, p) == pytest.approx(
         expect, rel=1e-12, abs=0)
     assert wear.archard(load, rub, slip, {**p, "velocity": "slip"}) == pytest.approx(
+        3e-4 * load * np.array([1.0, 0.0]) / 3e9, rel=1e-12, abs=0)
+    default = {k: v for k, v in p.items() if k != "velocity"}  # the default: the slip speed
+    assert wear.archard(load, rub, slip, default) == pytest.approx(
         3e-4 * load * np.array([1.0, 0.0]) / 3e9, rel=1e-12, abs=0)
     with pytest.raises(ValueError, match="'rubbing' or 'slip', got 'sideways'"):
         wear.archard(load, rub, slip, {**p, "velocity": "sideways"})
@@ -206,8 +210,11 @@ def test_abrasive_coefficient_precedence_and_rate():
     assert wear.abrasive_coefficient({"k_abr": 9.0, "k": 8.0}) == 9.0
     assert wear.abrasive_coefficient({"k": 8.0}) == 8.0
     r = wear.abrasive(np.array([10.0]), np.array([[0.0, 2.0]]), np.array([[1.0, 0.0]]),
-                      {"k_abr": 1e-3, "hardness_pa": 1e9})
+                      {"k_abr": 1e-3, "hardness_pa": 1e9, "velocity": "rubbing"})
     assert r[0] == pytest.approx(1e-3 * 10.0 * 2.0 / 1e9, rel=1e-12, abs=0)
+    r = wear.abrasive(np.array([10.0]), np.array([[0.0, 2.0]]), np.array([[1.0, 0.0]]),
+                      {"k_abr": 1e-3, "hardness_pa": 1e9})  # default: the slip speed
+    assert r[0] == pytest.approx(1e-3 * 10.0 * 1.0 / 1e9, rel=1e-12, abs=0)
     r = wear.abrasive(np.array([10.0]), np.array([[0.0, 2.0]]), np.array([[1.0, 0.0]]),
                       {"k_abr": 1e-3, "hardness_pa": 1e9, "velocity": "slip"})
     assert r[0] == pytest.approx(1e-3 * 10.0 * 1.0 / 1e9, rel=1e-12, abs=0)

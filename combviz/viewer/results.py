@@ -13,8 +13,10 @@ from typing import Any
 # (row key, column title, summary key, factor to the display unit, better when lower?)
 COLUMNS = (
     ("load_n", "L (N)", "mean_load_n", 1.0, True),
-    ("v_mm_s", "V (mm/s)", "mean_rubbing_velocity_m_s", 1e3, True),
-    ("lv_w", "L·V (W)", "mean_lv_w", 1.0, True),
+    # V_rub: the contact points' relative velocity (what the live chart plots); L·V is on the
+    # slip velocity, Archard's (a stuck group has V_rub > 0 and L·V = 0)
+    ("v_mm_s", "V_rub (mm/s)", "mean_rubbing_velocity_m_s", 1e3, True),
+    ("lv_w", "L·V_slip (W)", "mean_lv_w", 1.0, True),
     ("depth_mm", "wear depth (mm)", "wear_depth_mm", 1.0, True),
     ("hours_to_limit", "hours to limit", "hours_to_limit", 1.0, False),
 )

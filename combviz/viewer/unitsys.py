@@ -129,8 +129,8 @@ def parse_typed(c: ctl.Control, shown: ctl.Control, text: Any) -> Any:
 # table row key -> (SI title, US title, SI -> US factor, US significant digits)
 TABLE_US = {
     "load_n": ("L (lbf)", 1.0 / N_PER_LBF, "{:.2f}"),
-    "v_mm_s": ("V (in/s)", 1.0 / MM_PER_IN, "{:.5f}"),
-    "lv_w": ("L·V (lbf·in/s)", 1.0 / (N_PER_LBF * M_PER_IN), "{:.4g}"),
+    "v_mm_s": ("V_rub (in/s)", 1.0 / MM_PER_IN, "{:.5f}"),
+    "lv_w": ("L·V_slip (lbf·in/s)", 1.0 / (N_PER_LBF * M_PER_IN), "{:.4g}"),
     "depth_mm": ("wear depth (in)", 1.0 / MM_PER_IN, "{:.5f}"),
 }
 

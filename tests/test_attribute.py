@@ -178,15 +178,19 @@ def test_a_value_that_changes_no_load_or_motion_is_attributed_nothing(tmp_path, 
     for g in groups:
         mine = {(r["change"], r["direction"]): r for r in rows if r["group"] == g}
         tot = mine[("A -> B total", "total")]
-        assert _f(tot["delta_lv_w"]) != 0.0, g  # the preload does change every group
+        # the preload changes every group's load; L·V (on the slip velocity) only where the
+        # group slides: the stuck finger groups have L·V_slip = 0 in A and in B
+        assert _f(tot["delta_load_n"]) != 0.0, g
+        if g in ("nozzle_liner", "floating_seal"):
+            assert _f(tot["delta_lv_w"]) != 0.0, g
         for d in ("add", "remove"):
             s = mine[("run.service_hours", d)]
-            for q in ("delta_load_n", "delta_rubbing_velocity_m_s", "delta_lv_w"):
+            for q in ("delta_load_n", "delta_slip_velocity_m_s", "delta_lv_w"):
                 assert _f(s[q]) == 0.0, (g, d, q)
             assert "no effect" in s["path"]
             assert _f(mine[("interaction", d)]["delta_lv_w"]) == 0.0
         p = mine[("hula.lost_preload_n", "add")]
-        for q in ("delta_load_n", "delta_rubbing_velocity_m_s", "delta_lv_w"):
+        for q in ("delta_load_n", "delta_slip_velocity_m_s", "delta_lv_w"):
             assert _f(p[q]) == _f(tot[q]), (g, q)
             assert _f(mine[("hula.lost_preload_n", "remove")][q]) == -_f(tot[q]), (g, q)
     rep = json.loads((out / "attribution.json").read_text())
@@ -226,11 +230,13 @@ def test_one_change_add_equals_total_equals_minus_remove(tmp_path, scheduler):
     moved = 0
     for g in {r["group"] for r in rows}:
         mine = {r["direction"]: r for r in rows if r["group"] == g and r["change"] != "interaction"}
-        for q in ("delta_load_n", "delta_rubbing_velocity_m_s", "delta_lv_w", "delta_interval_h"):
+        for q in ("delta_load_n", "delta_slip_velocity_m_s", "delta_lv_w", "delta_interval_h"):
             assert mine["add"][q] == mine["total"][q] == -mine["remove"][q], (g, q)
         assert mine["add"]["motion_part"] == mine["remove"]["motion_part"]
         moved += mine["total"]["delta_lv_w"] != 0
-    assert moved >= 3  # the damper changes the wear: the equalities are not 0 == 0
+    # the bracket changes the wear of the sliding groups (nozzle, seals; the stuck stops and
+    # fingers have L·V_slip = 0 both ways): the equalities are not 0 == 0
+    assert moved >= 2
 
 
 # ------------------------------------------------------------------------- bad input

@@ -434,7 +434,7 @@ def path_sentence(g: str, row: dict) -> str:
         return f"{g}: no result ({row['error']})"
     if row.get("delta_lv_w") is None:
         return f"{g}: not in both points"
-    if row["delta_lv_w"] == row.get("delta_load_n") == row.get("delta_rubbing_velocity_m_s") == 0:
+    if row["delta_lv_w"] == row.get("delta_load_n") == row.get("delta_slip_velocity_m_s") == 0:
         return f"{g}: no effect (L, V and L·V unchanged)"
     s = f"{g}: L·V {row['delta_lv_w']:+.3g} W"
     if row.get("delta_lv_pct_of_a") is not None:
@@ -442,8 +442,8 @@ def path_sentence(g: str, row: dict) -> str:
     dl, dv = row.get("dln_load"), row.get("dln_velocity")
     if row.get("driven_by"):
         s += (f", {row['driven_by']}-driven (d ln L {dl:+.3f}, d ln V {dv:+.3f})")
-    if row.get("delta_rubbing_velocity_m_s") is not None:
-        s += f"; V {_mm_s(row['delta_rubbing_velocity_m_s'])}"
+    if row.get("delta_slip_velocity_m_s") is not None:
+        s += f"; V {_mm_s(row['delta_slip_velocity_m_s'])}"
     if row.get("motion_part"):
         part = MOTION_WORDS.get(row["motion_part"], row["motion_part"])
         s += (f", mostly {row['motion_pair']} relative {part}"
@@ -472,8 +472,8 @@ def _row(change: str, keys, direction: str, g: str, ref_label: str, pt_label: st
         "reference": ref_label, "point": pt_label,
         "load_ref_n": r0["load_n"], "load_n": r1["load_n"],
         "delta_load_n": _sub(r1["load_n"], r0["load_n"]),
-        "rubbing_velocity_ref_m_s": r0["v"], "rubbing_velocity_m_s": r1["v"],
-        "delta_rubbing_velocity_m_s": _sub(r1["v"], r0["v"]),
+        "slip_velocity_ref_m_s": r0["v"], "slip_velocity_m_s": r1["v"],
+        "delta_slip_velocity_m_s": _sub(r1["v"], r0["v"]),
         "lv_ref_w": r0["lv"], "lv_w": r1["lv"], "delta_lv_w": dlv,
         "delta_lv_pct_of_a": None if dlv is None or not a_vals.get("lv") else
         100.0 * dlv / a_vals["lv"],
@@ -517,7 +517,7 @@ def attribution_rows(changes: list[Change], figs: dict[str, dict]) -> list[dict]
             sel = [r for r in mine if r["direction"] == direction]
             inter = {"change": "interaction", "keys": "", "direction": direction, "group": g,
                      "reference": "A" if direction == "add" else "B", "point": ""}
-            for q in ("delta_load_n", "delta_rubbing_velocity_m_s", "delta_lv_w",
+            for q in ("delta_load_n", "delta_slip_velocity_m_s", "delta_lv_w",
                       "delta_interval_h"):
                 s = _sum(r[q] for r in sel)
                 t = total[q]
@@ -605,12 +605,12 @@ def attribution_markdown(rep: dict, rows: list[dict]) -> str:
         ia = next(r for r in rows if r["group"] == g and r["change"] == "interaction"
                   and r["direction"] == "add")
         hrows.append([group_label(g), load_dual(t["load_ref_n"]), load_dual(t["load_n"]),
-                      velocity_dual(t["rubbing_velocity_ref_m_s"]),
-                      velocity_dual(t["rubbing_velocity_m_s"]),
+                      velocity_dual(t["slip_velocity_ref_m_s"]),
+                      velocity_dual(t["slip_velocity_m_s"]),
                       lv_dual(t["lv_ref_w"]), lv_dual(t["lv_w"]),
                       _pct(t, DASH), _pct(ia, DASH),
                       t["driven_by"] or DASH])
-    out += [md_table(["group", "L (A)", "L (B)", "V (A)", "V (B)", "L·V (A)", "L·V (B)",
+    out += [md_table(["group", "L (A)", "L (B)", "V_slip (A)", "V_slip (B)", "L·V (A)", "L·V (B)",
                       "ΔL·V", "interaction (at A)", "driven by"], hrows), ""]
 
     for g in groups:
@@ -635,15 +635,15 @@ def attribution_markdown(rep: dict, rows: list[dict]) -> str:
                 _signed(ad["delta_lv_w"], lv_dual) + _pct(ad, "", " ({})"),
                 _signed(rm["delta_lv_w"], lv_dual) + _pct(rm, "", " ({})"),
                 _signed(ad["delta_load_n"], load_dual), _signed(rm["delta_load_n"], load_dual),
-                _signed(ad["delta_rubbing_velocity_m_s"], velocity_dual),
-                _signed(rm["delta_rubbing_velocity_m_s"], velocity_dual),
+                _signed(ad["delta_slip_velocity_m_s"], velocity_dual),
+                _signed(rm["delta_slip_velocity_m_s"], velocity_dual),
                 f"{ad['driven_by'] or DASH} / {rm['driven_by'] or DASH}"])
         for r in rows:
             if r["group"] == g and r["direction"] == "total":
                 trows.append(["", "**A → B total**",
                               _signed(r["delta_lv_w"], lv_dual) + _pct(r, "", " ({})"), DASH,
                               _signed(r["delta_load_n"], load_dual), DASH,
-                              _signed(r["delta_rubbing_velocity_m_s"], velocity_dual), DASH,
+                              _signed(r["delta_slip_velocity_m_s"], velocity_dual), DASH,
                               r["driven_by"] or DASH])
         inter = {r["direction"]: r for r in rows
                  if r["group"] == g and r["change"] == "interaction"}
@@ -652,8 +652,8 @@ def attribution_markdown(rep: dict, rows: list[dict]) -> str:
                       _signed(ia["delta_lv_w"], lv_dual), _signed(ir["delta_lv_w"], lv_dual),
                       _signed(ia["delta_load_n"], load_dual),
                       _signed(ir["delta_load_n"], load_dual),
-                      _signed(ia["delta_rubbing_velocity_m_s"], velocity_dual),
-                      _signed(ir["delta_rubbing_velocity_m_s"], velocity_dual), ""])
+                      _signed(ia["delta_slip_velocity_m_s"], velocity_dual),
+                      _signed(ir["delta_slip_velocity_m_s"], velocity_dual), ""])
         out += [md_table(["rank", "change", "ΔL·V added to A", "ΔL·V removed from B",
                           "ΔL added", "ΔL removed", "ΔV added", "ΔV removed",
                           "driven by (added / removed)"], trows), ""]

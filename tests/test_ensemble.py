@@ -32,8 +32,8 @@ B_OWN = {"floating_seals.inner.axial_load_n": 70.0, "floating_seals.inner.radial
 MEMBERS = [  # (lost hula preload N, every floating-seal load N, max |residual|)
     (30.0, 55.0, 0.08), (35.0, 85.0, 0.09), (32.0, 62.0, 0.07)]
 # (ensemble key, summary.json group key)
-QUANTITIES = [("load_n", "mean_load_n"), ("rubbing_velocity_m_s", "mean_rubbing_velocity_m_s"),
-              ("lv_w", "mean_lv_w")]
+QUANTITIES = [("load_n", "mean_load_n"), ("slip_velocity_m_s", "mean_slip_velocity_m_s"),
+              ("rubbing_velocity_m_s", "mean_rubbing_velocity_m_s"), ("lv_w", "mean_lv_w")]
 
 
 def _member_overrides(pre: float, seal: float) -> dict:
@@ -153,8 +153,11 @@ def test_compare_bands_are_of_paired_changes_and_flag_a_sign_flip(setup, ens_com
     ia, ib = setup["indep"]["a"], setup["indep"]["b"]
     rows = _csv_rows(ens_compare / "comparison.csv")
     for q, key, scale in (("mean_load", "load_n", 1.0), ("lv", "lv_w", 1.0),
+                          ("mean_slip_velocity", "slip_velocity_m_s", 1e3),
                           ("mean_rubbing_velocity", "rubbing_velocity_m_s", 1e3)):
         for g in ia[0]["groups"]:
+            if any(a["groups"][g][key] == 0 for a in ia):
+                continue  # a stuck group: L·V_slip = V_slip = 0 in A, no relative change
             pct = [100 * (b["groups"][g][key] - a["groups"][g][key]) / a["groups"][g][key]
                    for a, b in zip(ia, ib, strict=True)]
             delta = [scale * (b["groups"][g][key] - a["groups"][g][key])

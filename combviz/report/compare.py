@@ -165,7 +165,12 @@ def comparison_markdown(rows: list[dict], a: dict, b: dict, name_a: str, name_b:
     if grp:
         lines += ["## Contact groups", "",
                   "Wear ∝ L·V under Archard's law (same wear coefficient and hardness), so "
-                  "the change of L·V is the change of wear rate.", ""]
+                  "the change of L·V is the change of wear rate. V is the slip (sliding) "
+                  "velocity: a stuck contact has L·V = 0. The rubbing velocity is the contact "
+                  "points' relative velocity (a stuck contact's elastic deflection included), "
+                  "shown beside it, never used for wear; the fretting energy is the "
+                  "Mindlin–Deresiewicz partial-slip dissipation of the stuck cycles, beside "
+                  "Archard, not added to it.", ""]
         table, last = [], None
         for r in grp:
             cell = group_label(r["group"]) if r["group"] != last else ""

@@ -61,7 +61,7 @@ def test_controls_cover_the_design_variables(ms9e):
         assert f"stops.lateral_clearance_m[{i}]" in keys
     for k in ("stops.x_m", "misalignment.liner_tp_offset_m[1]", "misalignment.liner_tp_tilt_rad[0]",
               "misalignment.tp_bore_offset_m[1]", "hula.lost_preload_n", "hula.preload_n",
-              "hula.normal_stiffness_n_per_m", "hula.friction.mu",
+              "hula.strip_thickness_m", "hula.friction.mu",
               "transition_piece.aft_mount.kz_n_per_m", "transition_piece.aft_mount.ky_n_per_m",
               "transition_piece.aft_mount.breakaway_torque_n_m",
               "operating_point.dynamic_pressure.harmonics[0].peak_to_peak",
@@ -889,9 +889,9 @@ def test_unit_switch_converts_controls_both_ways(ms9e):
     ts = us.control_in(t, us.US)
     assert ts.unit == "°F" and us.parse_typed(t, ts, "212") == pytest.approx(100.0)
     assert us.display_text(t, ts, 100.0) == "212"
-    k = _control(controls, "hula.normal_stiffness_n_per_m")  # N/mm -> lbf/in
+    k = _control(controls, "hula.strip_thickness_m")  # mm -> in
     ks = us.control_in(k, us.US)
-    assert us.to_system(k, ks, 1.0) == pytest.approx(25.4 / 4.4482216152605, rel=1e-9)
+    assert us.to_system(k, ks, 1.0) == pytest.approx(1 / 25.4, rel=1e-9)
     assert us.control_in(c, us.SI) is c  # SI: the control as it is
 
 

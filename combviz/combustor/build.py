@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from combviz.combustor.spec import CombustorSpec
+from combviz.laws.finger import finger_stiffness
 
 HULA_SECTOR_RAD = math.radians(22.5)
 # default liner-stop wear limit as a fraction of the block thickness (stops.wear_limit_m unset):
@@ -68,6 +69,32 @@ def hula_finger_limit(hula, r_liner_m: float) -> tuple[float, float, str]:
         note += ("; the finger's wearable thickness is not given (hula.finger_thickness_m): "
                  "wear-through is not checked")
     return crown, h_lim, note
+
+
+def hula_finger_rates(hula, r_liner_m: float) -> tuple[dict, str]:
+    """(the finger's crown rates (N/m): ``normal``, ``axial``, ``circ`` (combviz.laws.finger),
+    note) from its geometry: chord L = finger_length_m, crown height s = finger_height_m +
+    sphere_radius_m, width w = pitch - slot at the bore radius (as hula_finger_limit), thickness
+    strip_thickness_m, E and nu of the strip at temperature, ``support``."""
+    s = hula.finger_height_m + hula.sphere_radius_m
+    width = 2 * math.pi * (r_liner_m + s) / hula.fingers - hula.slot_width_m
+    try:
+        k = finger_stiffness(hula.finger_length_m, s, width, hula.strip_thickness_m,
+                             hula.strip_youngs_modulus_pa, hula.strip_poisson_ratio,
+                             hula.support)
+    except ValueError as exc:
+        raise ValueError(f"hula: {exc} (hula.finger_length_m, finger_height_m + sphere_radius_m, "
+                         "the width pitch - slot_width_m, strip_thickness_m)") from None
+    note = (f"hula finger as structure: a bowed leaf, chord {1e3 * hula.finger_length_m:.1f} mm, "
+            f"crown height {1e3 * s:g} mm, width {1e3 * width:.2f} mm, thickness "
+            f"{1e3 * hula.strip_thickness_m:g} mm (assumed: not given; 0.5-1.5 mm), E "
+            f"{hula.strip_youngs_modulus_pa / 1e9:.0f} GPa at temperature, {hula.support} "
+            f"(force method on the arc, combviz.laws.finger): normal {k['normal']:.3g} N/m "
+            f"(the spring rate behind the preload), axial {k['axial']:.3g} N/m (radial position "
+            f"held), circumferential {k['circ']:.3g} N/m (out-of-plane: torsion of the strip), "
+            f"the axial and circumferential ones in series with the tip's stick stiffness; the "
+            f"normal-axial coupling C_xz/sqrt(C_xx C_zz) = {k['coupling']:.2f} left out")
+    return k, note
 
 
 def machine_axes(cant_rad: float) -> tuple[np.ndarray, np.ndarray]:
@@ -330,6 +357,18 @@ def build_design(spec: CombustorSpec) -> dict:
     limit_bore_r = r_liner + hula.finger_height_m + hula.sphere_radius_m
     finger_pitch = 2 * math.pi * limit_bore_r / hula.fingers
     hula_mat = hula.material if hula.material in materials else None
+    k_finger, finger_rates_note = hula_finger_rates(hula, r_liner)
+    assumptions.append(finger_rates_note)
+    hula_fric = {"law": "bristle", "mu_static": hula.friction.mu,
+                 "stiffness_n_per_m": hula.friction.stiffness_n_per_m,
+                 "series_stiffness_n_per_m": [k_finger["axial"], k_finger["circ"]],
+                 "series_axis": [1.0, 0.0, 0.0]}  # the finger's length: the liner axis
+    if hula.friction.mindlin:
+        hula_fric["tangential_stiffness"] = "mindlin"
+    # the normal: the finger's rate.  The tip's Hertz compliance in series with it is left out:
+    # about 1 % of the finger's at 135 N (Hertz ~3e7 N/m against 2.85e5), and the series law's
+    # Newton solve costs ~20 us a step over the 44 fingers (measured with combviz bench)
+    hula_normal = {"law": "linear", "stiffness_n_per_m": k_finger["normal"]}
     for k in range(hula.fingers):
         phi = 2 * math.pi * k / hula.fingers
         er, et = radial(phi), tangential(phi)
@@ -347,9 +386,8 @@ def build_design(spec: CombustorSpec) -> dict:
             "a": {"center_m": _l(np.array([x_h, 0.0, 0.0]) + r_f * er), "radius_m": hula.sphere_radius_m},
             "b": {"point_m": _l(bore_point), "axis": _l(bore_axis), "radius_m": r_bore},
             "preload_n": preload,
-            "normal": {"law": "linear", "stiffness_n_per_m": hula.normal_stiffness_n_per_m,
-                       "damping_n_s_per_m": hula.damping_n_s_per_m},
-            "friction": fric(hula.friction),
+            "normal": {**hula_normal, "damping_n_s_per_m": hula.damping_n_s_per_m},
+            "friction": dict(hula_fric),
             "wear": wear,
             **({"materials": [hula_mat, hula_mat]} if hula_mat else {}),
             "note": f"hula finger at {math.degrees(phi):.1f} deg clockwise from the top",

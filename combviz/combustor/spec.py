@@ -161,16 +161,35 @@ class Collar(Strict):
     worn_length_m: Q("m", gt=0) = 0.1016
 
 
+class HulaFriction(Strict):
+    """Bristle friction of a hula finger.  ``mindlin = true``: the stick spring is the tip's
+    Mindlin stiffness 8 G* a(N), else the fixed ``stiffness_n_per_m``; either in series with
+    the finger's own tangential rates, axial and circumferential, from its geometry
+    (combustor.build.hula_finger_rates: no fitted tangential stiffness)."""
+    mu: Q("", ge=0, le=5) = 0.3
+    stiffness_n_per_m: Q("N/m", gt=0) = 1.0e7
+    mindlin: bool = True
+
+
 class Hula(Strict):
+    """The hula seal: ``fingers`` bowed leaf springs (combviz.laws.finger), each a clip spring
+    whose normal, axial and circumferential rates follow from its geometry: chord
+    ``finger_length_m``, crown height finger_height_m + sphere_radius_m, width pitch - slot at the
+    bore radius, ``strip_thickness_m``, ``strip_youngs_modulus_pa`` at temperature, and
+    ``support`` (how its far end is held)."""
     fingers: int = Field(44, ge=3, le=200)
     x_from_liner_aft_m: Q("m", ge=0) = 0.04
     finger_height_m: Q("m", ge=0) = 0.005
     sphere_radius_m: Q("m", gt=0) = 0.005
     preload_n: Q("N", ge=0) = 166.8
     lost_preload_n: Q("N", ge=0) = 0.0
-    normal_stiffness_n_per_m: Q("N/m", gt=0) = 3.0e5
+    # the finger strip (leaf spring): thickness, elastic constants at hula.temperature_k, fixity
+    strip_thickness_m: Q("m", ge=2e-4, le=3e-3) = 1.0e-3
+    strip_youngs_modulus_pa: Q("Pa", gt=0) = 1.8e11
+    strip_poisson_ratio: float = Field(0.3, ge=0.0, lt=0.5)
+    support: Literal["clamped_sliding", "clamped_free", "clamped_clamped"] = "clamped_sliding"
     damping_n_s_per_m: Q("N*s/m", ge=0) = 20.0
-    friction: Friction = Friction()
+    friction: HulaFriction = HulaFriction()
     k_wear: Q("", ge=0) = 4.8e-4
     material: str = "hula_coating"
     temperature_k: Q("K", gt=0) = 823.15

@@ -17,6 +17,7 @@ from combviz.laws._jit import KERNEL_JIT as JIT
 from combviz.laws.friction import (
     aniso_axes,
     aniso_matrix,
+    bristle_aniso_e,
     bristle_aniso_scalar,
     bristle_scalar,
     coulomb_scalar,
@@ -1084,15 +1085,25 @@ def _resolved_bristle(cp, ci, cs, cw, i, dt, fn, nx, ny, nz, px, py, pz, vx, vy,
             or dpx * dpx + dpy * dpy + dpz * dpz > CACHE_MOVE_M**2):
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     if cp[i, CP_KTP] > 0.0:
-        # K in the solve's basis (the cached W's), as _solve_prep takes it
-        t1x, t1y, t1z, t2x, t2y, t2z = _tangent_basis(nx, ny, nz)
-        _aniso_row(cp, cw, i, fn, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, ax, ay, az)
-        if _theta(cw, i, dt) != 0.0:
-            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         ka, kp = _stick_stiffness2(cp, i, fn)
-        fx, fy, fz, z0, z1, z2, stick, sx, sy, sz = bristle_aniso_scalar(
+        eax, eay, eaz, epx, epy, epz = aniso_axes(ax, ay, az, nx, ny, nz)
+        if eax == 0.0 and eay == 0.0 and eaz == 0.0:
+            kp = ka  # the axis along the normal: isotropic k_axis
+        # resolved: dt^2 tr(K W) <= 1, W in the solve's (cached) basis t1, t2, where e_a = (c1,
+        # c2) and e_p = (-c2, c1): tr(K W) = k_a e_a.W e_a + k_p e_p.W e_p
+        c1 = eax * cw[i, CW_T1] + eay * cw[i, CW_T1 + 1] + eaz * cw[i, CW_T1 + 2]
+        c2 = eax * cw[i, CW_T2] + eay * cw[i, CW_T2 + 1] + eaz * cw[i, CW_T2 + 2]
+        w11, w12, w21, w22 = cw[i, CW_W], cw[i, CW_W + 1], cw[i, CW_W + 2], cw[i, CW_W + 3]
+        if c1 == 0.0 and c2 == 0.0:
+            tr = ka * (w11 + w22)
+        else:
+            x = c1 * c2 * (w12 + w21)
+            tr = ka * (c1 * c1 * w11 + x + c2 * c2 * w22) + kp * (c2 * c2 * w11 - x + c1 * c1 * w22)
+        if dt * dt * tr > 1.0:
+            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        fx, fy, fz, z0, z1, z2, stick, sx, sy, sz = bristle_aniso_e(
             cs[i, 0], cs[i, 1], cs[i, 2], cs[i, 3], vx, vy, vz, nx, ny, nz, fn,
-            cp[i, CP_MUS], cp[i, CP_MUK], ka, kp, ax, ay, az, 0.0, dt,
+            cp[i, CP_MUS], cp[i, CP_MUK], ka, kp, eax, eay, eaz, epx, epy, epz, 0.0, dt,
         )
     else:
         kt = _stick_stiffness(cp, i, fn)

@@ -125,6 +125,16 @@ def bristle_aniso_scalar(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu
     if fn <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, vx, vy, vz
     eax, eay, eaz, epx, epy, epz = aniso_axes(ax, ay, az, nx, ny, nz)
+    return bristle_aniso_e(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu_k, ka, kp,
+                           eax, eay, eaz, epx, epy, epz, ct, dt)
+bristle_aniso_scalar = numba.njit(inline="always", **JIT)(bristle_aniso_scalar)
+
+
+def bristle_aniso_e(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu_k, ka, kp,
+                    eax, eay, eaz, epx, epy, epz, ct, dt):
+    """``bristle_aniso_scalar`` with its principal directions e_a, e_p (``aniso_axes``) given."""
+    if fn <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, vx, vy, vz
     px, py, pz = in_tangent_plane(zx, zy, zz, nx, ny, nz)
     tx, ty, tz = px + vx * dt, py + vy * dt, pz + vz * dt
     kx, ky, kz = aniso_apply(eax, eay, eaz, epx, epy, epz, ka, kp, tx, ty, tz)
@@ -143,7 +153,7 @@ def bristle_aniso_scalar(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu
     sy = vy - (nzy - py) / dt
     sz = vz - (nzz - pz) / dt
     return -kx * r, -ky * r, -kz * r, nzx, nzy, nzz, 0.0, sx, sy, sz
-bristle_aniso_scalar = numba.njit(inline="always", **JIT)(bristle_aniso_scalar)
+bristle_aniso_e = numba.njit(inline="always", **JIT)(bristle_aniso_e)
 
 
 def coulomb_scalar(vx, vy, vz, fn, mu_k, v_eps):

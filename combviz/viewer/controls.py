@@ -121,20 +121,16 @@ def controls_for(spec, *, hardness_tables: tuple[str, ...] = ()) -> list[Control
     f = "Hula seal"
     add(Control("hula.preload_n", "finger preload (N)", f, "hula.preload_n", "N", min=0.0,
                 max=1000.0, step=0.1))
-    add(Control("hula.normal_stiffness_n_per_m", "finger stiffness (N/mm)", f,
-                "hula.normal_stiffness_n_per_m", "N/mm", 1e3, min=1.0, max=100000.0, step=1.0,
-                hint="radial spring rate of one finger"))
+    add(Control("hula.strip_thickness_m", "finger strip thickness (mm)", f,
+                "hula.strip_thickness_m", "mm", mm, min=0.2, max=3.0, step=0.01,
+                hint="thickness of the bowed finger: sets its normal, axial and circumferential "
+                     "rates (~t^3)"))
     add(Control("hula.friction.mu", "friction coefficient", f, "hula.friction.mu", "", min=0.0,
                 max=2.0, step=0.01))
-    if spec.hula.friction.mindlin and spec.hula.friction.series_stiffness_n_per_m:
-        add(Control("hula.friction.series_stiffness_n_per_m", "finger tangential rate (N/µm)", f,
-                    "hula.friction.series_stiffness_n_per_m", "N/µm", 1e6, min=0.01, max=1000.0,
-                    step=0.01, hint="the finger's own tangential spring, in series with its "
-                                    "Mindlin contact stiffness"))
-    else:
-        add(Control("hula.friction.stiffness_n_per_m", "finger stick stiffness (N/µm)", f,
+    if not spec.hula.friction.mindlin:
+        add(Control("hula.friction.stiffness_n_per_m", "finger tip stick stiffness (N/µm)", f,
                     "hula.friction.stiffness_n_per_m", "N/µm", 1e6, min=0.01, max=1000.0,
-                    step=0.01, hint="tangential stiffness of a finger while it sticks"))
+                    step=0.01, hint="the tip's stick spring, in series with the finger's rates"))
     f = "Aft mount"
     add(Control("transition_piece.aft_mount.kz_n_per_m", "Kz, longitudinal (N/µm)", f,
                 "transition_piece.aft_mount.kz_n_per_m", "N/µm", 1e6, min=0.01, max=1000.0,

@@ -129,3 +129,25 @@ def test_finger_stiffness_orders_with_support_and_thickness():
     assert 6.0 < k2["normal"] / k1["normal"] < 8.5
     with pytest.raises(ValueError, match="support"):
         finger_stiffness(L_M, S_M, W_M, 1e-3, E_PA, NU, "pinned")
+
+
+def test_the_ms9e_fingers_carry_their_geometric_rates():
+    """Wiring: every MS9E finger contact's normal rate and its [axial, circumferential] pair
+    (axis: the liner axis) are the finger's rates for the design's geometry (width by hand:
+    2 pi (r_liner + s)/44 - slot); the axial one along x, not swapped."""
+    from combviz.spec.load import load_design
+
+    d, raw, _ = load_design("ms9e", install=False)
+    h = raw["hula"]
+    s = 0.010
+    w = 2 * math.pi * (0.3556 / 2 + s) / 44 - 0.002
+    k = finger_stiffness(0.0508, s, w, 1.0e-3, 180e9, 0.3, "clamped_sliding")
+    assert h["support"] == "clamped_sliding"
+    fingers = [c for n, c in d.contacts.items() if n.startswith("finger_")]
+    assert len(fingers) == 44
+    for c in fingers:
+        assert c.normal.stiffness_n_per_m == pytest.approx(k["normal"], rel=1e-9)
+        ka, kp = c.friction.series_stiffness_n_per_m
+        assert ka == pytest.approx(k["axial"], rel=1e-9) and kp == pytest.approx(k["circ"], rel=1e-9)
+        assert c.friction.series_axis == (1.0, 0.0, 0.0)
+        assert c.friction.tangential_stiffness == "mindlin"

@@ -11,6 +11,12 @@ rate v_rub - dz/dt; with the contact stuck it is zero although v_rub is not.
 (Dahl 1968; Haessig & Friedland 1991 "reset integrator" model; see physics-notes: stable to
 dt = 2e-4 s at micron scale where regularized Coulomb needs dt < 1e-5 s.)
 
+Anisotropic bristle (``bristle_aniso_scalar``, ``implicit_bristle_aniso``): the stick spring's
+stiffness is K = k_a e_a e_a^T + k_p e_p e_p^T in the tangent plane (e_a a body-fixed axis
+projected into it, e_p = n x e_a: e.g. a clip finger's axial and circumferential rates, each in
+series with its Mindlin contact); the friction limit stays isotropic, |f| <= mu N, and a sliding
+contact returns radially in force space.  k_a = k_p is the isotropic law.
+
 Regularized Coulomb: F = -mu_k N tanh(|v|/v_eps) v/|v|; slip velocity = v_rub.
 
 Explicit and implicit evaluation.  ``bristle_explicit`` and ``coulomb_explicit`` (the functions

@@ -11,6 +11,12 @@ rate v_rub - dz/dt; with the contact stuck it is zero although v_rub is not.
 (Dahl 1968; Haessig & Friedland 1991 "reset integrator" model; see physics-notes: stable to
 dt = 2e-4 s at micron scale where regularized Coulomb needs dt < 1e-5 s.)
 
+Anisotropic bristle (``bristle_aniso_scalar``, ``implicit_bristle_aniso``): the stick spring's
+stiffness is K = k_a e_a e_a^T + k_p e_p e_p^T in the tangent plane (e_a a body-fixed axis
+projected into it, e_p = n x e_a: e.g. a clip finger's axial and circumferential rates, each in
+series with its Mindlin contact); the friction limit stays isotropic, |f| <= mu N, and a sliding
+contact returns radially in force space.  k_a = k_p is the isotropic law.
+
 Regularized Coulomb: F = -mu_k N tanh(|v|/v_eps) v/|v|; slip velocity = v_rub.
 
 Explicit and implicit evaluation.  ``bristle_explicit`` and ``coulomb_explicit`` (the functions
@@ -125,6 +131,16 @@ def bristle_aniso_scalar(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu
     if fn <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, vx, vy, vz
     eax, eay, eaz, epx, epy, epz = aniso_axes(ax, ay, az, nx, ny, nz)
+    return bristle_aniso_e(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu_k, ka, kp,
+                           eax, eay, eaz, epx, epy, epz, ct, dt)
+bristle_aniso_scalar = numba.njit(inline="always", **JIT)(bristle_aniso_scalar)
+
+
+def bristle_aniso_e(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu_k, ka, kp,
+                    eax, eay, eaz, epx, epy, epz, ct, dt):
+    """``bristle_aniso_scalar`` with its principal directions e_a, e_p (``aniso_axes``) given."""
+    if fn <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, vx, vy, vz
     px, py, pz = in_tangent_plane(zx, zy, zz, nx, ny, nz)
     tx, ty, tz = px + vx * dt, py + vy * dt, pz + vz * dt
     kx, ky, kz = aniso_apply(eax, eay, eaz, epx, epy, epz, ka, kp, tx, ty, tz)
@@ -143,7 +159,7 @@ def bristle_aniso_scalar(zx, zy, zz, stick, vx, vy, vz, nx, ny, nz, fn, mu_s, mu
     sy = vy - (nzy - py) / dt
     sz = vz - (nzz - pz) / dt
     return -kx * r, -ky * r, -kz * r, nzx, nzy, nzz, 0.0, sx, sy, sz
-bristle_aniso_scalar = numba.njit(inline="always", **JIT)(bristle_aniso_scalar)
+bristle_aniso_e = numba.njit(inline="always", **JIT)(bristle_aniso_e)
 
 
 def coulomb_scalar(vx, vy, vz, fn, mu_k, v_eps):

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 
 import numpy as np
 import pytest
@@ -102,16 +101,14 @@ def test_stuck_contact_fretting_energy_is_mindlin_deresiewicz(stuck):
     the slider spring move Q* by 0.1 %)."""
     res, wear = stuck
     a, g = _mindlin_a_gstar()
-    kt = 8 * g * a
     q = 0.2 * MU * N_N
     x = q / (MU * N_N)
     w_ref = 9 * MU ** 2 * N_N ** 2 / (10 * a * g) * (
         1 - (1 - x) ** (5 / 3) - 5 * x / 6 * (1 + (1 - x) ** (2 / 3)))
     c = wear.contacts[0]
-    assert c["stuck_cycles"] == wear.contacts[0]["stuck_cycles"] > 0
+    assert c["stuck_cycles"] >= 2  # the 0.1 s window holds 2 cycles of 20 Hz, both stuck
     assert c["fretting_q_amplitude_n"] == pytest.approx(q, rel=0.01)
     assert c["fretting_energy_per_cycle_j"] == pytest.approx(w_ref, rel=0.02)
-    assert math.isfinite(kt)
 
 
 def test_sliding_contact_wears_and_has_no_fretting():

@@ -169,7 +169,8 @@ def test_compare_two_designs(tmp_path, capsys):
     assert float(mass["liner"]["MS9E"]) == pytest.approx(20.32, rel=1e-3)
     assert float(mass["liner"]["MS9E-U"]) == pytest.approx(31.30, rel=1e-3)
     lv = {r["group"]: r for r in rows if r["quantity"] == "lv"}
-    r = lv["hula_side"]
+    # L·V_slip: a group stuck in the MS9E has none and no relative change; take one that slides
+    r = next(x for x in lv.values() if x["MS9E"] and float(x["MS9E"]) > 0)
     change = 100 * (float(r["MS9E-U"]) - float(r["MS9E"])) / float(r["MS9E"])
     assert float(r["change_pct"]) == pytest.approx(change, abs=0.05)
     md = (out / "comparison.md").read_text()
@@ -257,7 +258,9 @@ def _targets_si():
     from combviz.units import to_si
 
     targets = tomllib.loads((REPO / "assets" / "targets" / "ms9e.toml").read_text())["targets"]
-    return {g: (to_si(t["mean_load_n"], "N"), to_si(t["mean_rubbing_velocity_m_s"], "m/s"))
+    # the study's "mean rubbing velocity" is its Archard V: compared with the model's slip
+    # velocity (the targets file's mean_slip_velocity_m_s)
+    return {g: (to_si(t["mean_load_n"], "N"), to_si(t["mean_slip_velocity_m_s"], "m/s"))
             for g, t in targets.items()}
 
 
@@ -298,7 +301,7 @@ def test_calibration_fit_residuals_on_its_own_targets(baseline_summary, group, q
     if quantity == "load":
         assert g["mean_load_n"] == pytest.approx(load, rel=0.10)
     else:
-        assert g["mean_rubbing_velocity_m_s"] == pytest.approx(v, rel=0.10)
+        assert g["mean_slip_velocity_m_s"] == pytest.approx(v, rel=0.10)
 
 
 @pytest.mark.xfail(strict=True, reason=_STRUCTURAL_MISSES[("hula_side", "velocity")])

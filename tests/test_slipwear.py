@@ -21,8 +21,10 @@ from combviz.outputs import summary, table_groups
 from combviz.spec.load import load_design, load_design_dict
 from combviz.wear.analysis import analyse
 
-E_BALL, NU_BALL = 210e9, 0.29      # steel ball
-E_FLAT, NU_FLAT = 160e9, 0.33      # a softer alloy flat
+# a tungsten-carbide ball on a gold flat: moduli and Poisson ratios far apart, so that a
+# two-body formula with its bodies swapped ((2 - nu1)/G2 + (2 - nu2)/G1) moves G* by ~10 %
+E_BALL, NU_BALL = 600e9, 0.22
+E_FLAT, NU_FLAT = 79e9, 0.42
 R_M, N_N, MU, F_HZ = 0.01, 100.0, 0.5, 20.0
 
 

@@ -27,23 +27,26 @@ def test_archard_rate_gives_the_studys_nozzle_depth():
     K <L V> / (3 H) * 8000 h over that footprint: 1.78 mm within 2 % (the table's L*V is given
     to 3 figures, the arc as "about 4 in")."""
     params = {"k": 5e-4, "hardness_pa": 0.78e9}
-    rate = life.exact_rate("archard", params, 0.373, 0.0)
+    rate = life.exact_rate("archard", params, 0.0, 0.373)  # the study's V: the sliding one
     depth = rate * 8000 * HOUR / (4 * IN * 0.50 * IN)
     assert depth == pytest.approx(0.07 * IN, rel=0.02, abs=0)
 
 
 def test_exact_rate_of_each_law_and_the_slip_product():
-    """Archard and abrasion on <L V> (abrasion without the 3: K L V / H), friction energy on
-    <L V_slip> with alpha mu; an orthotropic Archard (k_v != k) has no exact rate (its K depends
+    """Archard and abrasion on <L V_slip> by default (<L V_rub> only with the opt-in
+    velocity = "rubbing"; abrasion without the 3: K L V / H), friction energy on <L V_slip>
+    with alpha mu; an orthotropic Archard (k_v != k) has no exact rate (its K depends
     on the direction), nor has a law that is not built in."""
     h = 2.0e9
     assert life.exact_rate("archard", {"k": 3e-4, "hardness_pa": h}, 2.0, 5.0) == pytest.approx(
-        3e-4 * 2.0 / (3 * h), rel=1e-12, abs=0)
+        3e-4 * 5.0 / (3 * h), rel=1e-12, abs=0)
+    assert life.exact_rate("archard", {"k": 3e-4, "hardness_pa": h, "velocity": "rubbing"}, 2.0,
+                           5.0) == pytest.approx(3e-4 * 2.0 / (3 * h), rel=1e-12, abs=0)
     assert life.exact_rate("archard", {"k": 3e-4, "k_v": 3e-4, "hardness_pa": h}, 2.0, 5.0) == \
-        pytest.approx(1e-13, rel=1e-12, abs=0)
+        pytest.approx(2.5e-13, rel=1e-12, abs=0)
     assert life.exact_rate("archard", {"k": 3e-4, "k_v": 6e-4, "hardness_pa": h}, 2.0, 5.0) is None
     assert life.exact_rate("abrasive", {"k_abr": 1e-3, "hardness_pa": h}, 2.0, 5.0) == \
-        pytest.approx(1e-3 * 2.0 / h, rel=1e-12, abs=0)
+        pytest.approx(1e-3 * 5.0 / h, rel=1e-12, abs=0)
     assert life.exact_rate("friction_energy", {"alpha_m3_per_j": 1e-14, "mu": 0.5}, 2.0, 5.0) == \
         pytest.approx(1e-14 * 0.5 * 5.0, rel=1e-12, abs=0)
     assert life.exact_rate("my_law", {"k": 1.0, "hardness_pa": h}, 2.0, 5.0) is None

@@ -292,8 +292,9 @@ def test_stop_and_seal_maps_exist_and_peak_at_their_table_depth(ms9e):
         m = w.maps[key]
         jn = m["part"]["junction"]
         table = w.junctions[jn]["wear_depth_mm"] * 1e-3
-        assert table > 0
-        assert m["max_depth_m"] == pytest.approx(table, rel=1e-12), key
+        # the MS9E's stops stay stuck (no slip, no Archard wear): their maps are flat at 0
+        assert table > 0 or (key in stops and table == 0.0), key
+        assert m["max_depth_m"] == pytest.approx(table, rel=1e-12, abs=0.0), key
     for g, keys in (("liner_stops", stops), ("floating_seal", seals)):
         assert max(w.maps[k]["max_depth_m"] for k in keys) == pytest.approx(
             w.groups[g]["max_wear_depth_mm"] * 1e-3, rel=1e-12)  # the table's "worst" column
@@ -344,7 +345,10 @@ def test_replay_frames_end_at_the_part_map(ms9e):
     last: dict[str, np.ndarray] = {}
     for fr in frames:
         last.update(fr.maps)
-    for key in ("finger_01", "nozzle_tip", "stop_1_block", "inner_seal_tp_face"):
+    for key in ("finger_01", "stop_1_block"):  # stuck on the MS9E: nothing deposited
+        assert w.maps[key]["depth_m"].max() == 0.0
+        assert key not in last or last[key].max() == 0.0, key
+    for key in ("nozzle_tip", "inner_seal_tp_face"):
         want, got = w.maps[key]["depth_m"], last[key]
         assert got.max() == pytest.approx(want.max(), rel=1e-6), key
         assert got.sum() == pytest.approx(want.sum(), rel=1e-6), key

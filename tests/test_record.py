@@ -370,7 +370,8 @@ def test_interrupted_run_leaves_a_valid_recording(tmp_path):
     t = rrd["/contacts/hula/finger_01"]["t"]
     assert len(t) == rec.samples and t[-1] <= res.t_end_s and t[-1] < sess.run.duration_s - 0.01
     assert rrd["/__properties/summary"]["static"]["interrupted"] == [True]
-    assert len(rrd["/world/liner/wear/finger_01"]["rows"]["Mesh3D:vertex_colors"]) >= 2
+    # (the nozzle: the MS9E's fingers stay stuck, and only sliding wears)
+    assert len(rrd["/world/ground/wear/nozzle_tip"]["rows"]["Mesh3D:vertex_colors"]) >= 2
 
 
 def test_ctrl_c_on_the_cli_keeps_the_recording(tmp_path):

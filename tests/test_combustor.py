@@ -267,19 +267,19 @@ def _targets_si():
             for g, t in targets.items()}
 
 
-# Targets the physically grounded model (issue 10: installed state, loads from geometry, Mindlin
-# contacts, no lateral pressure resultant) does not reach with its seven physical parameters: the
-# study's side fingers rub 3.4x faster than the top and bottom ones, but in this rigid, laterally
-# symmetric model no load excites relative yaw or lateral motion of liner and TP, so all fingers
-# rub alike (~1 mm/s); and the liner, pivoting on its three stops, follows the TP bore, so the
-# bore offset cannot split top and bottom finger loads by the study's 49 N. Strict xfails: a
-# change that reaches one of them must update this list.
+# Targets the model (issue 21: wear and velocity from slip, structural fingers, the bent flexible TP,
+# the standing-wave acoustics; eight physical parameters) does not reach after the converged fit
+# (sessions/ms9e_baseline.toml): the side and bottom fingers never slip over the window (slip
+# velocity 0: their circumferential rate, torsion of the bowed strip ~1e6 N/m, gives a stick range
+# mu N / k of tens of microns against the micron-scale relative motion at the hula), and the
+# study's 49 N top/bottom finger-load split is not reached (model: top 123 N, bottom 126 N; gravity
+# through linear fingers gives at most ~18 N). Strict xfails: a change that reaches one of them must
+# update this list.
 _STRUCTURAL_MISSES = {
-    ("hula_side", "velocity"): "no excitation of relative yaw/lateral motion: side fingers rub like the others",
-    ("hula_top", "velocity"): "all fingers rub alike (axial relative motion)",
-    ("hula_bottom", "velocity"): "all fingers rub alike (axial relative motion)",
-    ("hula_top", "load"): "the liner pivots on its stops and follows the TP bore: no 49 N top/bottom split",
-    ("hula_bottom", "load"): "the liner pivots on its stops and follows the TP bore: no 49 N top/bottom split",
+    ("hula_side", "velocity"): "side fingers stuck over the window (slip 0): compliant circumferentially",
+    ("hula_bottom", "velocity"): "bottom fingers stuck over the window (slip 0)",
+    ("hula_top", "load"): "no 49 N top/bottom split: top 122.7 N against 110.3 (+11 %)",
+    ("hula_bottom", "load"): "no 49 N top/bottom split: bottom 126.1 N against 159.2 (-21 %)",
 }
 
 
@@ -313,9 +313,9 @@ def test_side_fingers_rub_faster_than_top_and_bottom(baseline_summary):
     like the fit check above (each group's velocity is a fit target, so is their ratio): it
     fails because those targets are missed, and is no independent check."""
     g = baseline_summary["groups"]
-    side = g["hula_side"]["mean_rubbing_velocity_m_s"]
-    assert side > 2.5 * g["hula_top"]["mean_rubbing_velocity_m_s"]
-    assert side > 2.5 * g["hula_bottom"]["mean_rubbing_velocity_m_s"]
+    side = g["hula_side"]["mean_slip_velocity_m_s"]
+    assert side > 2.5 * g["hula_top"]["mean_slip_velocity_m_s"]
+    assert side > 2.5 * g["hula_bottom"]["mean_slip_velocity_m_s"]
 
 
 @pytest.mark.parametrize("freq_hz", [174.0, 176.0])

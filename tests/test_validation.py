@@ -62,22 +62,23 @@ def baseline():
 
 
 # ======================================================================= 1. regression snapshot
-# Recorded from the code at commit b6ca6ad (2026-12-21) on x86-64, python 3.11, numba's kernels:
-# per group (mean load N, mean rubbing velocity m/s, mean L*V W) over the steady window, and the
+# Recorded from the code of issue 21 (2026-12-23: wear from slip, structural fingers, the bent
+# flexible TP, the standing-wave acoustics, recalibrated) on x86-64, python 3.11, numba's kernels:
+# per group (mean load N, mean rubbing velocity m/s, mean L*V_slip W) over the steady window, and the
 # inspection interval (h).  NOT a validation: the ten load/velocity numbers of the five study groups
 # are fit results (assets/targets/ms9e.toml).  To re-record after a deliberate change of the
 # model: `PYTHONPATH=. python tests/test_validation.py` prints these tables from the current code.
 SNAPSHOT_GROUPS = {
-    "liner_stops": (1016.6289459353137, 3.191146965330611e-05, 0.03243996370385934),
-    "nozzle_liner": (154.36836015047587, 0.00243971098937125, 0.3766141846703349),
-    "hula_top": (133.8641548615372, 0.001021708578191459, 0.1367701184215736),
-    "hula_oblique": (135.62823011165344, 0.0009531918346168544, 0.12921719413614774),
-    "hula_side": (135.6283311678965, 0.0009527181423159843, 0.12921059050450542),
-    "hula_bottom": (137.39210324928632, 0.0008855684188154713, 0.12167007260123026),
-    "floating_seal": (78.02500519872976, 0.0016971757648255254, 0.13160736468427958),
+    "liner_stops": (1011.8216628684968, 0.0011055256274866243, 0.0),
+    "nozzle_liner": (155.59398810826724, 0.0026024441290002837, 0.37197699770092163),
+    "hula_top": (122.72023233457567, 0.0033031580020093333, 0.08209241525545544),
+    "hula_oblique": (124.42086850340642, 0.002209267569992597, 0.011073242088107919),
+    "hula_side": (124.42091439396343, 0.0018748344830602527, 0.0),
+    "hula_bottom": (126.12141289112746, 0.0017676994963948724, 0.0),
+    "floating_seal": (75.31754556180597, 0.002443449204737282, 0.13546518880926472),
 }
-SNAPSHOT_INTERVAL_H = 6787.800587589924
-SNAPSHOT_STEPS = 4658  # the run stops when steady: the step it stopped at is part of the snapshot
+SNAPSHOT_INTERVAL_H = 6872.419530778063
+SNAPSHOT_STEPS = 6487  # the run stops when steady: the step it stopped at is part of the snapshot
 # Tolerance, relative, for every figure:
 # - run to run on one machine the run is deterministic: two runs give bit-identical figures
 #   (measured), so any tolerance above 0 holds there;

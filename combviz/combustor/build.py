@@ -84,10 +84,22 @@ def hula_finger_limit(hula, r_liner_m: float) -> tuple[float, float, str]:
             f"sqrt(2 R h - h^2) and spans the finger width w = pitch - slot = {1e3 * pitch:.2f} - "
             f"{1e3 * hula.slot_width_m:g} = {1e3 * width:.2f} mm (meeting the neighbour's scar "
             f"across the slot) at h = R - sqrt(R^2 - w^2/4) = {1e3 * h_lim:.3f} mm")
+    part = finger_part_m(hula)
     if hula.finger_thickness_m is None:
-        note += ("; the finger's wearable thickness is not given (hula.finger_thickness_m): "
-                 "wear-through is not checked")
+        note += (f"; the finger's wearable thickness is not given (hula.finger_thickness_m): the "
+                 f"strip itself, {1e3 * part:g} mm (hula.strip_thickness_m), is the part a scar "
+                 "wears through")
+    if part < h_lim:
+        note += (f"; the part ({1e3 * part:g} mm) is thinner than that limit: the finger wears "
+                 "through before its diamonds touch")
     return crown, h_lim, note
+
+
+def finger_part_m(hula) -> float:
+    """The depth a finger's scar can reach before it is through the finger (m): the wearable
+    thickness at the crown (``finger_thickness_m``) when given, else the strip's own thickness
+    (``strip_thickness_m``, the leaf the finger is made of)."""
+    return hula.finger_thickness_m if hula.finger_thickness_m else hula.strip_thickness_m
 
 
 def hula_finger_rates(hula, r_liner_m: float) -> tuple[dict, str]:
@@ -571,7 +583,7 @@ def build_design(spec: CombustorSpec) -> dict:
     crown, h_lim, finger_note = hula_finger_limit(hula, r_liner)
     components["hula_finger"] = {
         "limit_m": h_lim, "crown_radius_m": crown, "note": finger_note,
-        **({"part_size_m": hula.finger_thickness_m} if hula.finger_thickness_m else {}),
+        "part_size_m": finger_part_m(hula),
     }
     preload = hula.preload_n - hula.lost_preload_n
     # the finger as its limit reads it (hula_finger_limit: the pitch on r_liner + s)
@@ -860,7 +872,7 @@ def build_design(spec: CombustorSpec) -> dict:
             "width_m": finger_pitch - hula.slot_width_m, "slot_m": hula.slot_width_m,
             "length_m": hula.finger_length_m, "crown_radius_m": crown,
             "crown_height_m": hula.finger_height_m + hula.sphere_radius_m,
-            "thickness_m": hula.finger_thickness_m, "bore_radius_m": limit_bore_r, "axial_x_m": x_h,
+            "thickness_m": finger_part_m(hula), "bore_radius_m": limit_bore_r, "axial_x_m": x_h,
             "limit_m": h_lim,
             "angles_deg": {f"finger_{k + 1:02d}": 360.0 * k / hula.fingers for k in range(hula.fingers)}},
         "nozzle": {"kind": "footprint", "footprint_u_m": col.worn_length_m,

@@ -285,7 +285,7 @@ def test_split_acoustics_of_a_purely_acoustic_change(tmp_path, scheduler):
     for g in {r["group"] for r in rep["rows"]}:
         mine = {(r["change"], r["direction"]): r for r in rep["rows"] if r["group"] == g}
         for q, ref in (("delta_load_n", "load_ref_n"),
-                       ("delta_rubbing_velocity_m_s", "rubbing_velocity_ref_m_s"),
+                       ("delta_slip_velocity_m_s", "slip_velocity_ref_m_s"),
                        ("delta_lv_w", "lv_ref_w")):
             for d in ("add", "remove"):
                 assert mine[(f"{c}: structural part", d)][q] == pytest.approx(

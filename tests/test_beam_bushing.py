@@ -240,7 +240,7 @@ def test_tp_wall_resultant_is_the_closed_duct_balance(monkeypatch):
     about 80 N (issue 21).  A sign slip on a cut, or F3 on the can axis, fails the sums."""
     from combviz.combustor import build
 
-    monkeypatch.setattr(build, "_station_pressure", lambda spec, s_m: (1.0, 0.0))
+    monkeypatch.setattr(build, "_station_pressure", lambda spec, s_m, frequency_hz=None: (1.0, 0.0))
     spec = _spec("ms9e")
     d = build.build_design(spec)
     amp = 0.5 * 1.8 * 6894.757293168  # 0-to-peak Pa of 1.8 psi p-p

@@ -322,9 +322,9 @@ def test_the_shipped_ms9e_targets_give_every_parameter_a_prior_and_a_reason():
     repo = Path(__file__).resolve().parents[1]
     sess = _load(repo / "sessions" / "ms9e_uncalibrated.toml")
     tg = read_targets(repo / "assets" / "targets" / "ms9e.toml", sess.raw_design)
-    # fewer free parameters than the 10 targets; the pressure areas, directions and phases follow
-    # from the geometry and are no longer fitted
-    assert len(tg.parameters) == 7 < len(tg.values)
+    # fewer free parameters than the 10 targets; the pressure areas and directions follow from
+    # the geometry, the phases from the acoustic model (its source position is the one fitted)
+    assert len(tg.parameters) == 8 < len(tg.values)
     keys = {k for p in tg.parameters for k in p.keys}
     assert not keys & {"operating_point.a2_ratio", "operating_point.a3_ratio", "operating_point.psi_rad",
                        "operating_point.xi_rad", "operating_point.f2_yaw_rad"}
@@ -382,18 +382,27 @@ def test_ensemble_candidates_draw_the_uncertain_inputs_and_keep_only_those_that_
         assert u[0] == pytest.approx(0.5)
 
 
-def test_the_shipped_targets_draw_the_acoustic_inputs_and_refuse_a_drawn_free_parameter(tmp_path):
+def test_the_shipped_targets_fit_the_source_and_a_drawn_input_is_refused_as_free(tmp_path):
+    """The shipped targets fit the flame's source position (the MS9E determines it) and draw no
+    acoustic input (drawn over their ranges, none of 60 candidates met the targets: the
+    targets file says so); a [drawn] table is read, and refused when it is also a free
+    parameter or its range is reversed."""
     from pathlib import Path
 
     import tomli_w
 
     repo = Path(__file__).resolve().parents[1]
     tg = read_targets(repo / "assets" / "targets" / "ms9e.toml")
-    got = {d.key: (d.lo, d.hi) for d in tg.drawn}
-    assert got == {"operating_point.acoustics.exit_mach": (0.10, 0.30),
-                   "operating_point.acoustics.source_x_m": (0.05, 0.40),
-                   "operating_point.acoustics.liner_temperature_offset_k": (-600.0, 100.0),
-                   "operating_point.acoustics.tp_temperature_offset_k": (-50.0, 150.0)}
+    assert not tg.drawn
+    src = [p for p in tg.parameters if "operating_point.acoustics.source_x_m" in p.keys]
+    assert len(src) == 1
+    ok = {"targets": {"hula_top": {"mean_load_n": 100.0}},
+          "drawn": {"operating_point.acoustics.exit_mach": {"min": 0.10, "max": 0.30,
+                                                            "reason": "choked exit"}}}
+    p = tmp_path / "ok.toml"
+    p.write_text(tomli_w.dumps(ok))
+    assert {d.key: (d.lo, d.hi) for d in read_targets(p).drawn} == {
+        "operating_point.acoustics.exit_mach": (0.10, 0.30)}
     bad = {"targets": {"hula_top": {"mean_load_n": 100.0}},
            "parameters": {"hula.lost_preload_n": {"min": 0, "max": 80, "prior": 30, "prior_min": 0,
                                                   "prior_max": 60, "reason": "stress relaxation"}},

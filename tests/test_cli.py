@@ -78,7 +78,7 @@ def test_bench_json_line():
     data = json.loads(lines[0])
     # the product's own model by default, with the per-part breakdown of the compiled step
     assert data["design"].endswith("ms9e_baseline.toml")
-    assert (data["contacts"], data["bodies"], data["joint_dofs"]) == (70, 4, 4)
+    assert (data["contacts"], data["bodies"], data["joint_dofs"]) == (70, 5, 4)
     assert data["joint_torques"] >= 2  # the aft mount's slider springs (and its hinge friction)
     keys = ["step_us", "python_step_us", "bare_python_step_us", "realtime_factor"]
     if data["c_api"]:

@@ -228,8 +228,10 @@ def test_finger_limit_follows_the_finger_geometry():
     # the scar of radius sqrt(2 R h - h^2) spans the finger width at the limit
     width = 2 * math.sqrt(2 * crown * lim - lim**2)
     assert width == pytest.approx(2 * math.pi * (14 * IN / 2 + 0.01) / 44 - 0.002, rel=1e-9)
-    # a longer finger: a flatter arch (larger R), a shallower limit; the hours change nothing
-    d2, raw2 = _ms9e({"hula.finger_length_m": 0.07, "run.service_hours": 16000.0})
+    # a longer finger: a flatter arch (larger R), a shallower limit; the hours change nothing (its
+    # strip thicker too, so its normal rate still carries the preload within the assembly check)
+    d2, raw2 = _ms9e({"hula.finger_length_m": 0.07, "hula.strip_thickness_m": 0.0015,
+                      "run.service_hours": 16000.0})
     crown2, lim2 = _finger_limit_by_hand(raw2)
     assert d2.components["hula_finger"].crown_radius_m == pytest.approx(crown2, rel=1e-12)
     assert d2.components["hula_finger"].limit_m == pytest.approx(lim2, rel=1e-12)

@@ -179,16 +179,30 @@ REPO = __import__("pathlib").Path(__file__).resolve().parents[1]
 def _raw_depths_mm(summ: dict) -> list[float]:
     """The unclipped depths of every worn-through junction and component, computed here from
     the (unclipped) worn volumes over the footprints: V / A.  None of them may be printed."""
+    import math
+
+    from scipy.optimize import brentq
+
     out = []
     for cname, c in (summ.get("components") or {}).items():
         a = c.get("footprint_area_per_junction_m2")
         part = c.get("part_size_mm")
+        if part is not None and c.get("crown_radius_m"):
+            # a crowned finger: the cap of depth h holds V = pi h^2 (R - h/3), solved here
+            r = 1e3 * c["crown_radius_m"]
+            for j in c["junctions"]:
+                v = summ["junctions"][j]["wear_volume_mm3"]
+                if v > 0:
+                    h = brentq(lambda x, v=v: math.pi * x * x * (r - x / 3) - v, 0.0, 2 * r)
+                    if h > part:
+                        out.append(h)
+            continue
         if not a or part is None:
             continue
         n = len(c["junctions"])
-        out.append(c["total_wear_volume_mm3"] / n / (a * 1e6))  # the component reading
-        out += [summ["junctions"][j]["wear_volume_mm3"] / (a * 1e6) for j in c["junctions"]]
-        out = [d for d in out if d > part]
+        mine = [c["total_wear_volume_mm3"] / n / (a * 1e6)]  # the component reading
+        mine += [summ["junctions"][j]["wear_volume_mm3"] / (a * 1e6) for j in c["junctions"]]
+        out += [d for d in mine if d > part]  # each component against its own part
     return out
 
 
@@ -207,15 +221,24 @@ def _shows(s: str, text: str) -> bool:
 
 
 def test_the_ms9eu_outputs_show_no_depth_beyond_a_part(tmp_path, capsys):
-    """The MS9E-U wears its 25 mm stop blocks (and the 5 mm nozzle wall) through within the
-    service hours.  Its stdout, summary.json, report.md and `combviz compare` against the MS9E
-    carry 'worn through at N h' and none of the unclipped V / A depths (computed here from the
-    worn volumes); the sanity check passes on the summary.  Dropping the clip anywhere shows a
-    raw depth and fails."""
+    """The MS9E-U with a finger part planted thinner than its 8000 h scar (a 0.4 mm wearable
+    thickness at the crown, hula.finger_thickness_m, against the bottom fingers' ~0.9 mm) wears
+    its fingers through within the service hours (the calibrated MS9E-U itself wears nothing
+    through since issue 21).  Its stdout, summary.json, report.md and `combviz compare` against
+    the MS9E carry 'worn through at N h' and none of the unclipped depths (computed here from
+    the worn volumes); the sanity check passes on the summary.  Dropping the clip anywhere shows
+    a raw depth and fails."""
+    import tomli_w
+
     from combviz.cli import main
 
     out = tmp_path / "u"
-    sess = REPO / "sessions" / "ms9eu_baseline.toml"
+    sess = tmp_path / "ms9eu_thin_finger.toml"
+    sess.write_text(tomli_w.dumps({
+        "name": "ms9eu_thin_finger", "design": "ms9e_u",
+        "overrides_from": [str(REPO / "sessions" / "ms9e_baseline.toml")],
+        "run": {"duration_s": 0.8, "ramp_s": 0.05, "steady_window_s": 0.4},
+        "overrides": {"hula.finger_thickness_m": 0.0004}}))
     assert main(["run", str(sess), "--out", str(out), "--quiet"]) == 0
     stdout = capsys.readouterr().out
     summ = __import__("json").loads((out / "summary.json").read_text())

@@ -314,6 +314,10 @@ def _crown(spec, comp, u, v, p, volume, table) -> dict:
     radius = float(comp.crown_radius_m)
     stroke, d = p["path_stroke_m"], np.asarray(p["path_direction_uv"])
     h = swept_cap_height(volume, radius, stroke)
+    part = spec.get("thickness_m")
+    through = bool(part) and h >= part
+    if through:
+        h = float(part)  # the scar cannot be deeper than the finger: it is through it
     rho = land_radius(h, radius)
     depth = render_part(spec, comp, u, v, centre=p["centre_uv_m"], direction=d,
                         stroke_m=stroke, volume_m3=volume)
@@ -324,10 +328,18 @@ def _crown(spec, comp, u, v, p, volume, table) -> dict:
     cu = p["centre_uv_m"][0]
     reach_lo = cu - 0.5 * u_extent <= -0.5 * width
     reach_hi = cu + 0.5 * u_extent >= 0.5 * width
-    shows = (f"{p['junction']}: the crown (R {_fmt(to_mm(radius))}) cut flat by the TP bore to "
-             f"{_fmt(to_mm(h), nd=4)}: the cap holding the finger's worn volume "
-             f"({1e9 * volume:.4g} mm³ after {p['service_hours']:,.0f} h)")
-    if stroke > 1e-3 * max(rho, 1e-12):
+    if through:
+        shows = (f"{p['junction']}: the crown (R {_fmt(to_mm(radius))}) cut by the TP bore through "
+                 f"the finger's {_fmt(to_mm(h), nd=4)} part (worn through: its worn volume, "
+                 f"{1e9 * volume:.4g} mm³ after {p['service_hours']:,.0f} h, exceeds the cap a "
+                 "scar that deep holds)")
+    else:
+        shows = (f"{p['junction']}: the crown (R {_fmt(to_mm(radius))}) cut flat by the TP bore "
+                 f"to {_fmt(to_mm(h), nd=4)}: the cap holding the finger's worn volume "
+                 f"({1e9 * volume:.4g} mm³ after {p['service_hours']:,.0f} h)")
+    if through:
+        pass
+    elif stroke > 1e-3 * max(rho, 1e-12):
         shows += (f", swept {_fmt(to_mm(stroke))} along the contact's path "
                   f"(the table's cap height, unswept: {_fmt(to_mm(table), nd=4)})")
     else:

@@ -592,7 +592,7 @@ def test_blueprint_y_ranges_come_from_the_steady_window(recorded):
     views = _views(read_blueprint(out / "recording.rrd"))
     t0 = summ["settings"]["window_start_s"]
     spikes = 0
-    for group in ("hula_top", "liner_stops"):
+    for group in ("hula_top", "liner_stops", "nozzle_liner", "floating_seal"):
         names = [c for c, row in summ["contacts"].items() if row["group"] == group]
         ents = [p for p in rrd if p.startswith("/contacts/") and p.rsplit("/", 1)[1] in names]
         for k, q in enumerate(("load N", "rubbing velocity mm/s")):

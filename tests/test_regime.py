@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from combviz.engine.sim import Simulation, simulate
-from combviz.errors import SimulationError
+from combviz.errors import InputError
 from combviz.spec.load import load_design, load_design_dict, load_session
 
 # the study's figures are read to ~10 %; the finest distinction combviz reports is a design
@@ -40,15 +40,13 @@ MS9EU = "sessions/ms9eu_baseline.toml"
 RUNS = {MS9E: (0.3, 0.2), MS9EU: (0.8, 0.4)}
 
 # Per-group tolerances where 3 % cannot hold, each with its physical reason:
-# MS9E-U liner stops, L*V: the stops' aft faces are stuck (slip velocity 0), so their L*V is the
-# liner's elastic motion at the stops, which sits on a sharp response peak: at dt = 1.25e-5 s,
-# moving every harmonic of the drive 0.2 % in frequency moves the group's L*V by +14.0 % and
-# -13.6 % (d ln(LV)/d ln(f) = 70, against 1.6 for the side fingers).  The step's second-order phase
-# error of the response is magnified by that slope: the change 5e-5 -> 2.5e-5 s is 3.41 % (an
-# error at 5e-5 s of 4.55 %), the same as a drive frequency off by 0.07 % (0.11 Hz), far inside
-# what anyone knows the 175 Hz tone to.  5 %: the measured change with a margin, still half
-# the ~10 % the figures are read to.
-GROUP_TOL = {(MS9EU, "mean_lv_w", "liner_stops"): 0.05}
+# MS9E-U nozzle, L*V (on the slip velocity since issue 21): the predicted MS9E-U nozzle barely
+# slides (slip share 38 % of the window, L*V_slip 0.013 W, 3 % of the MS9E's), so its L*V is the
+# small sliding part of a stick-slip cycle whose onset moves by a step: measured 0.05 % between 1e-4
+# and 5e-5 s but 4.19 % between 5e-5 and 2.5e-5 s, not first or second order in dt (a noise of the
+# slip onset, not a time-step error). 5 %: the measured change with a margin. It does not set
+# the MS9E-U's interval (a bottom finger does, its L*V within 0.02 %).
+GROUP_TOL = {(MS9EU, "mean_lv_w", "nozzle_liner"): 0.05}
 
 _CACHE: dict = {}
 
@@ -102,29 +100,23 @@ def test_time_step_convergence_on_the_ms9e(session):
 
 
 def test_too_large_dt_is_detected_by_the_same_comparison():
-    """At twice the product's step the same dt-vs-dt/2 comparison fails: the MS9E's floating
-    seal L*V moves 6.6 % from 1e-4 to 5e-5 s (its light seals' normal springs at dt*omega 0.47),
-    the MS9E-U's liner stops 11 % (the response peak above, at four times the error).  At
-    2e-4 s (dt*omega 0.94) the run is still accepted and reports itself steady, yet the finger
-    groups' L*V is 14-23 % off: only this comparison says so.  Past dt*omega ~ 1.4 on the
-    seals' (not preloaded, so not refused at build) normal spring the run diverges, and says
-    which element and which step to take."""
+    """At twice the product's step the same dt-vs-dt/2 comparison fails on the MS9E: its nozzle
+    L*V moves 10.1 % from 1e-4 to 5e-5 s (its liner stops 5.9 %, the fingers up to 3.6 %; at
+    5e-5 s every group is within 2.7 %).  At 2e-4 s (dt*omega 1.28 on the TP's beam bushing) the
+    run no longer settles: its own window check says NOT steady (12 % block to block).  At 4e-4 s
+    the build refuses the step, naming the element past the explicit limit and a step to use.  (The MS9E-U
+    converges within 2.3 % already at 1e-4 s: its groups are stuck or barely slide.)"""
     names, change = _changes(MS9E, 1e-4)
-    assert change["mean_lv_w"][names.index("floating_seal")] > 2 * TOL
-    names, change = _changes(MS9EU, 1e-4)
-    assert change["mean_lv_w"][names.index("liner_stops")] > 2 * TOL
-    names, change = _changes(MS9E, 2e-4)
-    fingers = [names.index(g) for g in ("hula_top", "hula_side", "hula_bottom")]
-    assert (change["mean_lv_w"][fingers] > 2 * TOL).all()
+    assert change["mean_lv_w"][names.index("nozzle_liner")] > 2 * TOL
     d = load_session(MS9E).design
-    run = d.run.model_copy(update={"dt_s": 4e-4, "duration_s": 0.3, "ramp_s": 0.05,
-                                   "steady_window_s": 0.2, "stop_when_steady": False})
-    sim = Simulation(d, dt_s=4e-4)
-    try:
-        with pytest.raises(SimulationError, match=r"diverged.*smaller time step.*dt\*omega"):
-            sim.run(run)
-    finally:
-        sim.close()
+    run = d.run.model_copy(update={"dt_s": 2e-4, "duration_s": RUNS[MS9E][0], "ramp_s": 0.05,
+                                   "steady_window_s": RUNS[MS9E][1], "stop_when_steady": False})
+    res = simulate(d, run=run)
+    assert not res.steady()["steady"]
+    # at 4e-4 s the TP's beam bushing is past the explicit limit (dt*omega 2.57 >= 2): refused
+    # before a step is taken, naming the element and a step to use
+    with pytest.raises(InputError, match=r"time step too large for springs\.tp_beam_1.*expected dt_s below"):
+        Simulation(d, dt_s=4e-4)
 
 
 @pytest.mark.parametrize(("session", "dt", "accurate"), [

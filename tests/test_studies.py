@@ -246,7 +246,7 @@ def test_failed_point_is_recorded_and_the_sweep_goes_on(tmp_path, cluster):
     t = pq.read_table(tmp_path / "out" / "sweep.parquet").to_pylist()
     assert [r["error"] is not None for r in t] == [False, True, False]
     ok = [r for r in t if r["error"] is None]
-    assert all(r["groups.hula_side.lv_w"] > 0 for r in ok)
+    assert all(r["groups.nozzle_liner.lv_w"] > 0 for r in ok)  # a group that slides
     assert (tmp_path / "out" / "tornado.png").stat().st_size > 0
 
 
@@ -279,10 +279,11 @@ def test_cans_cover_the_ring_with_gravity_turning(tmp_path, cluster, capsys):
             g * math.hypot(math.sin(theta), math.cos(c) * math.cos(theta)), rel=1e-7)
     assert float(rows[3]["clock_angle_deg"]) == pytest.approx(360 * 3 / 14)
     assert rows[7]["clock"] == "6:00"
+    classes = {"worn through", "severe", "mild", "light"}
     for r in rows:
-        assert r["hula_severity"] in {"severe", "mild", "light"}
-        assert r["nozzle_severity"] in {"severe", "mild", "light"}
-        assert r["floating_seal_severity"] in {"severe", "mild", "light"}
+        assert r["hula_severity"] in classes
+        assert r["nozzle_severity"] in classes
+        assert r["floating_seal_severity"] in classes
         assert float(r["service_hours"]) == 8000  # the service hours S, not the interval
         assert not r["error"]
     hula = [float(r["hula_hours_to_limit"]) for r in rows]

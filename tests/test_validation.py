@@ -257,16 +257,17 @@ def _finger_frames(res) -> dict[str, dict]:
 
 
 def test_circumferential_rubbing_follows_sin_phi(baseline):
-    """Validation (geometry, not fitted): the circumferential share of each finger's rubbing
-    (rms of its circumferential over its axial part) grows as |sin phi|: it vanishes at the top
+    """Validation (geometry, not fitted): the circumferential part of each finger's rubbing
+    (the rms of its circumferential relative velocity) grows as |sin phi|: it vanishes at the top
     and bottom fingers (vertical motion is normal there), is largest at the side fingers, and
-    correlates with |sin phi| over the ring.  The rubbing velocity is tangential (no part along
-    the normal)."""
+    correlates with |sin phi| over the ring.  (Its share of the axial part no longer does: the
+    flexible TP pitches, which adds axial rubbing varying as cos phi.)  The rubbing velocity is
+    tangential (no part along the normal)."""
     _, res, _ = baseline
     f = _finger_frames(res)
     assert len(f) == 44
     rms = lambda a: float(np.sqrt(np.mean(a ** 2)))  # noqa: E731
-    share = {k: rms(d["vt"]) / rms(d["vx"]) for k, d in f.items()}
+    share = {k: rms(d["vt"]) for k, d in f.items()}
     sin = {k: abs(math.sin(d["phi"])) for k, d in f.items()}
     for k, d in f.items():
         assert rms(d["vn"]) < 1e-3 * math.hypot(rms(d["vt"]), rms(d["vx"])), k
@@ -283,8 +284,9 @@ def test_reported_rubbing_direction_per_finger_matches_the_contact_outputs(basel
     """The product's rubbing direction of each finger (wear maps: u around the ring, v axial)
     is the principal direction of the rubbing velocity in the finger's own frame computed here
     from the contact outputs: the same circumferential component (to 3 % of the largest side
-    value) and axial component, and the read-out says 'along axial' (the model's fingers all
-    rub axially: see the xfail below)."""
+    value) and axial component, and the read-out names that direction."""
+    from combviz.wear.partmaps import direction_name
+
     _, res, summ = baseline
     f = _finger_frames(res)
     mine = {}
@@ -294,27 +296,27 @@ def test_reported_rubbing_direction_per_finger_matches_the_contact_outputs(basel
         c = pts - (pts * w[:, None]).sum(0) / w.sum()
         cov = (c * w[:, None]).T @ c / w.sum()
         e = np.linalg.eigh(cov)[1][:, -1]
-        mine[k] = e if e[1] >= 0 else -e  # axial part positive (the product's sign rule here)
+        mine[k] = e
     scale = max(abs(e[0]) for e in mine.values())
     assert scale > 1e-3  # the side fingers do have a circumferential part
     for k, e in mine.items():
         part = summ["wear_maps"][k]["part"]
         assert part["u_name"] == "around the ring" and part["v_name"] == "axial"
         d = np.asarray(part["rubbing_direction_uv"])
+        if float(d @ e) < 0:  # a principal direction is an axis: its sign is a convention
+            e = -e
         assert d[0] == pytest.approx(e[0], abs=0.03 * scale), k
         assert d[1] == pytest.approx(e[1], abs=1e-4), k
-        assert part["rubbing"] == "along axial", k
+        assert part["rubbing"] == direction_name(np.asarray(e), "around the ring", "axial"), k
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "finding: the model's fingers all rub axially; the side fingers' circumferential part is "
-    "0.6 % of the axial (rubbing direction (u, v) = (0.0059, 1.0)): the liner/TP relative motion "
-    "at the hula is axial (0.95 mm/s) with 0.010 mm/s vertical, and the TP's 175 Hz motion is "
-    "mostly axial too (TP inlet accelerometer rms 3.6 m/s^2 axial vs 0.72 radial), so the "
-    "picture of a mostly vertical TP rubbing the side fingers around the ring does not hold"))
 def test_side_fingers_rub_mostly_around_the_ring(baseline):
-    """The study's side fingers rub 3.4x faster than top/bottom ones; if that comes from vertical
-    TP motion (tangential at the sides), the side fingers' rubbing is mostly circumferential."""
+    """The study's field samples: the side fingers rub laterally (around the ring).  Validation
+    (the direction was not fitted): the side fingers' rubbing direction, the principal direction
+    of their relative velocity, is mostly circumferential since issue 21 (structural fingers,
+    the bent flexible TP; before, every finger rubbed axially, 0.6 % circumferential).  It is the
+    rubbing of the contact points: the calibrated side fingers stay stuck (no slip), so this is
+    their elastic stroke's direction, not a sliding scar's (tests/test_combustor.py)."""
     _, _, summ = baseline
     for k in ("finger_12", "finger_34"):  # 3 and 9 o'clock
         d = summ["wear_maps"][k]["part"]["rubbing_direction_uv"]

@@ -350,10 +350,10 @@ def test_replay_frames_end_at_the_part_map(ms9e):
     last: dict[str, np.ndarray] = {}
     for fr in frames:
         last.update(fr.maps)
-    for key in ("finger_01", "stop_1_block"):  # stuck on the MS9E: nothing deposited
+    for key in ("finger_12", "stop_1_block"):  # stuck on the MS9E: nothing deposited
         assert w.maps[key]["depth_m"].max() == 0.0
         assert key not in last or last[key].max() == 0.0, key
-    for key in ("nozzle_tip", "inner_seal_tp_face"):
+    for key in ("nozzle_tip", "inner_seal_tp_face"):  # these slide
         want, got = w.maps[key]["depth_m"], last[key]
         assert got.max() == pytest.approx(want.max(), rel=1e-6), key
         assert got.sum() == pytest.approx(want.sum(), rel=1e-6), key

@@ -11,7 +11,8 @@ severity rule), ``cans.md`` (which cans wear most and why) and ``can_ring.png``.
 Names: the **service hours** S are the hours the wear is extrapolated to (the session's
 ``run.service_hours``: 8000 h for the MS9E, the field's present inspection interval); the
 **computed inspection interval** of a can is the least hours to a wear limit at that can.
-Severity of a component at a can, by its hours to the wear limit against S: **severe** below
+Severity of a component at a can, by its life (hours to the wear limit, or to wearing through
+its part if sooner) against S: **severe** below
 S (the limit is reached within the service hours), **mild** from S to 2 S, **light** from
 2 S on (or nothing wears).
 
@@ -48,7 +49,8 @@ COMPONENTS = (
 # groups whose mean load is reported per can
 LOAD_GROUPS = ("nozzle_liner", "hula_top", "hula_side", "hula_bottom", "hula_oblique",
                "floating_seal", "liner_stops")
-SEVERITY_RULE = ("severity by hours to the wear limit against the service hours "
+SEVERITY_RULE = ("severity by the part's life (hours to its wear limit, or to wearing through "
+                 "the part if sooner; 'worn through' within S) against the service hours "
                  "S = {s:,.0f} h:\nsevere < S, mild S to 2 S ({s2:,.0f} h), light > 2 S")
 
 
@@ -139,7 +141,9 @@ def can_rows(records: list[dict], service_h: float) -> list[dict]:
             if prefix == "hula":
                 row["hula_worst_finger"] = c.get("worst_junction")
             row[f"{prefix}_hours_to_limit"] = c.get("hours_to_limit")
-            row[f"{prefix}_severity"] = severity(c.get("hours_to_limit"), service_h)
+            # its life: the hours to its limit or to wearing through its part, whichever is first
+            row[f"{prefix}_life_h"] = c.get("life_h", c.get("hours_to_limit"))
+            row[f"{prefix}_severity"] = severity(row[f"{prefix}_life_h"], service_h)
             # the depth above is clipped at the part; a part worn through says when
             row[f"{prefix}_worn_through_at_h"] = (c.get("worn_through_at_h")
                                                   if c.get("worn_through") else None)
@@ -199,16 +203,16 @@ def explain(rows: list[dict], service_h: float) -> list[str]:  # pragma: no muta
     lines += ["", "Loads: the group's mean load at the can (change from the ring mean).", ""]
     lines += ["## Which cans wear most, and why", ""]
     for prefix, _cname, label in COMPONENTS:
-        vals = [r for r in ok if isinstance(r.get(f"{prefix}_hours_to_limit"), int | float)]
+        vals = [r for r in ok if isinstance(r.get(f"{prefix}_life_h"), int | float)]
         if not vals:
             continue
-        vals.sort(key=lambda r: r[f"{prefix}_hours_to_limit"])
+        vals.sort(key=lambda r: r[f"{prefix}_life_h"])
         worst, best = vals[0], vals[-1]
         lines.append(
             f"- **{label}**: shortest life at can {worst['position']} ({worst['clock']}, "
-            f"{_num(worst[f'{prefix}_hours_to_limit'], ',.0f')} h), longest at can "
-            f"{best['position']} ({best['clock']}, {_num(best[f'{prefix}_hours_to_limit'], ',.0f')}"
-            f"{'' if math.isinf(best[f'{prefix}_hours_to_limit']) else ' h'}). "
+            f"{_num(worst[f'{prefix}_life_h'], ',.0f')} h), longest at can "
+            f"{best['position']} ({best['clock']}, {_num(best[f'{prefix}_life_h'], ',.0f')}"
+            f"{'' if math.isinf(best[f'{prefix}_life_h']) else ' h'}). "
             f"At can {worst['position']}: {_why(worst, mean)}.")
     short = sorted((r for r in ok if isinstance(r.get("inspection_interval_h"), int | float)),
                    key=lambda r: r["inspection_interval_h"])
@@ -276,10 +280,10 @@ def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | 
         "severity_rule": rule, "points": stats.total, "computed": stats.done,
         "skipped": stats.skipped, "failed": sum(1 for r in rows if r["error"]),
         "interrupted": stats.interrupted, "wall_s": stats.wall_s, "lost": stats.lost,
-        "by_hula_hours": worst("hula_hours_to_limit"),
-        "by_nozzle_hours": worst("nozzle_hours_to_limit"),
-        "by_floating_seal_hours": worst("floating_seal_hours_to_limit"),
-        "by_liner_stop_hours": worst("liner_stop_hours_to_limit"),
+        "by_hula_hours": worst("hula_life_h"),
+        "by_nozzle_hours": worst("nozzle_life_h"),
+        "by_floating_seal_hours": worst("floating_seal_life_h"),
+        "by_liner_stop_hours": worst("liner_stop_life_h"),
         "by_interval": worst("inspection_interval_h"),
         "cans_table": rows,
     }

@@ -99,12 +99,12 @@ def cmd_cans(args) -> int:
             print(f"  {r['position']:>3} {r['clock']:>5}  failed: {r['error']}")
             continue
         print(f"  {r['position']:>3} {r['clock']:>5} {_mm(r['hula_wear_depth_mm']):>8} "
-              f"{_h(r['hula_hours_to_limit']):>9} {r['hula_severity']:>7} "
+              f"{_h(r['hula_life_h']):>9} {r['hula_severity']:>7} "
               f"{_mm(r['floating_seal_wear_depth_mm']):>8} "
-              f"{_h(r['floating_seal_hours_to_limit']):>9} {r['floating_seal_severity']:>7} "
-              f"{_mm(r['nozzle_wear_depth_mm']):>9} {_h(r['nozzle_hours_to_limit']):>9} "
+              f"{_h(r['floating_seal_life_h']):>9} {r['floating_seal_severity']:>7} "
+              f"{_mm(r['nozzle_wear_depth_mm']):>9} {_h(r['nozzle_life_h']):>9} "
               f"{r['nozzle_severity']:>7} {_mm(r['liner_stop_wear_depth_mm']):>8} "
-              f"{_h(r['liner_stop_hours_to_limit']):>9} {r['liner_stop_severity']:>7} "
+              f"{_h(r['liner_stop_life_h']):>9} {r['liner_stop_severity']:>7} "
               f"{_h(r['inspection_interval_h']):>10}  "
               f"{r['interval_set_by'] or '-'}")
     print("  " + rep["severity_rule"].replace("\n", " "))

@@ -397,6 +397,8 @@ def test_the_shipped_targets_fit_the_source_and_a_drawn_input_is_refused_as_free
     src = [p for p in tg.parameters if "operating_point.acoustics.source_x_m" in p.keys]
     assert len(src) == 1
     ok = {"targets": {"hula_top": {"mean_load_n": 100.0}},
+          "parameters": {"hula.lost_preload_n": {"min": 0, "max": 80, "prior": 30, "prior_min": 0,
+                                                 "prior_max": 60, "reason": "stress relaxation"}},
           "drawn": {"operating_point.acoustics.exit_mach": {"min": 0.10, "max": 0.30,
                                                             "reason": "choked exit"}}}
     p = tmp_path / "ok.toml"

@@ -483,7 +483,35 @@ def _finger_section(summary: dict, volumes: dict, worst: str, written: dict) -> 
                          rows)]
     if "bars" in written:
         out += [f"![Worn volume per hula finger]({written['bars']})", ""]
-    return out
+    return out + _finger_table_lines(summary)
+
+
+def _mm_s(x) -> str:
+    v = number(x)
+    return fmt(None if v is None else 1e3 * v)
+
+
+def _finger_table_lines(summary: dict) -> list[str]:
+    """The per-finger slip table (summary["fingers"]): velocities in mm/s."""
+    fingers = summary.get("fingers") or {}
+    if not fingers:
+        return []
+    rows = [[f"`{k}`", fmt(f.get("angle_deg")), group_label(f["group"]) if f.get("group") else DASH,
+             fmt(f.get("mean_load_n")), _share_cell(f.get("slip_share")),
+             _mm_s(f.get("mean_slip_velocity_m_s")),
+             _mm_s(f.get("rms_slip_circumferential_m_s")), _mm_s(f.get("rms_slip_axial_m_s")),
+             _mm_s(f.get("rms_rubbing_circumferential_m_s")),
+             _mm_s(f.get("rms_rubbing_axial_m_s")), f.get("sliding") or DASH]
+            for k, f in fingers.items()]
+    return ["### Slip per finger", "",
+            "Each finger's slip (the sliding velocity, Archard's V) and rubbing (the contact "
+            "points' relative velocity, which counts a stuck finger's elastic stroke) over the "
+            "steady window, as rms around the ring (circumferential) and along the axis (axial) "
+            "in the finger's own frame; a finger that never slips is stuck.", "",
+            md_table(["finger", "angle (deg)", "group", "mean load (N)", "slip share",
+                      "mean slip speed (mm/s)", "rms slip circumferential (mm/s)",
+                      "rms slip axial (mm/s)", "rms rubbing circumferential (mm/s)",
+                      "rms rubbing axial (mm/s)", "slides"], rows)]
 
 
 def _part_maps_lines(wear_maps: dict | None, written: dict) -> list[str]:

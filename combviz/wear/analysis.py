@@ -93,6 +93,7 @@ class WearResult:
     excitation_hz: float | None = None
     service_hours: float = 0.0
     warnings: list[str] = field(default_factory=list)
+    fingers: dict[str, dict] = field(default_factory=dict)  # crowned fingers: finger_table
 
     @property
     def empty(self) -> bool:
@@ -120,6 +121,7 @@ class WearResult:
                 for k, m in self.maps.items()
             },
             "wear_warnings": self.warnings,
+            "fingers": self.fingers,
         }
 
 
@@ -665,6 +667,7 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
         r["component_hours_to_limit"] = c.get("hours_to_limit")
     for j in jout.values():
         j.pop("_feat")
+    out.fingers = finger_table(design, rows, samples)
     out.contacts = rows
     out.junctions = jout
     out.groups = gout
@@ -672,6 +675,49 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
     # the sanity check: no output carries a depth beyond its part (raises DepthBeyondPart)
     check_depths({**out.summary(), "contacts": rows})
     return out
+
+
+def _rms(x: np.ndarray) -> float:
+    x = np.asarray(x, float)
+    return float(np.sqrt(np.mean(x * x))) if x.size else 0.0
+
+
+def finger_table(design, rows: list[dict], samples: dict) -> dict[str, dict]:
+    """Per finger (every contact wearing a crowned part of ``design.meta["wear_parts"]``, whose
+    wear map's u runs around the ring and v along the axis): its angle, group, load, slip share,
+    mean slip speed, the rms of its slip and rubbing velocity around the ring (circumferential,
+    u) and along the axis (axial, v) over the steady window, and which way it slides:
+    "stuck" (it never slipped in the window: no slip at any step, or none in the samples),
+    else "mostly circumferential" or "mostly axial" (the larger rms slip)."""
+    parts = (design.meta or {}).get("wear_parts") or {}
+    out: dict[str, dict] = {}
+    for r in rows:
+        spec = parts.get(r["component"])
+        s = samples.get(r["contact"])
+        if spec is None or spec.get("kind") != "crown" or s is None or s["surf"] is None:
+            continue
+        slip_uv = np.asarray(s["slip_uv"], float).reshape(-1, 2)
+        rub_uv = np.asarray(s["rub_uv"], float).reshape(-1, 2)
+        su, sv = _rms(slip_uv[:, 0]), _rms(slip_uv[:, 1])
+        share = r.get("slip_share")
+        never = share is not None and not math.isnan(share) and share <= 0.0
+        if never or (su == 0.0 and sv == 0.0):
+            sliding = "stuck"
+        else:
+            sliding = "mostly circumferential" if su >= sv else "mostly axial"
+        out[r["contact"]] = {
+            "angle_deg": (spec.get("angles_deg") or {}).get(r["contact"]),
+            "group": r["group"],
+            "mean_load_n": r["mean_load_n"],
+            "slip_share": share,
+            "mean_slip_velocity_m_s": r["mean_slip_velocity_m_s"],
+            "rms_slip_circumferential_m_s": su,
+            "rms_slip_axial_m_s": sv,
+            "rms_rubbing_circumferential_m_s": _rms(rub_uv[:, 0]),
+            "rms_rubbing_axial_m_s": _rms(rub_uv[:, 1]),
+            "sliding": sliding,
+        }
+    return dict(sorted(out.items()))
 
 
 def _build_maps(design, rows, samples, means, dt_sample, service_h,

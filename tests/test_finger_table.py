@@ -146,3 +146,48 @@ def test_report_carries_the_finger_table(baseline, tmp_path):
                          (8, "rms_rubbing_circumferential_m_s"), (9, "rms_rubbing_axial_m_s")):
             assert float(cells[col]) == pytest.approx(1e3 * f[key], rel=0.01, abs=1e-9), (k, col)
     assert math.isfinite(float(rows["finger_01"][3]))
+
+
+def test_finger_table_reads_open_stuck_and_each_direction():
+    """finger_table on planted series (no run): u is around the ring, v axial; the direction is
+    the larger rms slip; no slip at any step reads "stuck" (the rubbing still reported); a
+    finger without load reads "open"; a contact of a part that is not a crown is left out."""
+    from types import SimpleNamespace
+
+    from combviz.wear.analysis import finger_table
+
+    t = np.linspace(0, 1, 201)
+    wave = np.sin(2 * np.pi * 5 * t)
+    design = SimpleNamespace(meta={"wear_parts": {
+        "hula_finger": {"kind": "crown", "angles_deg": {"f_u": 0.0, "f_v": 90.0}},
+        "nozzle": {"kind": "footprint"}}})
+
+    def row(name, comp, share, load=100.0):
+        return {"contact": name, "component": comp, "group": "g", "mean_load_n": load,
+                "slip_share": share, "mean_slip_velocity_m_s": 1e-3 if share else 0.0}
+
+    def sample(slip_u, slip_v, rub_u, rub_v):
+        return {"surf": object(), "slip_uv": np.stack([slip_u * wave, slip_v * wave], 1),
+                "rub_uv": np.stack([rub_u * wave, rub_v * wave], 1)}
+
+    rows = [row("f_u", "hula_finger", 0.5), row("f_v", "hula_finger", 0.5),
+            row("f_stuck", "hula_finger", 0.0), row("f_open", "hula_finger", 0.0, load=0.0),
+            row("collar", "nozzle", 0.5)]
+    samples = {"f_u": sample(2e-3, 1e-3, 4e-3, 0.0), "f_v": sample(1e-3, 3e-3, 0.0, 5e-3),
+               "f_stuck": sample(0.0, 0.0, 1e-3, 2e-3), "f_open": sample(0.0, 0.0, 0.0, 0.0),
+               "collar": sample(1e-3, 0.0, 1e-3, 0.0)}
+    f = finger_table(design, rows, samples)
+    assert sorted(f) == ["f_open", "f_stuck", "f_u", "f_v"]
+    r2 = math.sqrt(0.5)  # the rms of a sine over whole periods
+    assert f["f_u"]["rms_slip_circumferential_m_s"] == pytest.approx(2e-3 * r2, rel=1e-2)
+    assert f["f_u"]["rms_slip_axial_m_s"] == pytest.approx(1e-3 * r2, rel=1e-2)
+    assert f["f_u"]["rms_rubbing_circumferential_m_s"] == pytest.approx(4e-3 * r2, rel=1e-2)
+    assert f["f_u"]["rms_rubbing_axial_m_s"] == 0.0
+    assert f["f_u"]["sliding"] == "mostly circumferential" and f["f_u"]["angle_deg"] == 0.0
+    assert f["f_v"]["rms_slip_axial_m_s"] == pytest.approx(3e-3 * r2, rel=1e-2)
+    assert f["f_v"]["rms_rubbing_axial_m_s"] == pytest.approx(5e-3 * r2, rel=1e-2)
+    assert f["f_v"]["sliding"] == "mostly axial" and f["f_v"]["angle_deg"] == 90.0
+    assert f["f_stuck"]["sliding"] == "stuck"
+    assert f["f_stuck"]["rms_slip_circumferential_m_s"] == f["f_stuck"]["rms_slip_axial_m_s"] == 0
+    assert f["f_stuck"]["rms_rubbing_axial_m_s"] == pytest.approx(2e-3 * r2, rel=1e-2)
+    assert f["f_open"]["sliding"] == "open"

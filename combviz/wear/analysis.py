@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from combviz.errors import InputError
+from combviz.figures import OPEN, is_open
 from combviz.figures import combine_junctions as group_figures
 from combviz.laws import registry
 from combviz.laws import wear as wear_laws
@@ -687,8 +688,9 @@ def finger_table(design, rows: list[dict], samples: dict) -> dict[str, dict]:
     wear map's u runs around the ring and v along the axis): its angle, group, load, slip share,
     mean slip speed, the rms of its slip and rubbing velocity around the ring (circumferential,
     u) and along the axis (axial, v) over the steady window, and which way it slides:
-    "stuck" (it never slipped in the window: no slip at any step, or none in the samples),
-    else "mostly circumferential" or "mostly axial" (the larger rms slip)."""
+    "open" (it never carried load in the window), "stuck" (it never slipped: no slip at any
+    step, or none in the samples), else "mostly circumferential" or "mostly axial" (the larger
+    rms slip)."""
     parts = (design.meta or {}).get("wear_parts") or {}
     out: dict[str, dict] = {}
     for r in rows:
@@ -701,7 +703,9 @@ def finger_table(design, rows: list[dict], samples: dict) -> dict[str, dict]:
         su, sv = _rms(slip_uv[:, 0]), _rms(slip_uv[:, 1])
         share = r.get("slip_share")
         never = share is not None and not math.isnan(share) and share <= 0.0
-        if never or (su == 0.0 and sv == 0.0):
+        if is_open(r["mean_load_n"]):
+            sliding = OPEN  # it never touched: neither stuck nor sliding
+        elif never or (su == 0.0 and sv == 0.0):
             sliding = "stuck"
         else:
             sliding = "mostly circumferential" if su >= sv else "mostly axial"

@@ -1058,12 +1058,18 @@ def test_browser_unit_switch_converts_fields_and_table(live):
     app, sim, page = live
     label_si, label_us = "fore-aft clearance, stop 1 (µm)", "fore-aft clearance, stop 1 (in)"
     page.wait_for_function(FIELD_IS, arg=[label_si, "250"], timeout=30_000)
-    load_si = float(page.inner_text(f"{ROW} td[data-col='load_n']").split()[0])
+    text_si = page.inner_text(f"{ROW} td[data-col='load_n']").split()[0]
     _select(page, "units", "US customary")
     page.wait_for_function(FIELD_IS, arg=[label_us, "0.0098425"], timeout=30_000)
     page.wait_for_selector("#combviz-groups th:has-text('L (lbf)')", timeout=30_000)
-    load_us = float(page.inner_text(f"{ROW} td[data-col='load_n']").split()[0])
-    assert load_us == pytest.approx(load_si / 4.4482216152605, abs=0.006)
+    text_us = page.inner_text(f"{ROW} td[data-col='load_n']").split()[0]
+
+    def half_digit(t: str) -> float:  # half a unit in the last digit the table shows
+        return 0.5 * 10.0 ** -(len(t.split(".")[1]) if "." in t else 0)
+
+    # the same load in both units, to the rounding of the two displayed figures
+    assert float(text_us) == pytest.approx(float(text_si) / 4.4482216152605,
+                                           abs=half_digit(text_us) + half_digit(text_si) / 4.448 + 1e-9)
     assert " in" in page.inner_text("#combviz-arrows")
     # typed in inches, applied in µm
     v0 = sim.shared.figures_version

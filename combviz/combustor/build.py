@@ -822,9 +822,17 @@ def build_design(spec: CombustorSpec) -> dict:
     # its distance along the duct centreline (the cuts' and F3's on the TP's arc).
     r_in = L.diameter_m / 2
     a_ann = math.pi * (r_bore**2 - r_in**2)
+    st_ann = station(x_h, ac.annulus_phase_rad, ac.annulus_amplitude_ratio)
+    n_cuts = len(tp_split["joints"])
+    for key in ("cut_amplitude_ratios", "cut_phases_rad"):
+        given = getattr(ac, key)
+        if given is not None and len(given) != n_cuts:
+            raise ValueError(f"operating_point.acoustics.{key} has {len(given)} values; expected "
+                             f"{n_cuts}, one per cut between the TP's {n_cuts + 1} segments")
+    st_cuts = []
     stations = [
         ("F1", "liner", op.a1_m2, op.f1_static_n, st1, -1.0, [0.0, *op.f1_offset_m], [1.0, 0.0, 0.0]),
-        ("annulus", "liner", a_ann, 0.0, station(x_h), -1.0, [x_h, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        ("annulus", "liner", a_ann, 0.0, st_ann, -1.0, [x_h, 0.0, 0.0], [1.0, 0.0, 0.0]),
         ("F2", "tp", a2_area, op.f2_static_n, st2, 1.0, [x_tp0, *op.f2_offset_m], _l(f2_dir)),
         ("F3", tp_aft, a3_area, op.f3_static_n, st3, -1.0,
          _l(exit_c + np.array([0.0, *op.f3_offset_m])), _l(f3_dir)),
@@ -832,7 +840,10 @@ def build_design(spec: CombustorSpec) -> dict:
     for k, bj in enumerate(tp_split["joints"]):
         f = bj["s_m"] / T.length_m
         a_j = (1 - f) * a2_area + f * a3_area
-        st_j = station(x_tp0 + bj["s_m"])
+        st_j = station(x_tp0 + bj["s_m"],
+                       ac.cut_phases_rad[k] if ac.cut_phases_rad is not None else None,
+                       ac.cut_amplitude_ratios[k] if ac.cut_amplitude_ratios is not None else None)
+        st_cuts.append(st_j)
         t_j = bj["axes"][0]
         stations.append((f"TPcut_{k + 1}_fwd", bj["body_a"], a_j, 0.0, st_j, -1.0, _l(bj["point_m"]), _l(t_j)))
         stations.append((f"TPcut_{k + 1}_aft", bj["body_b"], a_j, 0.0, st_j, 1.0, _l(bj["point_m"]), _l(t_j)))
@@ -854,6 +865,10 @@ def build_design(spec: CombustorSpec) -> dict:
                      "a3_ratio": a3_area / op.a1_m2, "psi_rad": psi, "xi_rad": xi,
                      "f2_amplitude_ratio": st2[0][0] if harm else 1.0,
                      "f3_amplitude_ratio": st3[0][0] if harm else 1.0,
+                     "annulus_amplitude_ratio": st_ann[0][0] if harm else 1.0,
+                     "annulus_phase_rad": st_ann[0][1] if harm else 0.0,
+                     "cut_amplitude_ratios": [s[0][0] if harm else 1.0 for s in st_cuts],
+                     "cut_phases_rad": [s[0][1] if harm else 0.0 for s in st_cuts],
                      "sound_speed_liner_m_s": c_liner, "sound_speed_tp_m_s": c_tp,
                      "acoustics": acoustics.summary(spec) if harm else {"model": ac.model}}
 

@@ -292,6 +292,12 @@ class Acoustics(Strict):
     # explicit station amplitude ratios |p(s)/p_head| (None: from the model)
     f2_amplitude_ratio: float | None = Field(None, ge=0, le=20)
     f3_amplitude_ratio: float | None = Field(None, ge=0, le=20)
+    # the same for the dead annulus on the liner and the TP's cut faces between its segments
+    # (one per beam joint, in order), ratio and phase delay at the fundamental (None: the model)
+    annulus_amplitude_ratio: float | None = Field(None, ge=0, le=20)
+    annulus_phase_rad: Q("rad") | None = None
+    cut_amplitude_ratios: list[float] | None = None
+    cut_phases_rad: list[float] | None = None
 
 
 class OperatingPoint(Strict):

@@ -756,19 +756,31 @@ def attribution_figure(rows: list[dict], *, title: str):
 
 PIN_KEYS = ("operating_point.psi_rad", "operating_point.xi_rad",
             "operating_point.acoustics.f2_amplitude_ratio",
-            "operating_point.acoustics.f3_amplitude_ratio")
-_PIN_META = ("psi_rad", "xi_rad", "f2_amplitude_ratio", "f3_amplitude_ratio")
+            "operating_point.acoustics.f3_amplitude_ratio",
+            # every other station the pressure acts on: the dead annulus, the TP's cut faces
+            "operating_point.acoustics.annulus_amplitude_ratio",
+            "operating_point.acoustics.annulus_phase_rad",
+            "operating_point.acoustics.cut_amplitude_ratios",
+            "operating_point.acoustics.cut_phases_rad")
+_PIN_META = ("psi_rad", "xi_rad", "f2_amplitude_ratio", "f3_amplitude_ratio",
+             "annulus_amplitude_ratio", "annulus_phase_rad", "cut_amplitude_ratios",
+             "cut_phases_rad")
 
 
 def station_pins(design) -> dict[str, float]:
     """The station pressures a built combustor design applies (its ``meta.pressure_loads``),
     as the values of ``PIN_KEYS`` that reproduce them."""
     meta = (design.meta or {}).get("pressure_loads") or {}
-    return {k: float(meta[m]) for k, m in zip(PIN_KEYS, _PIN_META, strict=True)}
+    return {k: ([float(v) for v in meta[m]] if isinstance(meta[m], list) else float(meta[m]))
+            for k, m in zip(PIN_KEYS, _PIN_META, strict=True)}
 
 
 def _pins_differ(x: dict, y: dict) -> bool:
-    return any(not math.isclose(x[k], y[k], rel_tol=1e-9, abs_tol=1e-12) for k in PIN_KEYS)
+    def differ(a, b) -> bool:
+        if isinstance(a, list) or isinstance(b, list):
+            return len(a) != len(b) or any(differ(u, v) for u, v in zip(a, b, strict=True))
+        return not math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+    return any(differ(x[k], y[k]) for k in PIN_KEYS)
 
 
 def acoustic_parts(changes: list[Change], pins: dict[str, dict], spec_a: dict, spec_b: dict

@@ -361,9 +361,9 @@ def test_bottom_can_hula_wears_more_than_the_top_can(baseline, bottom_can):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "finding: the bottom can's fuel nozzle does not wear at all (0.00 mm vs 1.80 mm at the top "
+    "finding: the bottom can's fuel nozzle does not wear at all (0.00 mm vs 1.77 mm at the top "
     "can): with gravity reversed the liner's head lifts off the nozzle, whose offset was fitted "
-    "at the top can (misalignment.fuel_nozzle_offset_m = 0.36 mm); the field's most severe "
+    "at the top can (misalignment.fuel_nozzle_offset_m = 0.45 mm); the field's most severe "
     "nozzle wear was at the bottom"))
 def test_bottom_can_nozzle_wears_more_than_the_top_can(baseline, bottom_can):
     """Validation (field observation, not fitted): the bottom can's nozzle wears at least as

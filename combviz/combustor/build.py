@@ -894,10 +894,17 @@ def build_design(spec: CombustorSpec) -> dict:
                    "footprint_v_m": col.worn_width_m,
                    "part_size_m": 0.5 * (col.nozzle_outer_diameter_m - col.nozzle_inner_diameter_m),
                    "part_what": "the nozzle tube's wall (collar.nozzle_outer/inner_diameter_m)",
+                   # the map's patch (partmaps.contact_patches): the two spheres share the
+                   # reference's worn width along the axis; around the tip, their Hertz patch
+                   "tile_axis": "v", "worn_width_axis": "v", "worn_width_m": col.worn_width_m,
                    "what": "fuel-nozzle tip: the worn footprint, about 4 in around the tip (a 90 deg "
                            "arc, u) x 0.5 in along the axis (v), reference"},
         "floating_seal": {"kind": "footprint", "footprint_u_m": fs.contact_length_m,
                           "footprint_v_m": fs.contact_width_m,
+                          # the map's patch: the sub-contacts share the 7.5 in edge (a line
+                          # contact), each 0.2 in wide across it (reference)
+                          "tile_axis": "u", "worn_width_axis": "v",
+                          "worn_width_m": fs.contact_width_m,
                           "what": "floating-seal contact: 7.5 in along the seal edge (u) x 0.2 in "
                                   "across it (v), reference"},
         "liner_stop": {"kind": "footprint", "footprint_u_m": math.sqrt(st.footprint_area_m2),

@@ -128,6 +128,162 @@ def footprint_depth(u_m, v_m, *, centre, size_m, depth_m: float) -> np.ndarray:
     return depth_m * np.outer(cu, cv)
 
 
+# --------------------------------------------------------------------------- deposits on a part
+
+
+def hertz_cdf(t):
+    """Share of a line-contact (Hertz) load p ~ sqrt(1 - t^2) on [-1, 1] lying below t:
+    (t sqrt(1 - t^2) + asin t) / pi + 1/2 (0 below -1, 1 above 1)."""
+    t = np.clip(np.asarray(t, float), -1.0, 1.0)
+    return (t * np.sqrt(1.0 - t * t) + np.arcsin(t)) / math.pi + 0.5
+
+
+def axis_weights(centres, lo: float, hi: float, profile: str) -> np.ndarray:
+    """Share of a patch spanning [lo, hi] along one axis that falls in each cell (cell centres
+    ``centres``, equally spaced), integrated exactly over the cell: ``profile`` "box" (uniform:
+    a worn land of known width, a share of a line contact) or "hertz" (p ~ sqrt(1 - x^2/a^2),
+    a = (hi - lo) / 2).  The shares sum to 1 less the part of the patch beyond the grid."""
+    c = np.asarray(centres, float)
+    step = float(c[1] - c[0]) if c.size > 1 else 1.0
+    a_edge, b_edge = c - 0.5 * step, c + 0.5 * step
+    width = hi - lo
+    if width <= 0:  # a point: the cell holding it
+        return ((a_edge <= lo) & (lo < b_edge)).astype(float)
+    if profile == "box":
+        return np.clip(np.minimum(b_edge, hi) - np.maximum(a_edge, lo), 0.0, None) / width
+    mid, half = 0.5 * (lo + hi), 0.5 * width
+    return hertz_cdf((b_edge - mid) / half) - hertz_cdf((a_edge - mid) / half)
+
+
+def contact_hertz_axes(design, contact, load_n: float, surf: Surface) -> tuple | None:
+    """(a_u, a_v) semi-axes (m) of the contact's Hertz patch at ``load_n`` on the map's u and
+    v axes, from the contact's materials and radii (whatever its normal law: the patch of two
+    elastic bodies at that load); None without materials or load.  An elliptical contact
+    (sphere in a bore, against a cylinder) has its long axis around the bore: on the map axis
+    further from the bore's axis."""
+    from combviz.laws.normal import CIRCULAR_TYPES, effective_modulus, hertz_ellipse
+
+    if contact.materials is None or not load_n > 0 or contact.a.radius_m <= 0:
+        return None
+    ma, mb = (design.materials[m] for m in contact.materials)
+    e_star = effective_modulus(ma.youngs_modulus_pa, ma.poisson_ratio, mb.youngs_modulus_pa,
+                               mb.poisson_ratio)
+    r_b = getattr(contact.b, "radius_m", None)
+    if contact.type in CIRCULAR_TYPES:
+        a, _ = hertz_ellipse(contact.type, contact.a.radius_m, r_b, e_star).semi_axes_m(load_n)
+        return a, a
+    long_, short = hertz_ellipse(contact.type, contact.a.radius_m, r_b, e_star).semi_axes_m(
+        load_n)
+    axis = np.asarray(getattr(contact.b, "axis", None) or [1.0, 0.0, 0.0], float)
+    axis = axis / (np.linalg.norm(axis) or 1.0)
+    # the short semi-axis lies along the bore's axis
+    if abs(float(axis @ surf.u)) > abs(float(axis @ surf.v)):
+        return short, long_
+    return long_, short
+
+
+def _tiles(pos: np.ndarray, centre: float, land: float) -> list[tuple[float, float]]:
+    """The share of a land [centre - land/2, centre + land/2] each of the points ``pos``
+    (along one axis) carries: its Voronoi cell on the line, clipped to the land."""
+    order = np.argsort(pos)
+    lo_land, hi_land = centre - 0.5 * land, centre + 0.5 * land
+    out: list[tuple[float, float]] = [(0.0, 0.0)] * len(pos)
+    ps = pos[order]
+    for k, i in enumerate(order):
+        lo = lo_land if k == 0 else 0.5 * (ps[k - 1] + ps[k])
+        hi = hi_land if k == len(ps) - 1 else 0.5 * (ps[k] + ps[k + 1])
+        out[i] = (max(lo, lo_land), min(hi, hi_land))
+    return out
+
+
+AXES = ("u", "v")
+
+
+def contact_patches(design, spec: dict, mapped: list[dict], samples: dict, surf: Surface,
+                    centre_uv) -> list[dict]:
+    """The patch each of a junction's mapped contacts spreads its wear over, along u and v:
+
+    * the reference's worn width across the land (``spec["worn_width_m"]`` along
+      ``spec["worn_width_axis"]``): a box of that width (the nozzle's 12.7 mm, the seals' 0.2 in);
+    * a line of sub-contacts tiling the reference's land (``spec["tile_axis"]``: the seal's
+      edge, the nozzle's two spheres along its axis): each carries its Voronoi share of the land
+      (``footprint_u_m`` / ``footprint_v_m``), a box;
+    * else the contact's Hertz semi-axis at its mean load (``contact_hertz_axes``);
+    * else (no materials) the footprint's side, a box, said so.
+
+    Each: contact, offsets (lo, hi) about the contact point per axis (m), profile per axis,
+    source per axis."""
+    foot = {"u": float(spec["footprint_u_m"]), "v": float(spec["footprint_v_m"])}
+    tile = spec.get("tile_axis")
+    width_axis = spec.get("worn_width_axis")
+    pos = {ax: np.array([r["position_u_m" if ax == "u" else "position_v_m"] for r in mapped])
+           for ax in AXES}
+    tiles = ({tile: _tiles(pos[tile], float(centre_uv[AXES.index(tile)]), foot[tile])}
+             if tile in AXES and len(mapped) > 1 else {})
+    out = []
+    for k, r in enumerate(mapped):
+        ct = design.contacts[r["contact"]]
+        hz = contact_hertz_axes(design, ct, float(r["mean_load_n"]), surf)
+        p = {"contact": r["contact"], "offsets_m": {}, "profile": {}, "source": {}}
+        for i, ax in enumerate(AXES):
+            if ax in tiles:
+                lo, hi = tiles[ax][k]
+                p["offsets_m"][ax] = (lo - pos[ax][k], hi - pos[ax][k])
+                p["profile"][ax] = "box"
+                p["source"][ax] = (f"its share of the reference's {1e3 * foot[ax]:.4g} mm land "
+                                   f"({len(mapped)} sub-contacts along {ax})")
+            elif ax == width_axis and spec.get("worn_width_m"):
+                w = float(spec["worn_width_m"])
+                p["offsets_m"][ax] = (-0.5 * w, 0.5 * w)
+                p["profile"][ax] = "box"
+                p["source"][ax] = f"the reference's worn width {1e3 * w:.4g} mm"
+            elif hz is not None:
+                p["offsets_m"][ax] = (-hz[i], hz[i])
+                p["profile"][ax] = "hertz"
+                p["source"][ax] = (f"Hertz semi-axis {1e6 * hz[i]:.3g} µm at the mean load "
+                                   f"{r['mean_load_n']:.4g} N")
+            else:
+                p["offsets_m"][ax] = (-0.5 * foot[ax], 0.5 * foot[ax])
+                p["profile"][ax] = "box"
+                p["source"][ax] = (f"the footprint's side {1e3 * foot[ax]:.4g} mm (no Hertz "
+                                   "contact, no reference width)")
+        out.append(p)
+    return out
+
+
+def deposit_patches(u_m, v_m, patches: list[dict], paths_uv: dict, weights: dict,
+                    volumes_m3: dict) -> tuple[np.ndarray, float]:
+    """(nu, nv) depth (m) of the contacts' wear deposited where each contact point was: every
+    sample i of contact c puts volumes_m3[c] x weights[c][i] / sum(weights[c]) (Archard per
+    sample, dV = K / (3 H) L |v_slip| dt, scaled to the contact's exact volume) over the
+    contact's patch (``contact_patches``) around its point paths_uv[c][i], integrated exactly
+    over the cells.  Returns the depth and the volume that fell beyond the grid (m^3)."""
+    u, v = np.asarray(u_m, float), np.asarray(v_m, float)
+    du = float(u[1] - u[0]) if u.size > 1 else 1.0
+    dv = float(v[1] - v[0]) if v.size > 1 else 1.0
+    depth = np.zeros((u.size, v.size))
+    lost = 0.0
+    q = 1e-3 * min(du, dv)  # points closer than 1e-3 of a cell deposit as one
+    for p in patches:
+        c = p["contact"]
+        vol = float(volumes_m3.get(c, 0.0))
+        w = np.clip(np.asarray(weights[c], float), 0.0, None)
+        if vol <= 0 or w.sum() <= 0:
+            continue
+        uv = np.asarray(paths_uv[c], float).reshape(-1, 2)
+        key, inv = np.unique(np.round(uv / q).astype(np.int64), axis=0, return_inverse=True)
+        wk = np.bincount(inv.ravel(), weights=w, minlength=len(key)) / w.sum()
+        (ulo, uhi), (vlo, vhi) = p["offsets_m"]["u"], p["offsets_m"]["v"]
+        for (ku, kv), share in zip(key, wk, strict=True):
+            pu, pv = ku * q, kv * q
+            wu = axis_weights(u, pu + ulo, pu + uhi, p["profile"]["u"])
+            wv = axis_weights(v, pv + vlo, pv + vhi, p["profile"]["v"])
+            dvol = vol * share
+            depth += dvol * np.outer(wu, wv) / (du * dv)
+            lost += dvol * (1.0 - wu.sum() * wv.sum())
+    return depth, max(lost, 0.0)
+
+
 # --------------------------------------------------------------------------- motion
 
 
@@ -229,6 +385,10 @@ def build_part_maps(design, rows: list[dict], jout: dict, maps: dict, samples: d
         comp = design.components[cname]
         surf = Surface(design.contacts[m["defined_by"]].wear.map)
         part = _part(design, spec, comp, cname, jn, j, mapped, samples, surf, m, t_s, service_h)
+        # the junction's wearing contacts without a map (a stop's rebound and lateral faces):
+        # only their volume is known
+        part["volume_only"] = {r["contact"]: max(float(r["wear_volume_mm3"]), 0.0) * 1e-9
+                               for r in subs if not r.get("map")}
         # the generic deposits' notes on this map no longer apply: the part's map replaces them
         warnings[:] = [w for w in warnings if f"falls outside map '{key}'" not in w]
         m["depth_m"] = part.pop("_depth")
@@ -239,6 +399,13 @@ def build_part_maps(design, rows: list[dict], jout: dict, maps: dict, samples: d
         if size is not None:
             part["part_size_m"] = size if part.get("part_size_m") is None else part["part_size_m"]
             part["worn_through"] = bool(part["raw_peak_depth_m"] >= size)
+            if part["kind"] == "footprint":  # the map's peak is local; the table's is V / A
+                part["locally_through"] = part["worn_through"]
+                part["worn_through"] = bool(part["uniform_depth_m"] >= size)
+                part["volume_beyond_part_m3"] = max(
+                    part["deposited_volume_m3"]
+                    - float(np.minimum(m["depth_m"], size).sum() * m["size_m"][0]
+                            / m["cells"][0] * m["size_m"][1] / m["cells"][1]), 0.0)
             m["depth_m"] = np.minimum(m["depth_m"], size)
             for k in ("table_depth_m", "uniform_depth_m", "cut_depth_m"):
                 if part.get(k) is not None:
@@ -306,7 +473,8 @@ def _part(design, spec, comp, cname, jn, j, mapped, samples, surf, m, t_s, servi
     if spec["kind"] == "crown":
         out.update(_crown(spec, comp, u, v, out, volume, table))
     else:
-        out.update(_footprint(spec, comp, u, v, out, volume, table))
+        out.update(_footprint(spec, comp, u, v, out, volume, table, design=design,
+                              mapped=mapped, samples=samples, surf=surf))
     return out
 
 
@@ -365,32 +533,63 @@ def _crown(spec, comp, u, v, p, volume, table) -> dict:
     }
 
 
-def _footprint(spec, comp, u, v, p, volume, table) -> dict:
+def _footprint(spec, comp, u, v, p, volume, table, *, design=None, mapped=(), samples=None,
+               surf=None) -> dict:
+    """A footprint part's map: each mapped contact's wear deposited where its contact point
+    was over the window (``deposit_patches``), on its patch (``contact_patches``).  The table
+    keeps the study's reading, V / A over the footprint (``uniform_depth_m``); the map's peak is
+    a local depth."""
     fu, fv = float(spec["footprint_u_m"]), float(spec["footprint_v_m"])
     area = float(comp.footprint_area_m2) if comp.footprint_area_m2 else fu * fv
     if abs(fu * fv / area - 1.0) > 1e-6:  # keep the table's area: the side across u follows
         fv = area / fu
+    spec = {**spec, "footprint_u_m": fu, "footprint_v_m": fv}
     depth_m = volume / area
-    depth = render_part(spec, comp, u, v, centre=p["centre_uv_m"],
-                        direction=p["path_direction_uv"], stroke_m=p["path_stroke_m"],
-                        volume_m3=volume)
     part_size = comp.part_size_m if comp.part_size_m is not None else spec.get("part_size_m")
-    shows = (f"{p['junction']}: the junction's worn volume ({1e9 * volume:.4g} mm³ after "
-             f"{p['service_hours']:,.0f} h) over its footprint {_fmt(to_mm(fu), nd=4)} × "
-             f"{_fmt(to_mm(fv), nd=4)}, uniform: ")
-    if part_size is not None and depth_m >= part_size:  # never a depth beyond the part
-        shows += (f"V / A reaches the part ({_fmt(to_mm(part_size), nd=4)}): worn through, "
-                  "clipped at the part = the table's depth")
+    land = np.array([[r["position_u_m"], r["position_v_m"]] for r in mapped]).mean(0)
+    patches = contact_patches(design, spec, list(mapped), samples, surf, land)
+    paths, weights, vols = {}, {}, {}
+    for r in mapped:
+        s = samples[r["contact"]]
+        paths[r["contact"]] = surf.uv(s["map_points"])
+        w = np.clip(np.asarray(s["rate_s"], float), 0.0, None)
+        if w.sum() <= 0:  # no sampled wear: spread by load (the generic maps' rule)
+            w = np.clip(np.asarray(s["load"], float), 0.0, None)
+        weights[r["contact"]] = w
+        vols[r["contact"]] = max(float(r["wear_volume_mm3"]), 0.0) * 1e-9
+    depth, lost = deposit_patches(u, v, patches, paths, weights, vols)
+    mapped_vol = sum(vols.values())
+    cell = (float(u[1] - u[0]) if u.size > 1 else 1.0) * (float(v[1] - v[0]) if v.size > 1
+                                                          else 1.0)
+    local = float(depth.max()) if depth.size else 0.0
+    head = (f"{p['junction']}: the worn volume ({1e9 * volume:.4g} mm³ after "
+            f"{p['service_hours']:,.0f} h)")
+    if mapped_vol <= 0:
+        shows = (head + ": no Archard wear on this face (it never slid in the steady window); "
+                 "nothing to map")
     else:
-        shows += f"V / A = {_fmt(to_mm(depth_m), nd=4)} = the table's depth"
+        shows = (head + " deposited where the contact was over the steady window (path x "
+                 f"load x slip, {len(mapped)} contact{'s' * (len(mapped) != 1)}); local peak "
+                 f"{_fmt(to_mm(local), nd=4)}, not the table's depth (the study's reading, V / A "
+                 f"over the {_fmt(to_mm(fu), nd=4)} × {_fmt(to_mm(fv), nd=4)} footprint: "
+                 f"{_fmt(to_mm(min(depth_m, part_size) if part_size else depth_m), nd=4)})")
     return {
         "_depth": depth, "footprint_m": [fu, fv], "footprint_area_m2": area,
         "uniform_depth_m": depth_m, "part_size_m": part_size,
+        "map_kind": "deposit",
+        "local_peak_depth_m": local,
+        "deposited_volume_m3": float(depth.sum() * cell),
+        "mapped_volume_m3": mapped_vol,
+        "volume_off_grid_m3": lost,
+        "patches": [{"contact": q["contact"],
+                     "offsets_m": {ax: list(q["offsets_m"][ax]) for ax in AXES},
+                     "profile": q["profile"], "source": q["source"],
+                     "volume_m3": vols[q["contact"]]} for q in patches],
         "face_u_m": spec.get("face_u_m"), "footprint_what": spec.get("what", ""),
         "part_what": spec.get("part_what") or ("the part's thickness (part_size_m)"
                                                if comp.part_size_m is not None else None),
-        "limit_criterion": (f"depth over the footprint reaches {_fmt(to_mm(comp.limit_m), nd=4)}"
-                            if comp.limit_m else "no limit"),
+        "limit_criterion": (f"depth over the footprint (the table's reading) reaches "
+                            f"{_fmt(to_mm(comp.limit_m), nd=4)}" if comp.limit_m else "no limit"),
         "limit_reached": bool(comp.limit_m is not None and depth_m >= comp.limit_m),
         "shows": shows,
     }
@@ -420,6 +619,8 @@ def _errors(key: str, part: dict, comp) -> list[str]:
     the liner.  The map is clipped there: the part is worn through."""
     out = []
     peak = part.get("raw_peak_depth_m", part["peak_depth_m"])
+    if part["kind"] == "footprint":  # the table's reading decides; the local peak is a note
+        peak = part["uniform_depth_m"]
     sizes = []
     if part.get("part_size_m") is not None:  # the component's part_size_m, else the part's own
         sizes.append((part["part_size_m"], part.get("part_what") or "the part's thickness"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ from combviz.fileio import atomic_save_figure, atomic_write_text
 
 from . import plots, wearmaps
 from ._render import render
+from .textcheck import text_layout_path, write_text_layout
 from ._util import (
     DASH,
     DRIVER_MEANING,
@@ -374,6 +376,19 @@ def _assumptions_section(summary: dict) -> list[str]:
             + [_assumption_line(a) for a in items] + [""])
 
 
+def _finisher(png: Path):
+    """The touch-up of a figure before it is saved to ``png``: plain tick labels; with
+    ``COMBVIZ_FIGURE_TEXT=1`` also its text layout beside it (combviz.report.textcheck)."""
+    if os.environ.get("COMBVIZ_FIGURE_TEXT", "").strip() != "1":
+        return _no_offsets
+
+    def finish(fig) -> None:
+        _no_offsets(fig)
+        write_text_layout(fig, png)
+
+    return finish
+
+
 def _no_offsets(fig) -> None:
     """Plain tick labels on every axis of a figure: no '+1.203e2' offset or 1e-3 multiplier."""
     from matplotlib.ticker import ScalarFormatter
@@ -651,7 +666,8 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     jobs: list[tuple[str, tuple]] = []
 
     def save(key, draw, *args, **kwargs):  # drawn below, all together (in parallel if safe)
-        jobs.append((key, (out_dir / names[key], draw, args, kwargs, _no_offsets)))
+        jobs.append((key, (out_dir / names[key], draw, args, kwargs,
+                           _finisher(out_dir / names[key]))))
 
     if wear_maps:  # the maps shaped like the parts (combviz.wear.partmaps); the slowest first
         parts = {k: m for k, m in wear_maps.items() if m.get("part")}
@@ -698,6 +714,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     for key, fname in names.items():  # an old figure that was not redrawn would mislead
         if key not in written:
             (out_dir / fname).unlink(missing_ok=True)
+            text_layout_path(out_dir / fname).unlink(missing_ok=True)
 
     lines = [f"# {title}", ""]
     lines += _headline(summary)

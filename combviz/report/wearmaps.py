@@ -10,6 +10,7 @@ Plain data in, a matplotlib ``Figure`` out (Agg canvas, no pyplot).
 from __future__ import annotations
 
 import math
+import textwrap
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -294,61 +295,108 @@ def ring_map(maps: dict, *, groups: dict[str, str] | None = None, title: str = "
 # --------------------------------------------------------------------------- footprints
 
 
+def _mm_in(x_mm: float) -> str:
+    return f"{fmt(x_mm)} mm ({fmt(x_mm / MM_PER_IN)} in)"
+
+
+def footprint_notes(maps: dict) -> list[str]:
+    """One line for the footprint maps that have nothing to draw (no Archard wear on their face)
+    and per junction whose other faces' wear is only a volume (no map: a stop's rebound and
+    lateral faces): said in words instead of drawn as a flat rectangle.  Junctions that read
+    alike share a line."""
+    lines: dict[str, list[str]] = {}
+    for k, m in sorted(maps.items()):
+        p = m.get("part") or {}
+        if p.get("kind") != "footprint" or p.get("map_kind") != "deposit":
+            continue
+        only = p.get("volume_only") or {}
+        vol = sum(only.values())
+        faces = len(only)
+        if not p.get("mapped_volume_m3") and not vol:
+            text = ("no Archard wear on any face (none slid in the steady window): nothing to "
+                    "map" + (f" ({faces + 1} faces each)" if faces else ""))
+            lines.setdefault(text, []).append(p["junction"])
+            continue
+        if not p.get("mapped_volume_m3"):
+            lines.setdefault("no Archard wear on the mapped face: not drawn", []).append(
+                p["junction"])
+        if faces:
+            lines.setdefault(f"{faces} face{'s' * (faces != 1)} without a map: only a volume "
+                             f"is known ({fmt(1e9 * vol)} mm³)", []).append(p["junction"])
+    return [f"{', '.join(js)}: {text}" for text, js in lines.items()]
+
+
 def footprint_maps(maps: dict, *, title: str = "") -> Figure | None:
     """The footprint parts' maps (fuel nozzle, liner stops, floating seals): each junction's
-    face with its footprint worn to the table's depth, coloured on one scale as a fraction of its
-    own limit; the contacts' positions and the rubbing direction."""
+    wear deposited where its contacts were over the window (combviz.wear.partmaps), on its face
+    with the reference's worn land dashed, coloured on one scale as a fraction of its own limit
+    (the map's peak is a local depth; the table's is V / A over the footprint).  Faces with no
+    wear and faces known only by a volume are listed in words, not drawn."""
     items = [(k, m) for k, m in maps.items() if (m.get("part") or {}).get("kind") == "footprint"]
     if not items:
         return None
+    notes = footprint_notes(maps)
+    drawn = [(k, m) for k, m in items if m["part"].get("mapped_volume_m3")
+             or m["part"].get("map_kind") != "deposit"]
     order = {"nozzle": 0, "liner_stop": 1, "floating_seal": 2}
-    items.sort(key=lambda km: (order.get(km[1]["part"]["component"], 9), km[0]))
-    n = len(items)
-    ncol = 2
-    nrow = math.ceil(n / ncol)
-    fig = _figure(12.0, 2.6 * nrow + 1.2)
-    axes = fig.subplots(nrow, ncol, squeeze=False)
+    drawn.sort(key=lambda km: (order.get(km[1]["part"]["component"], 9), km[0]))
+    n = len(drawn)
+    ncol = 2 if n > 1 else 1
+    nrow = max(math.ceil(n / ncol), 1)
+    fig = _figure(12.0, 2.9 * nrow + 1.5 + 0.2 * len(notes))
     cm = cmap.mpl_cmap()
     norm = Normalize(0.0, 1.0)
-    pc = None
-    for ax, (k, m) in zip(axes.flat, items, strict=False):
+    pc = ScalarMappable(norm=norm, cmap=cm)
+    if n:
+        axes = fig.subplots(nrow, ncol, squeeze=False)
+    else:
+        axes = np.empty((0, 0), dtype=object)
+    for ax, (k, m) in zip(axes.flat, drawn, strict=False):
         p = m["part"]
         u = np.asarray(m["u_m"], float) * 1e3
         v = np.asarray(m["v_m"], float) * 1e3
         d = np.asarray(m["depth_m"], float)
         lim = p["limit_m"]
-        # the face unworn, the footprint drawn exactly (the map's cells hold its covered share)
-        ue, ve = _edges(u), _edges(v)
-        ax.add_patch(Rectangle((ue[0], ve[0]), ue[-1] - ue[0], ve[-1] - ve[0],
-                               facecolor=cm(0.0), edgecolor="none"))
-        ax.set_xlim(ue[0], ue[-1])
-        ax.set_ylim(ve[0], ve[-1])
-        pc = ScalarMappable(norm=norm, cmap=cm)
+        frac = d / lim if lim else d / max(float(d.max()), 1e-30)
+        img = np.where(frac > 1.0, 2.0, frac)  # past the limit: the over colour
+        _grid_image(ax, _edges(u), _edges(v), img, cmap=cm, norm=norm)
         fu, fv = (1e3 * x for x in p["footprint_m"])
         c = np.asarray(p["centre_uv_m"]) * 1e3
-        f = float(p["uniform_depth_m"] / lim) if lim else 1.0
-        ax.add_patch(Rectangle((c[0] - 0.5 * fu, c[1] - 0.5 * fv), fu, fv,
-                               facecolor=cm(f if f <= 1 else 2.0), lw=0.9, edgecolor="black"))
+        ax.add_patch(Rectangle((c[0] - 0.5 * fu, c[1] - 0.5 * fv), fu, fv, fill=False,
+                               lw=0.9, ls="--", edgecolor="black"))
         pts = np.asarray(p["contact_uv_m"]) * 1e3
         ax.plot(pts[:, 0], pts[:, 1], "kx", ms=4, mew=0.8)
-        depth = 1e3 * p["uniform_depth_m"]
-        txt = f"{k}: {fmt(depth)} mm (= table)"
+        peak = 1e3 * float(p.get("local_peak_depth_m", p.get("peak_depth_m", 0.0)))
+        table = 1e3 * p["uniform_depth_m"]
+        line1 = f"{k}: local peak {_mm_in(peak)}"
+        if p.get("locally_through"):  # drawn clipped at the part
+            line1 += (f", through the {fmt(1e3 * p['part_size_m'])} mm part (drawn clipped: "
+                      "the model's contact does not move as the part wears)")
+        line2 = f"table (V / A over the land) {fmt(table)} mm"
         if lim:
-            txt += f", limit {fmt(1e3 * lim)} mm" + (" — past it" if p["limit_reached"] else "")
-        if p.get("part_size_m"):
-            txt += f"; of the {fmt(1e3 * p['part_size_m'])} mm part"
-        ax.set_title(txt + "\n" + _stroke_text(p), fontsize=7)
+            line2 += f", limit {fmt(1e3 * lim)} mm" + (" — past it" if p["limit_reached"]
+                                                        else "")
+        line3 = (f"rubbing {p['rubbing']}, stroke {fmt(1e6 * p['rubbing_stroke_m'])} µm; "
+                 f"contact path {fmt(1e6 * p['path_stroke_m'])} µm")
+        ax.set_title("\n".join(textwrap.wrap(line1, 95) + [line2, line3]), fontsize=7.5)
         if p.get("errors"):
-            ax.text(0.5, 0.5, "ERROR: deeper than the part", transform=ax.transAxes,
-                    ha="center", color="red", fontsize=9, weight="bold")
+            ax.text(0.5, 0.5, "ERROR: the table's depth is through the part",
+                    transform=ax.transAxes, ha="center", color="red", fontsize=8,
+                    weight="bold")
         ax.set_xlabel(f"{p['u_name']} (mm)", fontsize=7)
         ax.set_ylabel(f"{p['v_name']} (mm)", fontsize=7)
-        ax.tick_params(labelsize=6)
+        ax.tick_params(labelsize=6.5)
         ax.set_aspect("equal" if p["component"] != "floating_seal" else "auto")
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
-    cb = fig.colorbar(pc, ax=axes, location="bottom", shrink=0.6, aspect=40, extend="max")
-    cb.set_label("wear depth / the component's wear limit (blue: past it); unworn: light grey")
-    fig.suptitle(title or "Wear of the footprint parts: the junction's worn volume over its "
-                 "footprint (the table's depth); x: the contacts", fontsize=10)
+    if n:
+        cb = fig.colorbar(pc, ax=axes, location="bottom", shrink=0.6, aspect=40, extend="max")
+        cb.set_label("local wear depth / the component's wear limit (blue: past it); unworn: "
+                     "light grey; dashed: the reference's worn land; x: the contacts",
+                     fontsize=8)
+        cb.ax.tick_params(labelsize=7)
+    if notes:  # below everything, in the layout
+        fig.supxlabel("\n".join(notes), x=0.01, ha="left", fontsize=7.5)
+    fig.suptitle(title or "Wear of the footprint parts: deposited where the contacts were",
+                 fontsize=10)
     return fig

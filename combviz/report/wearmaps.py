@@ -222,17 +222,39 @@ def finger_surface(m: dict, *, title: str = "") -> Figure:
 # --------------------------------------------------------------------------- the ring
 
 
+def ring_spread(fingers: list[tuple[str, dict]]) -> str:
+    """One line on how the fingers differ: how many wear, their worn volumes and loads (min to
+    max), how many slide mostly around the ring or along the axis, how many stay stuck."""
+    parts = [m["part"] for _, m in fingers]
+    worn = [p for p in parts if p["volume_m3"] > 0]
+    loads = [p.get("mean_load_n") for p in parts if p.get("mean_load_n") is not None]
+    around = sum(1 for p in worn if abs(p["slip_direction_uv"][0]) >= abs(p["slip_direction_uv"][1]))
+    text = f"{len(worn)} of {len(parts)} fingers wear"
+    if worn:
+        vols = [1e9 * p["volume_m3"] for p in worn]
+        text += (f" ({fmt(min(vols))} to {fmt(max(vols))} mm³; sliding {around} around the "
+                 f"ring, {len(worn) - around} along the axis)")
+    if len(worn) < len(parts):
+        text += f"; {len(parts) - len(worn)} stuck (no slip: no Archard wear, grey: elastic rubbing)"
+    if loads:
+        text += f"; loads {fmt(min(loads))} to {fmt(max(loads))} N"
+    return text
+
+
 def ring_map(maps: dict, *, groups: dict[str, str] | None = None, title: str = "") -> Figure:
     """Every finger of the hula ring unwrapped in one image, to scale (1 mm around = 1 mm
     axially), in two rows (0-180 and 180-360 deg): angle around the seal (from the top,
     clockwise looking downstream) against the axial position; each finger's outline and the
-    slots between them, its scar coloured by depth on one scale, the fingers whose scar reaches
-    their edges (past the limit) outlined in blue."""
+    slots between them, its scar (the crown cut flat, where its contact was) coloured by depth
+    on one scale, and its own sliding from the run: an arrow along its slip direction, as long
+    as its rms slip speed (black), or, for a finger that never slid, its elastic rubbing (grey,
+    no Archard wear); the fingers whose scar reaches their edges (past the limit) outlined in
+    blue.  One line below says how the fingers differ."""
     fingers = sorted(((k, m) for k, m in maps.items()
                       if (m.get("part") or {}).get("kind") == "crown"
                       and m["part"].get("angle_deg") is not None),
                      key=lambda km: km[1]["part"]["angle_deg"])
-    fig = _figure(15.0, 4.4)
+    fig = _figure(12.0, 4.8)
     if not fingers:
         ax = fig.add_subplot()
         ax.text(0.5, 0.5, "no hula fingers", ha="center", transform=ax.transAxes)
@@ -247,6 +269,11 @@ def ring_map(maps: dict, *, groups: dict[str, str] | None = None, title: str = "
     edge_col = np.array(cmap.OVER_RGB) / 255.0
     L = 1e3 * p0["finger_length_m"]
     half_pitch_deg = math.degrees(0.5 * p0["pitch_m"] / p0["bore_radius_m"])
+    deg_per_mm = 180.0 / (math.pi * r_mm)
+    # arrow lengths: the fastest finger's rms speed (slip or rubbing) spans 80 % of a finger
+    vmax = max(max(m["part"].get("rms_slip_m_s", 0.0), m["part"].get("rms_rubbing_m_s", 0.0))
+               for _, m in fingers) or 1.0
+    full_mm = 0.8 * 1e3 * p0["finger_width_m"]
     pc = None
     n_reached = 0
     for row, ax in enumerate(axes):
@@ -270,25 +297,45 @@ def ring_map(maps: dict, *, groups: dict[str, str] | None = None, title: str = "
             ax.add_patch(Rectangle((phi - half, -0.5 * L), 2 * half, L, fill=False,
                                    edgecolor=edge_col if reached else "black",
                                    lw=2.2 if reached else 0.6, zorder=3))
+            # its own sliding: slip (black) or, stuck, its elastic rubbing (grey)
+            slid = p["volume_m3"] > 0 and p.get("rms_slip_m_s", 0.0) > 0
+            speed = p.get("rms_slip_m_s", 0.0) if slid else p.get("rms_rubbing_m_s", 0.0)
+            d = np.asarray(p["slip_direction_uv"] if slid else p["rubbing_direction_uv"], float)
+            if speed > 0:
+                ln = full_mm * speed / vmax
+                c = np.asarray(p["centre_uv_m"]) * 1e3
+                x0 = phi + deg_per_mm * c[0]
+                ax.add_patch(FancyArrowPatch(
+                    (x0 - 0.5 * ln * d[0] * deg_per_mm, c[1] - 0.5 * ln * d[1]),
+                    (x0 + 0.5 * ln * d[0] * deg_per_mm, c[1] + 0.5 * ln * d[1]),
+                    arrowstyle="<|-|>", mutation_scale=6, lw=0.9, zorder=4,
+                    color="black" if slid else "0.55"))
             lab = k.split("_")[-1]
             g = (groups or {}).get(k)
             if g:
-                lab += "\n" + g.replace("hula_", "")[:1].upper()
-            ax.text(phi, 0.5 * L + 1.0, lab, ha="center", va="bottom", fontsize=6)
+                lab += " " + g.replace("hula_", "")[:1].upper()
+            ax.text(phi, 0.5 * L + 1.0, lab, ha="center", va="bottom", fontsize=6.5,
+                    rotation=90)
         ax.set_xlim(lo, hi)
         ax.set_ylim(-0.5 * L, 0.5 * L)
-        ax.set_aspect(180.0 / (math.pi * r_mm))  # 1 mm around the ring = 1 mm axially
+        ax.set_aspect(deg_per_mm)  # 1 mm around the ring = 1 mm axially
         ax.set_xticks(np.arange(180 * row, 180 * (row + 1) + 1, 22.5))
         ax.tick_params(labelsize=7)
         ax.set_ylabel("axial (mm)", fontsize=8)
     axes[-1].set_xlabel("angle around the seal (deg from the top, clockwise looking "
-                        "downstream); to scale: 1 mm around = 1 mm axially", fontsize=8)
-    _depth_bar(fig, pc, list(axes), limit_mm=lim, location="right", shrink=0.9, aspect=20)
+                        "downstream); to scale: 1 mm around = 1 mm axially\n"
+                        + ring_spread(fingers), fontsize=8)
+    cb = fig.colorbar(pc, ax=list(axes), location="right", shrink=0.9, aspect=20,
+                      extend="max" if lim else "neither")
+    cb.set_label("wear depth (mm)" + (f"\nblue: past the {fmt(lim)} mm limit" if lim else "")
+                 + f"\n1 mm = {1 / MM_PER_IN:.4f} in", fontsize=8)
+    cb.ax.tick_params(labelsize=7)
     fig.suptitle((title or "Hula ring wear, unwrapped")
                  + f": {len(fingers)} fingers, {n_reached} with the scar reaching their edges "
-                   "(blue outline: past the limit)"
-                 + ("; letters: group (T top, S side, B bottom, O oblique)" if groups else ""),
-                 fontsize=10)
+                   "(blue outline)\narrows: each finger's own slip from the run (black, length "
+                   "= rms slip speed) or elastic rubbing when stuck (grey)"
+                 + ("; letters: T top, S side, B bottom, O oblique" if groups else ""),
+                 fontsize=9)
     return fig
 
 

@@ -452,6 +452,9 @@ def _part(design, spec, comp, cname, jn, j, mapped, samples, surf, m, t_s, servi
     rub_dir = principal_direction(s["rub_uv"], wl)
     rub = slip_stroke(t_s, s["rub_uv"], rub_dir)
     slip = slip_stroke(t_s, s["slip_uv"], rub_dir)
+    slip_uv = np.asarray(s["slip_uv"], float).reshape(-1, 2)
+    rub_uv = np.asarray(s["rub_uv"], float).reshape(-1, 2)
+    slip_dir = principal_direction(slip_uv, wl)
     names = AXIS_NAMES["crown"] if spec["kind"] == "crown" else AXIS_NAMES.get(
         cname, ("u", "v"))
     out = {
@@ -468,6 +471,13 @@ def _part(design, spec, comp, cname, jn, j, mapped, samples, surf, m, t_s, servi
         "rubbing": direction_name(rub_dir, *names),
         "rubbing_stroke_m": rub,
         "slip_stroke_m": slip,
+        # the lead contact's own sliding over the window: the scar's direction and speed
+        "slip_direction_uv": slip_dir.tolist(),
+        "rms_slip_m_s": float(np.sqrt(np.mean(np.sum(slip_uv**2, axis=1)))) if len(slip_uv)
+        else 0.0,
+        "rms_rubbing_m_s": float(np.sqrt(np.mean(np.sum(rub_uv**2, axis=1)))) if len(rub_uv)
+        else 0.0,
+        "mean_load_n": float(j["mean_load_n"]),
         "mean_rubbing_velocity_m_s": j["mean_rubbing_velocity_m_s"],
     }
     if spec["kind"] == "crown":

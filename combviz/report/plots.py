@@ -75,11 +75,14 @@ def finger_bars(volumes_mm3: dict[str, float], groups: dict[str, str | None],
                   bbox_to_anchor=(1.01, 1.0), fontsize=8, title_fontsize=8)
     if worst in volumes_mm3 and np.isfinite(vals[[k for _, k in order].index(worst)]):
         i = [k for _, k in order].index(worst)
+        # the label leans into the plot near its ends (it ran over the axis' tick labels)
+        side = i / max(len(nums) - 1, 1)
+        ha, dx = ("left", 6) if side < 0.2 else ("right", -6) if side > 0.8 else ("center", 0)
         ax.annotate(f"worst: {worst}\n{vals[i]:.3g} mm³", xy=(nums[i], vals[i]),
-                    xytext=(0, 14), textcoords="offset points", ha="center", fontsize=8,
+                    xytext=(dx, 14), textcoords="offset points", ha=ha, fontsize=8,
                     arrowprops={"arrowstyle": "-|>", "lw": 0.8})
         top = np.nanmax(vals)
-        ax.set_ylim(0, top * 1.25 if top > 0 else 1.0)
+        ax.set_ylim(0, top * 1.35 if top > 0 else 1.0)
     ax.set_xlim(min(nums, default=1) - 0.8, max(nums, default=1) + 0.8)
     ax.set_xticks(nums)
     ax.tick_params(axis="x", labelsize=7)
@@ -190,6 +193,23 @@ def wear_map_surface(worst_map: dict, *, name: str, title: str = "") -> Figure:
     return fig
 
 
+def load_axis(load_n) -> tuple[float, float, str, str]:
+    """How a load series is drawn: (shift, scale, unit, imperial unit) with y = (L - shift) x
+    scale.  A load whose oscillation spans under 5 % of its mean is drawn about its mean (the
+    mean stated in the label), in mN when it spans under 1 N: its oscillation is then readable
+    and never taken for its size; else the load itself in N."""
+    x = np.asarray(load_n, float)
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return 0.0, 1.0, "N", "lbf"
+    mean, span = float(x.mean()), float(np.ptp(x))
+    if mean == 0 or span >= 0.05 * abs(mean):
+        return 0.0, 1.0, "N", "lbf"
+    if span < 1.0:
+        return mean, 1e3, "mN", "mlbf"
+    return mean, 1.0, "N", "lbf"
+
+
 def contact_series(t_s, load_n, rubbing_velocity_m_s, *, name: str,
                    window_s: tuple[float, float] | None = None,
                    t_range_s: tuple[float, float] | None = None, title: str = "") -> Figure:
@@ -209,10 +229,17 @@ def contact_series(t_s, load_n, rubbing_velocity_m_s, *, name: str,
     t, vel = t * 1e3, vel * 1e3
     fig = _figure(9, 5.5)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    ax1.plot(t, load, lw=0.8, color="#4C72B0")
-    ax1.set_ylabel("contact load (N)")
+    in_win = (np.ones(t.shape, bool) if window_s is None or None in window_s else
+              (t >= 1e3 * window_s[0]) & (t <= 1e3 * window_s[1]))
+    shift, scale, unit, imp = load_axis(load[in_win] if in_win.any() else load)
+    ax1.plot(t, (load - shift) * scale, lw=0.8, color="#4C72B0")
+    if shift:  # a small oscillation on a large mean: drawn about the mean, which is stated
+        ax1.set_ylabel(f"load − mean ({unit})\nmean {fmt(shift, 4)} N "
+                       f"({fmt(shift / N_PER_LBF, 4)} lbf)")
+    else:
+        ax1.set_ylabel("contact load (N)")
     ax1.secondary_yaxis("right", functions=(lambda x: x / N_PER_LBF, lambda x: x * N_PER_LBF)
-                        ).set_ylabel("(lbf)")
+                        ).set_ylabel(f"({imp})")
     ax2.plot(t, vel, lw=0.8, color="#C44E52")
     ax2.set_ylabel(("rubbing speed" if speed else "rubbing velocity") + " (mm/s)")
     ax2.secondary_yaxis("right", functions=(lambda x: x / MM_PER_IN, lambda x: x * MM_PER_IN)

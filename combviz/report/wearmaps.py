@@ -129,7 +129,7 @@ def finger_map(m: dict, *, title: str = "") -> Figure:
     lv = [x for x in (0.5, 1, 2, 4, 6, 8) if x < 1e3 * p["crown_height_m"]]
     cs = ax.contour(uu, vv, z0, levels=lv, colors="0.45", linewidths=0.6, linestyles=":",
                     zorder=3)
-    ax.clabel(cs, fmt=lambda x: f"{x:g}", fontsize=6, inline=True)
+    ax.clabel(cs, fmt=lambda x: f"{x:g}", fontsize=7, inline=True)
     ax.plot([], [], ls=":", color="0.45", lw=0.8,
             label=f"unworn crown, mm below its top (R {fmt(1e3 * p['crown_radius_m'])} mm)")
     c = np.asarray(p["centre_uv_m"]) * 1e3
@@ -147,20 +147,27 @@ def finger_map(m: dict, *, title: str = "") -> Figure:
     for side, x in (("low_u", -0.5 * w), ("high_u", 0.5 * w)):
         if p["edges_reached"][side]:
             ax.plot([x, x], [-0.5 * L, 0.5 * L], color=edge_col, lw=3.0, zorder=6)
-    _arrow(ax, (0.0, -0.5 * L + 0.17 * L), p["rubbing_direction_uv"], 0.25 * w,
-           f"rubbing {p['rubbing']}, stroke {fmt(1e6 * p['rubbing_stroke_m'])} µm "
-           "(arrow not to scale)")
+    # the rubbing direction, and the deepest point's reading in the legend (text inside the
+    # map would sit on the crown's contour labels)
+    x0, y0 = 0.0, -0.5 * L + 0.17 * L
+    dr = np.asarray(p["rubbing_direction_uv"], float)
+    ln = 0.25 * w
+    ax.add_patch(FancyArrowPatch((x0 - 0.5 * ln * dr[0], y0 - 0.5 * ln * dr[1]),
+                                 (x0 + 0.5 * ln * dr[0], y0 + 0.5 * ln * dr[1]),
+                                 arrowstyle="<|-|>", mutation_scale=9, lw=1.0, color="black",
+                                 zorder=6))
+    ax.plot([], [], marker=r"$\leftrightarrow$", ls="none", color="black", ms=10,
+            label=f"rubbing {p['rubbing']}, stroke {fmt(1e6 * p['rubbing_stroke_m'])} µm "
+                  "(arrow not to scale)")
     peak = float(d.max())
     if peak > 0:
         same = (p["table_depth_m"] is not None
                 and abs(peak - 1e3 * p["table_depth_m"]) <= 1e-3 * max(peak, 1e-9))
-        ax.annotate(f"deepest {fmt(peak)} mm ({fmt(peak / MM_PER_IN)} in)"
-                    + (" = the table's depth" if same else
-                       f"; table {fmt(1e3 * (p['table_depth_m'] or 0))} mm"),
-                    (c[0], c[1] + 1e3 * p["land_radius_m"]), xytext=(0, 6),
-                    textcoords="offset points", ha="center", va="bottom", fontsize=8,
-                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "alpha": 0.85, "lw": 0},
-                    zorder=7)
+        i, j = np.unravel_index(int(np.argmax(d)), d.shape)
+        ax.plot([u[i]], [v[j]], "k+", ms=8, mew=1.2, zorder=7,
+                label=f"deepest {fmt(peak)} mm ({fmt(peak / MM_PER_IN)} in)"
+                      + (" = the table's depth (the cap height)" if same else
+                         f"; table {fmt(1e3 * (p['table_depth_m'] or 0))} mm"))
     ax.set_xlim(u[0] - 0.5 * (u[1] - u[0]), u[-1] + 0.5 * (u[1] - u[0]))
     ax.set_ylim(-0.5 * L, 0.5 * L)
     ax.set_aspect("equal")
@@ -202,9 +209,14 @@ def finger_surface(m: dict, *, title: str = "") -> Figure:
     j0 = int(np.argmin(np.abs(v)))
     ax.plot(1e3 * u, np.zeros_like(u), 1e3 * z0[:, j0], "k--", lw=0.7, zorder=10)
     ax.set_box_aspect((1e3 * w, 1e3 * (v[-1] - v[0]), 1e3 * p["crown_height_m"] * 1.6))
-    ax.set_xlabel(f"{p['u_name']} (mm)", fontsize=8)
-    ax.set_ylabel(f"{p['v_name']} (mm)", fontsize=8)
-    ax.set_zlabel("height (mm)", fontsize=8)
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(nbins=4))
+    ax.tick_params(labelsize=7)
+    ax.set_xlabel(f"{p['u_name']} (mm)", fontsize=8, labelpad=10)
+    ax.set_ylabel(f"{p['v_name']} (mm)", fontsize=8, labelpad=24)
+    ax.set_zlabel("height (mm)", fontsize=8, labelpad=6)
     ax.view_init(elev=28, azim=-58)
     sm = cmap.mpl_cmap()
     from matplotlib.cm import ScalarMappable

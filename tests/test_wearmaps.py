@@ -289,7 +289,9 @@ def test_ring_map_has_44_fingers_at_their_design_angles(ms9e):
     assert centres == pytest.approx([360.0 * k / 44 for k in range(44)], abs=1e-9)
 
 
-def test_stop_and_seal_maps_exist_and_peak_at_their_table_depth(ms9e):
+def test_stop_and_seal_maps_exist_and_hold_their_table_volume(ms9e):
+    """Issue 22: the maps are deposits where the contacts were (their peak a local depth); the
+    table keeps V / A (``uniform_depth_m``) and each map holds its junction's worn volume."""
     _, _, w = ms9e
     stops = [f"stop_{i}_block" for i in (1, 2, 3)]
     seals = [f"{s}_seal_{f}_face" for s in ("inner", "outer") for f in ("tp", "nozzle")]
@@ -299,9 +301,12 @@ def test_stop_and_seal_maps_exist_and_peak_at_their_table_depth(ms9e):
         table = w.junctions[jn]["wear_depth_mm"] * 1e-3
         # the MS9E's stops stay stuck (no slip, no Archard wear): their maps are flat at 0
         assert table > 0 or (key in stops and table == 0.0), key
-        assert m["max_depth_m"] == pytest.approx(table, rel=1e-12, abs=0.0), key
+        assert m["part"]["uniform_depth_m"] == pytest.approx(table, rel=1e-12, abs=0.0), key
+        cell = (m["size_m"][0] / m["cells"][0]) * (m["size_m"][1] / m["cells"][1])
+        assert m["depth_m"].sum() * cell == pytest.approx(
+            w.junctions[jn]["wear_volume_mm3"] * 1e-9, rel=1e-9, abs=1e-18), key
     for g, keys in (("liner_stops", stops), ("floating_seal", seals)):
-        assert max(w.maps[k]["max_depth_m"] for k in keys) == pytest.approx(
+        assert max(w.maps[k]["part"]["uniform_depth_m"] for k in keys) == pytest.approx(
             w.groups[g]["max_wear_depth_mm"] * 1e-3, rel=1e-12)  # the table's "worst" column
     assert all(w.maps[k]["body"] == "ground" for k in stops)  # on the block
 
@@ -315,18 +320,18 @@ def test_nozzle_table_and_map_agree(ms9e):
     m = w.maps["nozzle_tip"]
     g = w.groups["nozzle_liner"]
     comp = w.components["nozzle"]
-    assert m["max_depth_m"] == pytest.approx(g["wear_depth_mm"] * 1e-3, rel=1e-12)
-    assert m["max_depth_m"] == pytest.approx(comp["wear_depth_mm"] * 1e-3, rel=1e-12)
+    p = m["part"]  # issue 22: the table's reading is V / A; the map a deposit (local depth)
+    assert p["uniform_depth_m"] == pytest.approx(g["wear_depth_mm"] * 1e-3, rel=1e-12)
+    assert p["uniform_depth_m"] == pytest.approx(comp["wear_depth_mm"] * 1e-3, rel=1e-12)
     vol = w.junctions["nozzle_liner"]["wear_volume_mm3"] * 1e-9
-    assert m["max_depth_m"] == pytest.approx(vol / (0.5 * IN * 4 * IN), rel=1e-9)
-    cell = (m["size_m"][0] / m["cells"][0]) * (m["size_m"][1] / m["cells"][1])
-    assert m["depth_m"].sum() * cell == pytest.approx(vol, rel=1e-9)
+    assert p["uniform_depth_m"] == pytest.approx(vol / (0.5 * IN * 4 * IN), rel=1e-9)
+    assert p["deposited_volume_m3"] == pytest.approx(vol, rel=1e-9)
     assert sorted(m["contacts"]) == ["collar_aft", "collar_fwd"]
     # its wall is the part a depth is checked against: (OD - ID) / 2 of the nozzle tube
     col = _raw_ms9e()["collar"]
     wall = 0.5 * (col["nozzle_outer_diameter_m"] - col["nozzle_inner_diameter_m"])
     assert m["part"]["part_size_m"] == pytest.approx(wall, rel=1e-12)
-    assert (m["max_depth_m"] > wall) == bool(m["part"]["errors"])
+    assert (p["uniform_depth_m"] > wall) == bool(m["part"]["errors"])
 
 
 def test_replay_frames_end_at_the_part_map(ms9e):
@@ -354,12 +359,15 @@ def test_replay_frames_end_at_the_part_map(ms9e):
         assert w.maps[key]["depth_m"].max() == 0.0
         assert key not in last or last[key].max() == 0.0, key
     for key in ("nozzle_tip", "inner_seal_tp_face"):  # these slide
-        want, got = w.maps[key]["depth_m"], last[key]
-        assert got.max() == pytest.approx(want.max(), rel=1e-6), key
-        assert got.sum() == pytest.approx(want.sum(), rel=1e-6), key
-        # the same shape: the centre from the recorded deposits (to 0.05 cell) moves only the
-        # covered share of the edge cells
-        assert (np.abs(got - want) > 2e-3 * want.max()).mean() < 0.05, key
+        # the replay still draws a footprint at V / A (combviz.wear.partmaps.render_part);
+        # the report's map deposits where the contacts were (issue 22): the replay's last frame
+        # holds the table's depth and, where the map is not clipped at the part, its volume
+        p = w.maps[key]["part"]
+        got = last[key]
+        assert got.max() == pytest.approx(p["uniform_depth_m"], rel=1e-6), key
+        cell = (w.maps[key]["size_m"][0] / w.maps[key]["cells"][0]) * (
+            w.maps[key]["size_m"][1] / w.maps[key]["cells"][1])
+        assert got.sum() * cell == pytest.approx(p["deposited_volume_m3"], rel=1e-6), key
 
 
 # --------------------------------------------------------------------------- colours
@@ -388,3 +396,171 @@ def test_colour_scale_unworn_is_neutral_and_uniform():
     assert tuple(px[2]) == cv.OVER_LIMIT_RGBA  # past the limit: off the ramp
     over = colormap.srgb_to_lab(np.array(colormap.OVER_RGB) / 255)
     assert math.degrees(math.atan2(over[2], over[1])) < -60  # blue, not the ramp's red
+
+
+# --------------------------------------------------------------------------- deposits (issue 22)
+
+
+def _engine_volume(res, name: str, k: float, hardness_pa: float) -> float:
+    """K / (3 H) x the engine's every-step window mean of L*V_slip x the service time (m^3),
+    from the accumulators alone (not the wear analysis)."""
+    i = res.contact_index(name)
+    n = max(res.acc[i, K.AC_N], 1.0)
+    return k / (3 * hardness_pa) * res.acc[i, K.AC_FNS] / n * float(res.run.service_h) * 3600.0
+
+
+def test_footprint_map_follows_the_contact_path():
+    """The pad's contact moves 10 mm (peak to peak) along u: the wear lies where it was, each
+    sample's L |v_slip| at its point, over the pad's patch (no materials, no reference width:
+    the footprint's 20 x 10 mm, said so).  The scar's length is the footprint plus the path, its
+    centroid the Archard-weighted mean of the path, its integral the Archard volume; the peak is
+    a local depth, not the table's V / A."""
+    from combviz.wear import analyse
+
+    stroke = 0.01
+    d = _design()
+    res = _results(d, load_n=10.0, speed_m_s=2e-3, path_m=stroke)
+    w = analyse(res)
+    m, p = w.maps["pad"], w.maps["pad"]["part"]
+    vol = _engine_volume(res, "pad", 5e-4, 7.8e8)
+    u = np.asarray(m["u_m"])
+    du = m["size_m"][0] / m["cells"][0]
+    dv = m["size_m"][1] / m["cells"][1]
+    assert m["depth_m"].sum() * du * dv == pytest.approx(vol, rel=1e-9)
+    assert p["deposited_volume_m3"] == pytest.approx(vol, rel=1e-9)
+    # where it was: samples weighted by L |v| (the synthetic series: |sin| of the same phase as
+    # the path), the position 0.5 S sin(wt) along u
+    ph = 2 * math.pi * 175.0 * T
+    wgt = 10.0 * np.abs(np.sin(ph))
+    pos = 0.5 * stroke * np.sin(ph)
+    centroid = float((m["depth_m"].sum(1) * u).sum() / m["depth_m"].sum())
+    assert centroid == pytest.approx(float((wgt * pos).sum() / wgt.sum()), abs=0.05 * du)
+    worn = u[m["depth_m"].sum(1) > 1e-12 * m["depth_m"].max()]
+    assert worn.max() - worn.min() == pytest.approx(0.02 + float(np.ptp(pos)), abs=2 * du)
+    table = w.junctions["pad"]["wear_depth_mm"] * 1e-3
+    assert p["uniform_depth_m"] == pytest.approx(table, rel=1e-12)  # the table's reading kept
+    # the 20 mm box swept +-5 mm: its middle is always covered (V / A there); 12 mm from the
+    # centre it is covered only while the contact is beyond +2 mm: V / A x that share of wear
+    j0 = int(np.argmin(np.abs(np.asarray(m["v_m"]))))
+    i0 = int(np.argmin(np.abs(u)))
+    assert m["depth_m"][i0, j0] == pytest.approx(table, rel=1e-6)
+    i12 = int(np.argmin(np.abs(u - 0.012)))
+    share = float(wgt[pos > u[i12] - 0.01].sum() / wgt.sum())
+    assert 0.05 < share < 0.95
+    assert m["depth_m"][i12, j0] == pytest.approx(table * share, rel=0.1)
+    assert "no Hertz contact" in p["patches"][0]["source"]["u"]
+
+
+def test_seal_map_each_sub_contact_holds_its_own_archard_volume(ms9e):
+    """The floating seal's edge is a line of sub-contacts: each tiles its share of the
+    reference's 7.5 in land, 0.2 in wide, and holds its own K L V_slip t / (3 H) (engine
+    accumulators); the whole map holds the junction's volume.  The peak is local and differs
+    from the table's V / A wherever the sub-contacts' loads and slips differ."""
+    ls, res, w = ms9e
+    d = res.design
+    for key, jn in (("inner_seal_tp_face", "inner_seal_tp"), ("outer_seal_tp_face",
+                                                               "outer_seal_tp")):
+        m, p = w.maps[key], w.maps[key]["part"]
+        names = sorted(m["contacts"])
+        vols = {}
+        for n in names:
+            r = w.contact(n)
+            vols[n] = _engine_volume(res, n, d.contacts[n].wear.k, r["hardness_pa"])
+        du = m["size_m"][0] / m["cells"][0]
+        dv = m["size_m"][1] / m["cells"][1]
+        assert m["depth_m"].sum() * du * dv == pytest.approx(sum(vols.values()), rel=1e-9)
+        assert sum(vols.values()) == pytest.approx(
+            w.junctions[jn]["wear_volume_mm3"] * 1e-9, rel=1e-9)
+        # the tiles: Voronoi cells of the sub-contacts along the edge, within the 7.5 in land
+        u = np.asarray(m["u_m"])
+        v = np.asarray(m["v_m"])
+        pos = np.array([w.contact(n)["position_u_m"] for n in names])
+        order = np.argsort(pos)
+        edges = [-3.75 * IN] + [0.5 * (pos[order][i] + pos[order][i + 1])
+                                for i in range(len(pos) - 1)] + [3.75 * IN]
+        col = m["depth_m"].sum(1) * du * dv
+        for k, i in enumerate(order):
+            inside = (u > edges[k] + du) & (u < edges[k + 1] - du)  # away from the boundaries
+            share = col[inside].sum()
+            interior = inside.sum() * du / (edges[k + 1] - edges[k])
+            assert share == pytest.approx(vols[names[i]] * interior, rel=1e-6), (key, names[i])
+        # 0.2 in across the edge, centred on the contacts
+        across = v[m["depth_m"].sum(0) > 0]
+        assert across.max() - across.min() == pytest.approx(0.2 * IN, abs=2 * dv)
+        assert p["uniform_depth_m"] == pytest.approx(w.junctions[jn]["wear_depth_mm"] * 1e-3,
+                                                     rel=1e-12)
+
+
+def test_nozzle_map_is_where_the_spheres_touch_and_says_it_is_local(ms9e):
+    """The two collar spheres touch the nozzle tip at one place each: their wear lies there,
+    12.7 mm wide along the axis (the reference's worn width, shared by the two spheres) and
+    their Hertz patch around the tip.  Locally that is through the tube's wall (the model's
+    contact does not move as the tip wears): drawn clipped, said so, and not an error of the
+    table, which keeps V / A over the 4 x 0.5 in land."""
+    _, res, w = ms9e
+    d = res.design
+    m, p = w.maps["nozzle_tip"], w.maps["nozzle_tip"]["part"]
+    vol = sum(_engine_volume(res, n, d.contacts[n].wear.k, w.contact(n)["hardness_pa"])
+              for n in ("collar_fwd", "collar_aft"))
+    assert p["deposited_volume_m3"] == pytest.approx(vol, rel=1e-9)
+    assert p["uniform_depth_m"] == pytest.approx(vol / (0.5 * IN * 4 * IN), rel=1e-9)
+    v = np.asarray(m["v_m"])
+    dv = m["size_m"][1] / m["cells"][1]
+    worn_v = v[m["depth_m"].sum(0) > 0]
+    assert worn_v.max() - worn_v.min() == pytest.approx(0.5 * IN, abs=2 * dv)
+    wall = p["part_size_m"]
+    assert p["local_peak_depth_m"] > wall and p["locally_through"]
+    assert m["max_depth_m"] == pytest.approx(wall, rel=1e-12)  # drawn clipped at the wall
+    assert not p["errors"]  # the table's V / A is inside the wall
+    assert "not the table's depth" in p["shows"]
+
+
+def test_ring_scars_follow_each_fingers_own_slip(ms9e):
+    """Each finger's arrow on the ring follows its own slip from the run: black for a finger
+    that wears, along its slip direction, grey for a stuck one; the line below counts them as
+    the finger table (a different reduction of the same samples) reads them."""
+    from matplotlib.patches import FancyArrowPatch
+
+    from combviz.report.wearmaps import ring_map
+
+    _, _, w = ms9e
+    crowns = {k: m for k, m in w.maps.items() if (m.get("part") or {}).get("kind") == "crown"}
+    worn = [k for k, m in crowns.items() if m["part"]["volume_m3"] > 0]
+    # a finger can wear (the engine's every-step slip) with no slip caught in the samples:
+    # its direction is not known
+    sampled = [k for k in worn if w.fingers[k]["rms_slip_axial_m_s"] > 0
+               or w.fingers[k]["rms_slip_circumferential_m_s"] > 0]
+    assert len(sampled) >= 6
+    for k in sampled:  # its slip direction is the finger table's dominant rms slip component
+        f = w.fingers[k]
+        d = crowns[k]["part"]["slip_direction_uv"]
+        axial = f["rms_slip_axial_m_s"] > f["rms_slip_circumferential_m_s"]
+        assert (abs(d[1]) > abs(d[0])) == axial, k
+    fig = ring_map(w.maps, groups={r["contact"]: r["group"] for r in w.contacts})
+    arrows = [a for ax in fig.axes[:2] for a in ax.patches if isinstance(a, FancyArrowPatch)]
+    black = [a for a in arrows if tuple(a.get_edgecolor()[:3]) == (0.0, 0.0, 0.0)]
+    assert len(black) == len(sampled)
+    n_axial = sum(1 for k in sampled if w.fingers[k]["rms_slip_axial_m_s"]
+                  > w.fingers[k]["rms_slip_circumferential_m_s"])
+    label = fig.axes[1].get_xlabel()
+    assert f"{len(worn)} of {len(crowns)} fingers wear" in label
+    assert f"{len(sampled) - n_axial} around the ring, {n_axial} along the axis" in label
+    if len(worn) > len(sampled):
+        assert f"{len(worn) - len(sampled)} with no slip in the samples" in label
+    stuck = sum(1 for k in crowns if k not in worn)
+    assert (f"{stuck} stuck" in label) == (stuck > 0)
+
+
+def test_footprint_figure_says_what_has_no_map(ms9e):
+    """The MS9E's stops never slide: no rectangle is drawn for them, one line says so; the
+    drawn panels are the faces with wear."""
+    from combviz.report.wearmaps import footprint_maps
+
+    _, _, w = ms9e
+    fig = footprint_maps(w.maps)
+    titles = [ax.get_title() for ax in fig.axes if ax.get_visible() and ax.get_title()]
+    drawn = [t.split(":")[0] for t in titles]
+    assert not any(t.startswith("stop_") for t in drawn)
+    assert "nozzle_tip" in drawn and "inner_seal_tp_face" in drawn
+    note = fig.get_supxlabel()
+    assert "stop_1, stop_2, stop_3: no Archard wear on any face" in note

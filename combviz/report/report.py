@@ -542,9 +542,22 @@ def _part_maps_lines(wear_maps: dict | None, written: dict) -> list[str]:
                 "position); blue outline: the scar reaches the finger's edges (the limit).", "",
                 f"![Hula ring wear map]({written['ring']})", ""]
     if "parts" in written:
+        foot = [p for p in parts.values() if p["kind"] == "footprint"]
+        res = next((p for p in foot if p.get("samples")), None)
         out += ["### Fuel nozzle, liner stops, floating seals", "",
-                "Each junction's worn volume over its footprint, the depth the table gives.", "",
+                "Each junction's wear deposited where its contacts were over the steady window: "
+                "per recorded sample the contact point on the part × load × slip (Archard, "
+                "dV = K / (3H) L |v_slip| dt), scaled to the engine's every-step volume, over "
+                "the contact's patch (the reference's worn width where it gives one, the "
+                "sub-contacts' share of the land along a line contact, else the Hertz patch)."
+                + (f" Resolution: {res['samples']} samples of the window, one every "
+                   f"{fmt(1e6 * res['sample_interval_s'])} µs." if res and
+                   res.get("sample_interval_s") else "")
+                + " **The map's peak is a local depth, not the table's depth**: the table keeps "
+                "the study's reading, the worn volume over the footprint (V / A).", "",
                 f"![Footprint wear maps]({written['parts']})", ""]
+        out += [f"- {n}" for n in wearmaps.footprint_notes(wear_maps or {})]
+        out += [""] if out[-1] != "" else []
     rows = []
     for k, p in parts.items():
         if p["kind"] == "crown" and k != max(
@@ -552,13 +565,14 @@ def _part_maps_lines(wear_maps: dict | None, written: dict) -> list[str]:
                 key=lambda kk: parts[kk]["peak_depth_m"]):
             continue  # one finger row (the deepest); the ring shows them all
         lim = p.get("limit_m")
-        rows.append([f"`{k}`", p["shows"], depth_dual(1e3 * p["peak_depth_m"]),
+        peak = p.get("local_peak_depth_m", p["peak_depth_m"])  # a deposit: unclipped local
+        rows.append([f"`{k}`", p["shows"], depth_dual(1e3 * peak),
                      depth_dual(None if p["table_depth_m"] is None else 1e3 * p["table_depth_m"]),
                      depth_dual(None if lim is None else 1e3 * lim),
                      "**reached**" if p["limit_reached"] else "not reached",
                      "; ".join(p.get("errors") or []) or "ok"])
     out += ["What each map shows (the deepest finger, the nozzle, stops and seals):", "",
-            md_table(["map", "shows", "map peak", "table depth", "limit", "limit reached", "check"],
+            md_table(["map", "shows", "map peak (local)", "table depth", "limit", "limit reached", "check"],
                      rows)]
     errs = [e for p in parts.values() for e in p.get("errors") or []]
     if errs:
@@ -676,8 +690,8 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
                  parts, groups={k: (contacts.get(k) or {}).get("group") for k in parts},
                  title=f"{title}: hula ring wear, unwrapped")
         save("parts", wearmaps.footprint_maps, parts,
-             title=f"{title}: nozzle, stop and seal wear (each junction's worn volume over its "
-                   "footprint)")
+             title=f"{title}: nozzle, stop and seal wear, deposited where the contacts were "
+                   "(peaks are local depths)")
     if volumes:
         save("bars", plots.finger_bars,
              volumes, {k: (contacts.get(k) or {}).get("group") for k in volumes},

@@ -239,13 +239,17 @@ def ring_spread(fingers: list[tuple[str, dict]]) -> str:
     max), how many slide mostly around the ring or along the axis, how many stay stuck."""
     parts = [m["part"] for _, m in fingers]
     worn = [p for p in parts if p["volume_m3"] > 0]
+    # slip caught in the samples (the engine counts every step: a finger can slip between)
+    seen = [p for p in worn if p.get("rms_slip_m_s", 0.0) > 0]
     loads = [p.get("mean_load_n") for p in parts if p.get("mean_load_n") is not None]
-    around = sum(1 for p in worn if abs(p["slip_direction_uv"][0]) >= abs(p["slip_direction_uv"][1]))
+    around = sum(1 for p in seen if abs(p["slip_direction_uv"][0]) >= abs(p["slip_direction_uv"][1]))
     text = f"{len(worn)} of {len(parts)} fingers wear"
     if worn:
         vols = [1e9 * p["volume_m3"] for p in worn]
         text += (f" ({fmt(min(vols))} to {fmt(max(vols))} mm³; sliding {around} around the "
-                 f"ring, {len(worn) - around} along the axis)")
+                 f"ring, {len(seen) - around} along the axis"
+                 + (f", {len(worn) - len(seen)} with no slip in the samples" if len(seen)
+                    < len(worn) else "") + ")")
     if len(worn) < len(parts):
         text += f"; {len(parts) - len(worn)} stuck (no slip: no Archard wear, grey: elastic rubbing)"
     if loads:

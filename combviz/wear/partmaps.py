@@ -478,6 +478,10 @@ def _part(design, spec, comp, cname, jn, j, mapped, samples, surf, m, t_s, servi
         "rms_rubbing_m_s": float(np.sqrt(np.mean(np.sum(rub_uv**2, axis=1)))) if len(rub_uv)
         else 0.0,
         "mean_load_n": float(j["mean_load_n"]),
+        # the map's time resolution: the recorded samples of the window (run.sample_rate_hz),
+        # their wear scaled to the engine's every-step volume
+        "samples": int(len(t_s)),
+        "sample_interval_s": float(np.median(np.diff(t_s))) if len(t_s) > 1 else None,
         "mean_rubbing_velocity_m_s": j["mean_rubbing_velocity_m_s"],
     }
     if spec["kind"] == "crown":

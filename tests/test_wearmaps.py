@@ -509,7 +509,11 @@ def test_nozzle_map_is_where_the_spheres_touch_and_says_it_is_local(ms9e):
     worn_v = v[m["depth_m"].sum(0) > 0]
     assert worn_v.max() - worn_v.min() == pytest.approx(0.5 * IN, abs=2 * dv)
     wall = p["part_size_m"]
-    assert p["local_peak_depth_m"] > wall and p["locally_through"]
+    assert p["raw_peak_depth_m"] > wall and p["locally_through"]
+    # never a depth beyond the part in what is shown (issue 21): the local peak is the wall
+    assert p["local_peak_depth_m"] == pytest.approx(wall, rel=1e-12)
+    assert f"{1e3 * p['raw_peak_depth_m']:.4g} mm" not in p["shows"]
+    assert "locally worn through" in p["shows"]
     assert m["max_depth_m"] == pytest.approx(wall, rel=1e-12)  # drawn clipped at the wall
     assert not p["errors"]  # the table's V / A is inside the wall
     assert "not the table's depth" in p["shows"]

@@ -572,8 +572,8 @@ def _part_maps_lines(wear_maps: dict | None, written: dict) -> list[str]:
                      "**reached**" if p["limit_reached"] else "not reached",
                      "; ".join(p.get("errors") or []) or "ok"])
     out += ["What each map shows (the deepest finger, the nozzle, stops and seals):", "",
-            md_table(["map", "shows", "map peak (local)", "table depth", "limit", "limit reached", "check"],
-                     rows)]
+            md_table(["map", "shows", "map peak (local)", "table depth", "limit",
+                      "limit reached", "check"], rows)]
     errs = [e for p in parts.values() for e in p.get("errors") or []]
     if errs:
         out += ["**Wear-map errors** (a peak deeper than the part: the wear model does not hold "

@@ -242,7 +242,8 @@ def ring_spread(fingers: list[tuple[str, dict]]) -> str:
     # slip caught in the samples (the engine counts every step: a finger can slip between)
     seen = [p for p in worn if p.get("rms_slip_m_s", 0.0) > 0]
     loads = [p.get("mean_load_n") for p in parts if p.get("mean_load_n") is not None]
-    around = sum(1 for p in seen if abs(p["slip_direction_uv"][0]) >= abs(p["slip_direction_uv"][1]))
+    around = sum(1 for p in seen
+                 if abs(p["slip_direction_uv"][0]) >= abs(p["slip_direction_uv"][1]))
     text = f"{len(worn)} of {len(parts)} fingers wear"
     if worn:
         vols = [1e9 * p["volume_m3"] for p in worn]
@@ -251,7 +252,8 @@ def ring_spread(fingers: list[tuple[str, dict]]) -> str:
                  + (f", {len(worn) - len(seen)} with no slip in the samples" if len(seen)
                     < len(worn) else "") + ")")
     if len(worn) < len(parts):
-        text += f"; {len(parts) - len(worn)} stuck (no slip: no Archard wear, grey: elastic rubbing)"
+        text += (f"; {len(parts) - len(worn)} stuck (no slip: no Archard wear, grey: elastic "
+                 "rubbing)")
     if loads:
         text += f"; loads {fmt(min(loads))} to {fmt(max(loads))} N"
     return text
@@ -431,10 +433,11 @@ def footprint_maps(maps: dict, *, title: str = "") -> Figure | None:
         ax.plot(pts[:, 0], pts[:, 1], "kx", ms=4, mew=0.8)
         peak = 1e3 * float(p.get("local_peak_depth_m", p.get("peak_depth_m", 0.0)))
         table = 1e3 * p["uniform_depth_m"]
-        line1 = f"{k}: local peak {_mm_in(peak)}"
-        if p.get("locally_through"):  # drawn clipped at the part
-            line1 += (f", through the {fmt(1e3 * p['part_size_m'])} mm part (drawn clipped: "
-                      "the model's contact does not move as the part wears)")
+        if p.get("locally_through"):  # drawn clipped at the part, never deeper
+            line1 = (f"{k}: locally worn through the {fmt(1e3 * p['part_size_m'])} mm part "
+                     "(drawn clipped: the model's contact does not move as the part wears)")
+        else:
+            line1 = f"{k}: local peak {_mm_in(peak)}"
         line2 = f"table (V / A over the land) {fmt(table)} mm"
         if lim:
             line2 += f", limit {fmt(1e3 * lim)} mm" + (" — past it" if p["limit_reached"]

@@ -576,15 +576,21 @@ def _footprint(spec, comp, u, v, p, volume, table, *, design=None, mapped=(), sa
     cell = (float(u[1] - u[0]) if u.size > 1 else 1.0) * (float(v[1] - v[0]) if v.size > 1
                                                           else 1.0)
     local = float(depth.max()) if depth.size else 0.0
+    # never a depth beyond the part (issue 21): locally through it, the peak is the part
+    through = part_size is not None and local >= part_size
+    if through:
+        local = float(part_size)
     head = (f"{p['junction']}: the worn volume ({1e9 * volume:.4g} mm³ after "
             f"{p['service_hours']:,.0f} h)")
     if mapped_vol <= 0:
         shows = (head + ": no Archard wear on this face (it never slid in the steady window); "
                  "nothing to map")
     else:
+        peak = (f"locally worn through the {_fmt(to_mm(part_size), nd=4)} part (drawn clipped)"
+                if through else f"local peak {_fmt(to_mm(local), nd=4)}")
         shows = (head + " deposited where the contact was over the steady window (path x "
-                 f"load x slip, {len(mapped)} contact{'s' * (len(mapped) != 1)}); local peak "
-                 f"{_fmt(to_mm(local), nd=4)}, not the table's depth (the study's reading, V / A "
+                 f"load x slip, {len(mapped)} contact{'s' * (len(mapped) != 1)}); {peak}, "
+                 "not the table's depth (the study's reading, V / A "
                  f"over the {_fmt(to_mm(fu), nd=4)} × {_fmt(to_mm(fv), nd=4)} footprint: "
                  f"{_fmt(to_mm(min(depth_m, part_size) if part_size else depth_m), nd=4)})")
     return {

@@ -240,7 +240,7 @@ def contact_patches(design, spec: dict, mapped: list[dict], samples: dict, surf:
             elif hz is not None:
                 p["offsets_m"][ax] = (-hz[i], hz[i])
                 p["profile"][ax] = "hertz"
-                p["source"][ax] = (f"Hertz semi-axis {1e6 * hz[i]:.3g} µm at the mean load "
+                p["source"][ax] = (f"Hertz semi-axis {1e3 * hz[i]:.3g} mm at the mean load "
                                    f"{r['mean_load_n']:.4g} N")
             else:
                 p["offsets_m"][ax] = (-0.5 * foot[ax], 0.5 * foot[ax])

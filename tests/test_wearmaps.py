@@ -452,43 +452,54 @@ def test_footprint_map_follows_the_contact_path():
 
 
 def test_seal_map_each_sub_contact_holds_its_own_archard_volume(ms9e):
-    """The floating seal's edge is a line of sub-contacts: each tiles its share of the
+    """The floating seal's edge is a line of sub-contacts: each stands for 1/n of the
     reference's 7.5 in land, 0.2 in wide, and holds its own K L V_slip t / (3 H) (engine
-    accumulators); the whole map holds the junction's volume.  The peak is local and differs
-    from the table's V / A wherever the sub-contacts' loads and slips differ."""
-    ls, res, w = ms9e
+    accumulators); the whole map holds the junction's volume.  The MS9E's sub-contacts load
+    alike (the model has no tilt along the edge), so one of them is planted here with twice
+    its load (its series and the engine's sums): its share of the edge must be twice as deep."""
+    import copy
+
+    from combviz.wear import analyse
+
+    ls, res0, _ = ms9e
+    res = copy.deepcopy(res0)
+    i = res.contact_index("inner_seal_tp_1")
+    res.contacts[:, i, K.CO_FN] *= 2.0
+    for a in (K.AC_FN, K.AC_FNV, K.AC_FNS):
+        res.acc[i, a] *= 2.0
+    w = analyse(res)
     d = res.design
     for key, jn in (("inner_seal_tp_face", "inner_seal_tp"), ("outer_seal_tp_face",
                                                                "outer_seal_tp")):
         m, p = w.maps[key], w.maps[key]["part"]
         names = sorted(m["contacts"])
-        vols = {}
-        for n in names:
-            r = w.contact(n)
-            vols[n] = _engine_volume(res, n, d.contacts[n].wear.k, r["hardness_pa"])
+        vols = {n: _engine_volume(res, n, d.contacts[n].wear.k, w.contact(n)["hardness_pa"])
+                for n in names}
         du = m["size_m"][0] / m["cells"][0]
         dv = m["size_m"][1] / m["cells"][1]
         assert m["depth_m"].sum() * du * dv == pytest.approx(sum(vols.values()), rel=1e-9)
         assert sum(vols.values()) == pytest.approx(
             w.junctions[jn]["wear_volume_mm3"] * 1e-9, rel=1e-9)
-        # the tiles: Voronoi cells of the sub-contacts along the edge, within the 7.5 in land
+        # the tiles: equal thirds of the 7.5 in land, in the sub-contacts' order along the edge
         u = np.asarray(m["u_m"])
         v = np.asarray(m["v_m"])
         pos = np.array([w.contact(n)["position_u_m"] for n in names])
         order = np.argsort(pos)
-        edges = [-3.75 * IN] + [0.5 * (pos[order][i] + pos[order][i + 1])
-                                for i in range(len(pos) - 1)] + [3.75 * IN]
+        land = 7.5 * IN
+        edges = [-0.5 * land + land * k / len(names) for k in range(len(names) + 1)]
         col = m["depth_m"].sum(1) * du * dv
-        for k, i in enumerate(order):
+        for k, j in enumerate(order):
             inside = (u > edges[k] + du) & (u < edges[k + 1] - du)  # away from the boundaries
             share = col[inside].sum()
             interior = inside.sum() * du / (edges[k + 1] - edges[k])
-            assert share == pytest.approx(vols[names[i]] * interior, rel=1e-6), (key, names[i])
+            assert share == pytest.approx(vols[names[j]] * interior, rel=1e-6), (key, names[j])
         # 0.2 in across the edge, centred on the contacts
         across = v[m["depth_m"].sum(0) > 0]
         assert across.max() - across.min() == pytest.approx(0.2 * IN, abs=2 * dv)
         assert p["uniform_depth_m"] == pytest.approx(w.junctions[jn]["wear_depth_mm"] * 1e-3,
                                                      rel=1e-12)
+    vi = {n: w.contact(n)["wear_volume_mm3"] for n in ("inner_seal_tp_1", "inner_seal_tp_2")}
+    assert vi["inner_seal_tp_1"] == pytest.approx(2 * vi["inner_seal_tp_2"], rel=1e-3)
 
 
 def test_nozzle_map_is_where_the_spheres_touch_and_says_it_is_local(ms9e):
@@ -544,6 +555,24 @@ def test_ring_scars_follow_each_fingers_own_slip(ms9e):
     arrows = [a for ax in fig.axes[:2] for a in ax.patches if isinstance(a, FancyArrowPatch)]
     black = [a for a in arrows if tuple(a.get_edgecolor()[:3]) == (0.0, 0.0, 0.0)]
     assert len(black) == len(sampled)
+    # each black arrow sits on its finger, along its slip, as long as its rms slip speed
+    bore_mm = 1e3 * next(iter(crowns.values()))["part"]["bore_radius_m"]
+    deg_per_mm = 180.0 / (math.pi * bore_mm)
+    by_angle = {round(crowns[k]["part"]["angle_deg"], 3): k for k in sampled}
+    lengths = {}
+    for a in black:
+        (x0, y0), (x1, y1) = a._posA_posB
+        k = by_angle[round(0.5 * (x0 + x1), 3)]
+        f = w.fingers[k]
+        du, dv = (x1 - x0) / deg_per_mm, y1 - y0
+        axial = f["rms_slip_axial_m_s"] > f["rms_slip_circumferential_m_s"]
+        assert (abs(dv) > abs(du)) == axial, k
+        lengths[k] = math.hypot(du, dv)
+    rms = {k: math.hypot(w.fingers[k]["rms_slip_axial_m_s"],
+                         w.fingers[k]["rms_slip_circumferential_m_s"]) for k in lengths}
+    fastest = max(rms, key=rms.get)
+    for k in lengths:
+        assert lengths[k] / lengths[fastest] == pytest.approx(rms[k] / rms[fastest], rel=0.02), k
     n_axial = sum(1 for k in sampled if w.fingers[k]["rms_slip_axial_m_s"]
                   > w.fingers[k]["rms_slip_circumferential_m_s"])
     label = fig.axes[1].get_xlabel()

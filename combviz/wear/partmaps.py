@@ -184,15 +184,15 @@ def contact_hertz_axes(design, contact, load_n: float, surf: Surface) -> tuple |
 
 def _tiles(pos: np.ndarray, centre: float, land: float) -> list[tuple[float, float]]:
     """The share of a land [centre - land/2, centre + land/2] each of the points ``pos``
-    (along one axis) carries: its Voronoi cell on the line, clipped to the land."""
-    order = np.argsort(pos)
-    lo_land, hi_land = centre - 0.5 * land, centre + 0.5 * land
-    out: list[tuple[float, float]] = [(0.0, 0.0)] * len(pos)
-    ps = pos[order]
+    (along one axis: the sub-contacts of a line contact) carries: equal shares in their order
+    along the line (each sub-contact stands for 1/n of the line), so that the depth along the
+    land follows each sub-contact's own wear and not the spacing of the discretization."""
+    order = np.argsort(pos, kind="stable")
+    n = len(pos)
+    lo_land = centre - 0.5 * land
+    out: list[tuple[float, float]] = [(0.0, 0.0)] * n
     for k, i in enumerate(order):
-        lo = lo_land if k == 0 else 0.5 * (ps[k - 1] + ps[k])
-        hi = hi_land if k == len(ps) - 1 else 0.5 * (ps[k] + ps[k + 1])
-        out[i] = (max(lo, lo_land), min(hi, hi_land))
+        out[i] = (lo_land + land * k / n, lo_land + land * (k + 1) / n)
     return out
 
 
@@ -206,8 +206,8 @@ def contact_patches(design, spec: dict, mapped: list[dict], samples: dict, surf:
     * the reference's worn width across the land (``spec["worn_width_m"]`` along
       ``spec["worn_width_axis"]``): a box of that width (the nozzle's 12.7 mm, the seals' 0.2 in);
     * a line of sub-contacts tiling the reference's land (``spec["tile_axis"]``: the seal's
-      edge, the nozzle's two spheres along its axis): each carries its Voronoi share of the land
-      (``footprint_u_m`` / ``footprint_v_m``), a box;
+      edge, the nozzle's two spheres along its axis): each carries an equal share of the land
+      (``footprint_u_m`` / ``footprint_v_m``) in its order along the line, a box;
     * else the contact's Hertz semi-axis at its mean load (``contact_hertz_axes``);
     * else (no materials) the footprint's side, a box, said so.
 
@@ -230,8 +230,9 @@ def contact_patches(design, spec: dict, mapped: list[dict], samples: dict, surf:
                 lo, hi = tiles[ax][k]
                 p["offsets_m"][ax] = (lo - pos[ax][k], hi - pos[ax][k])
                 p["profile"][ax] = "box"
-                p["source"][ax] = (f"its share of the reference's {1e3 * foot[ax]:.4g} mm land "
-                                   f"({len(mapped)} sub-contacts along {ax})")
+                p["source"][ax] = (f"its 1/{len(mapped)} of the reference's "
+                                   f"{1e3 * foot[ax]:.4g} mm land ({len(mapped)} sub-contacts "
+                                   f"along {ax})")
             elif ax == width_axis and spec.get("worn_width_m"):
                 w = float(spec["worn_width_m"])
                 p["offsets_m"][ax] = (-0.5 * w, 0.5 * w)

@@ -444,6 +444,13 @@ def footprint_maps(maps: dict, *, title: str = "") -> Figure | None:
                                                         else "")
         line3 = (f"rubbing {p['rubbing']}, stroke {fmt(1e6 * p['rubbing_stroke_m'])} µm; "
                  f"contact path {fmt(1e6 * p['path_stroke_m'])} µm")
+        vols = [q["volume_m3"] for q in p.get("patches") or []]
+        if len(vols) > 1 and max(vols) > 0:  # do its sub-contacts differ?
+            spread = (max(vols) - min(vols)) / max(vols)
+            line2 += (f"; its {len(vols)} contacts wear " + ("alike" if spread < 0.01 else
+                      f"{fmt(1e9 * min(vols))} to {fmt(1e9 * max(vols))} mm³")
+                      + " (spread " + ("< 0.01 %)" if spread < 1e-4 else
+                                       f"{100 * spread:.2g} %)"))
         ax.set_title("\n".join(textwrap.wrap(line1, 95) + [line2, line3]), fontsize=7.5)
         if p.get("errors"):
             ax.text(0.5, 0.5, "ERROR: the table's depth is through the part",

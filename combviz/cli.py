@@ -310,6 +310,7 @@ def _run_session(path: str, out: Path, *, quiet: bool, folder: str,
 def cmd_compare(args) -> int:
     from combviz.outdir import check_dir, clean_debris, default_dir, safe_name
     from combviz.report import write_comparison
+    from combviz.report.study_reports import write_compare_report
     from combviz.run_report import report_summary
     from combviz.spec.load import load_session
 
@@ -349,6 +350,8 @@ def cmd_compare(args) -> int:
                   file=sys.stderr)
     md, csv_path = write_comparison(out, a=a, b=b, name_a=sa.design.name or sa.name,
                                     name_b=sb.design.name or sb.name, ensemble=block)
+    write_compare_report(out, a=a, b=b, name_a=sa.design.name or sa.name,  # report.md, .html
+                         name_b=sb.design.name or sb.name, ensemble=block)
     print(f"wrote {md} and {csv_path} (runs in {out}/{fa}/, {out}/{fb}/)")
     for name, s in ((sa.design.name, a), (sb.design.name, b)):
         ih = s.get("inspection_interval_h")

@@ -319,7 +319,7 @@ def write_outputs(res: Results, out_dir: Path, *, session_name: str = "", design
             from combviz.wear import write_maps
 
             atomic_write(tmp / "wear_maps.npz", lambda p: write_maps(wear, Path(p)))
-        if wear is not None and "report" in outputs:
+        if window and "report" in outputs:  # every design (its own: the generic sections)
             from combviz.run_report import write_run_report
 
             write_run_report(tmp, res, wear, summ)

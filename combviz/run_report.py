@@ -70,12 +70,15 @@ def bodies_table(design) -> list[dict]:
 
 
 def write_run_report(out_dir: Path, res, wear, summary: dict) -> Path | None:
-    """report.md + PNGs for a run whose design has hula fingers (finger_NN contacts)."""
+    """report.md + report.html + PNGs of a run: the combustor sections for a design with hula
+    fingers (finger_NN contacts), the generic ones for any other design (``wear`` None: a
+    design without wear specs)."""
     from combviz.report import write_report
 
-    fingers = [r for r in wear.contacts if r["contact"].startswith("finger_")]
+    fingers = [r for r in (wear.contacts if wear is not None else [])
+               if r["contact"].startswith("finger_")]
     if not fingers:
-        return None
+        return write_design_report(out_dir, res, wear, summary)
     volumes = {r["contact"]: float(r.get("wear_volume_mm3") or 0.0) for r in fingers}
     worst = max(volumes, key=volumes.get)
     worst_map = None
@@ -93,6 +96,38 @@ def write_run_report(out_dir: Path, res, wear, summary: dict) -> Path | None:
     return write_report(out_dir, summary=report_summary(summary, res.design),
                         finger_volumes_mm3=volumes, worst_finger=worst, worst_map=worst_map,
                         finger1_series=series, title=title, wear_maps=wear.maps)
+
+
+def write_design_report(out_dir: Path, res, wear, summary: dict) -> Path:
+    """The generic report of a design of one's own (no hula fingers): what ran, the installed
+    state when there is one, bodies, the group table (load, slip velocity, L·V, depth, limit,
+    hours), the components and what sets the interval, the wear maps the design has (the
+    deepest contact's), the load and rubbing velocity of the contact that wears most (of the
+    most loaded one when nothing wears), the assumptions and the warnings.  Without wear specs
+    no figure is drawn (nothing to map; the report stays text, and cheap)."""
+    from combviz.report import write_report
+
+    worst, worst_map, series, map_contact = None, None, None, None
+    if wear is not None and not wear.empty:
+        vols = {r["contact"]: float(r.get("wear_volume_mm3") or 0.0) for r in wear.contacts}
+        worst = max(vols, key=vols.get) if vols else None
+        maps = {k: m for k, m in wear.maps.items() if not m.get("part") and np.size(m["depth_m"])}
+        if maps:  # the deepest map the design has, named by the contact on it that wears most
+            key = max(maps, key=lambda k: float(np.nanmax(maps[k]["depth_m"])))
+            worst_map = dict(maps[key])
+            on = [c for c in worst_map.get("contacts") or [] if c in vols] or [key]
+            map_contact = max(on, key=lambda c: vols.get(c, 0.0))
+        if worst in res.contact_names:
+            i = res.contact_index(worst)
+            series = {"t_s": res.t_s, "load_n": res.load_n[:, i], "name": worst,
+                      "rubbing_velocity_m_s": np.linalg.norm(res.rubbing_velocity_m_s[:, i],
+                                                             axis=1)}
+    title = f"{res.design.name or 'combviz'} - {summary.get('session', '')}"
+    return write_report(out_dir, summary=report_summary(summary, res.design),
+                        finger_volumes_mm3={}, worst_finger=map_contact or worst or "",
+                        worst_map=worst_map,
+                        finger1_series=series, title=title,
+                        wear_maps=wear.maps if wear is not None else None)
 
 
 # --------------------------------------------------------------------------- assumptions

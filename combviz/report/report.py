@@ -44,6 +44,13 @@ PART_FIGURES = {
     "ring": "hula_ring_map.png",
     "parts": "part_wear_maps.png",
 }
+# the same figures of a design without hula fingers (the generic report), named for a contact
+CONTACT_FIGURES = {
+    "contour": "worst_contact_map.png",
+    "surface": "worst_contact_surface.png",
+    "series": "worst_contact_timeseries.png",
+    "zoom": "worst_contact_timeseries_zoom.png",
+}
 ZOOM_CYCLES = 5  # the zoom shows the last cycles when the record holds many more
 
 
@@ -456,8 +463,10 @@ def _motion_section(summary: dict) -> list[str]:
             "Each contact's rubbing velocity split exactly into the parts made by the relative "
             "translation (x axial, y lateral, z radial) and rotation (roll, pitch, yaw) of its two "
             "bodies about the centroid of all their contacts; load-weighted mean |part|, mm/s. "
-            "For the hula ring: yaw rubs the side fingers, pitch the top and bottom ones, axial "
-            "translation and roll all of them. The largest part names the motion to change.", "",
+            + ("For the hula ring: yaw rubs the side fingers, pitch the top and bottom ones, "
+               "axial translation and roll all of them. " if any(str(g).startswith("hula")
+                                                                for g in rm) else "")
+            + "The largest part names the motion to change.", "",
             md_table(["group", "bodies", "axial x", "lateral y", "radial z", "roll", "pitch", "yaw",
                       "largest"], rows), ""]
 
@@ -574,7 +583,8 @@ def _map_section(summary: dict, worst: str, worst_map, written: dict,
     v = np.asarray(worst_map["v_m"], dtype=float)
     service = number((summary.get("settings") or {}).get("service_hours"))
     dmax_mm = float(np.nanmax(d)) * 1e3 if np.isfinite(d).any() else None
-    out = [f"## Wear map of the worst finger (`{worst}`)", ""]
+    noun = "finger" if str(worst).startswith("finger_") else "contact"  # a design of one's own
+    out = [f"## Wear map of the worst {noun} (`{worst}`)", ""]
     txt = (f"Map {fmt((u.max() - u.min()) * 1e3)} × {fmt((v.max() - v.min()) * 1e3)} mm "
            f"({u.size} × {v.size} points)" if u.size and v.size else "Empty map")
     if dmax_mm is not None:
@@ -647,6 +657,8 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     written: dict[str, str] = {}
 
     names = {**FIGURES, **PART_FIGURES}
+    if not volumes:  # a design of one's own: its worst contact, not a finger
+        names.update(CONTACT_FIGURES)
 
     jobs: list[tuple[str, tuple]] = []
 
@@ -709,7 +721,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     lines += _components_section(summary)
     lines += _ensemble_section(summary)
     lines += _motion_section(summary)
-    lines += _finger_section(summary, volumes, worst_finger, written)
+    lines += _finger_section(summary, volumes, worst_finger, written) if volumes else []
     lines += _map_section(summary, worst_finger, worst_map, written, wear_maps)
     win = (number(settings.get("window_start_s")), number(settings.get("window_end_s")))
     lines += _series_section(finger1_series, written, None if None in win else win)

@@ -294,5 +294,8 @@ def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | 
                        title=f"{session_path.stem}: wear of every component that can set the "
                              "inspection interval, around the ring")
         atomic_save_figure(fig, out / "can_ring.png")
+    from combviz.report.study_reports import write_cans_report
+
+    write_cans_report(out, report, records)  # report.md, report.html
     report["stats"] = stats
     return report

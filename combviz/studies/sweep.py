@@ -173,6 +173,9 @@ def run_sweep(study_path: str | Path, out_dir: str | Path | None = None, *,
         "effects": eff,
     }
     write_json(report, out / "sweep.json")
+    from combviz.report.study_reports import write_sweep_report
+
+    write_sweep_report(out, report, records)  # report.md, report.html
     report["out"] = str(out)
     report["stats"] = stats
     return report

@@ -101,7 +101,8 @@ def run_uq(study_path: str | Path, out_dir: str | Path | None = None, *,
         "computed": stats.done, "skipped": stats.skipped, "interrupted": stats.interrupted,
         "lost": stats.lost,
         "wall_s": stats.wall_s,
-        "parameters": {p.name: {"keys": list(p.keys), "distribution": p.distribution,
+        "parameters": {p.name: {"keys": list(p.keys), "unit": p.unit,
+                                "distribution": p.distribution,
                                 "mean": p.mean, "std": p.std, "min": p.lo, "max": p.hi,
                                 "mode": p.mode, "deviation": p.deviation, "session_value": p.base}
                        for p in study.parameters},
@@ -122,5 +123,8 @@ def run_uq(study_path: str | Path, out_dir: str | Path | None = None, *,
         fig = histograms(panels, interval_h=I,
                          title=f"{study.name}: hours to wear limit over {len(ok)} samples")
         atomic_save_figure(fig, out / "uq_hist.png")
+    from combviz.report.study_reports import write_uq_report
+
+    write_uq_report(out, summary, records)  # report.md, report.html
     summary["out"] = str(out)
     return summary

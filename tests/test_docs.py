@@ -209,6 +209,10 @@ def test_tutorial_check_and_runs(tmp_path, capsys):
         assert math.isfinite(f["interval"]) and f["interval"] > 0
         assert f["interval"] == pytest.approx(summ["inspection_interval_h"], abs=0.5)
         assert f["set_by"] in ("foot", "pad")
+        # its report (a design of one's own: the generic sections), as the page says
+        report = (tmp_path / name / "report.md").read_text(encoding="utf-8")
+        assert f"{round(summ['inspection_interval_h']):,d} h" in report.split("\n\n")[1]
+        assert (tmp_path / name / "report.html").is_file()
     # what the page says about them: the pad carries the press and the weight, the heavier
     # press loads the pad more, slides it less and shortens the interval
     g = 9.80665

@@ -19,6 +19,7 @@ import pytest
 import tomli_w
 
 from combviz.cli import main
+from test_reports_everywhere import check_report, hours, md_table, opening
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINE = REPO / "sessions" / "ms9e_baseline.toml"
@@ -296,6 +297,22 @@ def test_cans_cover_the_ring_with_gravity_turning(tmp_path, cluster, capsys):
     printed = capsys.readouterr().out
     assert "most hula wear at cans" in printed
     assert "stops mm" in printed  # every component that can set the interval is printed
+    # report.md / report.html (issue 22): every can's row is that can's (cans.csv), the
+    # verdict line the can with the shortest interval, the ring figure embedded
+    md, html = check_report(out)
+    table = {int(r["can"]): r for r in md_table(md, "can")}
+    assert sorted(table) == list(range(1, 15))
+    for r in rows:
+        k = int(r["position"])
+        assert table[k]["computed inspection interval"] == hours(float(r["inspection_interval_h"]))
+        assert table[k]["set by"] == r["interval_set_by"]
+        assert table[k]["fuel nozzle: life"].startswith(hours(float(r["nozzle_life_h"])))
+        assert table[k]["hula seal (worst finger): severity"] == r["hula_severity"]
+        assert table[k]["floating seal: severity"] == r["floating_seal_severity"]
+    worst = min(rows, key=lambda r: float(r["inspection_interval_h"]))
+    assert hours(float(worst["inspection_interval_h"])) in opening(md)
+    assert f"can {worst['position']}**" in opening(md)
+    assert "![" in md and "can_ring.png" in md and html.count("data:image/png;base64,") == 1
 
 
 def test_optimize_writes_the_best_session_and_resumes(tmp_path, cluster):
@@ -363,6 +380,15 @@ def test_uq_gives_probabilities_of_exceeding_each_limit(tmp_path, cluster):
         "overrides"]["misalignment.fuel_nozzle_offset_m.1"]
     assert all(abs(o - calibrated) < 1.5e-4 for o in offs)  # drawn about the calibrated value
     assert (tmp_path / "out" / "uq_hist.png").stat().st_size > 0
+    # report.md / report.html (issue 22): each component's row is its own (uq.json)
+    md, _ = check_report(tmp_path / "out")
+    table = {r[""].strip("`*"): r for r in md_table(md, "")}
+    saved = json.loads((tmp_path / "out" / "uq.json").read_text())
+    for c, d in [*saved["components"].items(),
+                 ("inspection interval (first limit)", saved["inspection_interval"])]:
+        assert table[c]["P(limit < 8,000 h)"] == f"{d['p_exceed']:.3f}", c
+        assert table[c]["P50"] == (hours(d["p50_h"]) if d["p50_h"] is not None else "—"), c
+    assert hours(saved["inspection_interval"]["p50_h"]) in opening(md)
 
 
 def test_uq_probability_known_answers():
@@ -399,6 +425,21 @@ def test_sweep_on_a_local_cluster_from_the_command_line(tmp_path, capsys):
         assert (out / f).exists(), f
     rep = json.loads((out / "sweep.json").read_text())
     assert {e["parameter"] for e in rep["effects"]} == {"hula.lost_preload_n"}
+    # report.md / report.html (issue 22): each point's row is its own (sweep.csv); the
+    # verdict line the point with the longest interval
+    import csv
+
+    md, _ = check_report(out)
+    table = {r["point"].strip("`"): r for r in md_table(md, "point")}
+    rows = list(csv.DictReader((out / "sweep.csv").read_text().splitlines()))
+    assert set(table) == {r["id"] for r in rows}
+    for r in rows:
+        assert table[r["id"]]["inspection interval"] == hours(float(r["inspection_interval_h"]))
+        assert table[r["id"]]["hula.lost_preload_n"].startswith(
+            f"{float(r['hula.lost_preload_n']):.2f} N")
+    best = max(rows, key=lambda r: float(r["inspection_interval_h"]))
+    assert hours(float(best["inspection_interval_h"])) in opening(md) and best["id"] in opening(md)
+    assert "tornado.png" in md
 
 
 # ------------------------------------------------------------------------- bad study files

@@ -155,7 +155,7 @@ def write_cans_report(out_dir: Path, report: dict, records: list[dict]) -> Path:
     service = number(report.get("service_hours"))
     head = ["can", "clock"]
     for _, label in _CAN_PARTS:
-        head += [f"{label}: life", "severity"]
+        head += [f"{label}: life", f"{label}: severity"]
     head += ["computed inspection interval", "set by", "rank"]
     rank = {r["position"]: k + 1 for k, r in enumerate(
         sorted(timed, key=lambda r: r["inspection_interval_h"]))}

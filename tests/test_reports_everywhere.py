@@ -204,5 +204,5 @@ def test_cans_report_rows_follow_their_can_and_flags_name_the_can(tmp_path):
     assert "failed: diverged at 0.1 s" in table[4]["hula seal (worst finger): life"]
     assert hours(4000.0) in opening(md) and "can 3" in opening(md)
     flags = md[md.index("## Validity"):md.index("## Every can")]
-    assert "can 2: not steady" in flags and "can 4 failed: diverged" in flags
+    assert "**can 2**: not steady" in flags and "**can 4 failed**: diverged" in flags
     assert "can 1" not in flags and "can 3" not in flags

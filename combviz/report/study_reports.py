@@ -95,7 +95,7 @@ def _flag_lines(flags: list[str]) -> list[str]:
     if not flags:
         return ["## Validity", "", "No warnings: every result is steady, within its time step, "
                 "and no part is worn through.", ""]
-    return ["## Validity", "", *[f"- **{f}**" for f in flags], ""]
+    return ["## Validity", "", *[f"- {f}" for f in flags], ""]
 
 
 def _write(out_dir: Path, title: str, lines: list[str]) -> Path:
@@ -144,13 +144,13 @@ def write_cans_report(out_dir: Path, report: dict, records: list[dict]) -> Path:
                   f"{report.get('cans')}.", ""]
     else:
         lines += [_verdict_line({}) + " (at no can)", ""]
-    flags = [f"can {r['position']} failed: {r['error']}" for r in rows if r.get("error")]
+    flags = [f"**can {r['position']} failed**: {r['error']}" for r in rows if r.get("error")]
     for pos in sorted(p for p in by_pos if p is not None):
         mine = [] if by_pos[pos].get("error") else _flags(point_summary(by_pos[pos]))
         if mine:
-            flags.append(f"can {pos}: " + "; ".join(mine))
+            flags.append(f"**can {pos}**: " + "; ".join(mine))
     if report.get("interrupted"):
-        flags.insert(0, "interrupted: not every can was computed (rerun with --resume)")
+        flags.insert(0, "**interrupted**: not every can was computed (rerun with --resume)")
     lines += _flag_lines(flags)
     service = number(report.get("service_hours"))
     head = ["can", "clock"]
@@ -230,7 +230,8 @@ def write_compare_report(out_dir: Path, *, a: dict, b: dict, name_a: str, name_b
     if ensemble:
         body += "\n" + "\n".join(ensemble_markdown(rows, ensemble))
     lines = [f"A = {name_a}: {_verdict_line(a)} B = {name_b}: {_verdict_line(b)}", ""]
-    flags = [f"{name_a} (A): {f}" for f in _flags(a)] + [f"{name_b} (B): {f}" for f in _flags(b)]
+    flags = ([f"**{name_a} (A)**: {f}" for f in _flags(a)]
+             + [f"**{name_b} (B)**: {f}" for f in _flags(b)])
     lines += _flag_lines(flags)
     lines += [body.split("\n", 1)[1] if body.startswith("**Inspection interval") else body, ""]
     lines += _group_pair_lines(a, b, name_a, name_b)
@@ -294,11 +295,11 @@ def _study_flags(records: list[dict]) -> list[str]:
     for rec in records:
         r = rec.get("result") or {}
         if r.get("error"):
-            flags.append(f"point {rec.get('id')} failed: {r['error']}")
+            flags.append(f"**point {rec.get('id')} failed**: {r['error']}")
             continue
         mine = _flags(point_summary(r))
         if mine:
-            flags.append(f"point {rec.get('id')}: " + "; ".join(mine))
+            flags.append(f"**point {rec.get('id')}**: " + "; ".join(mine))
     return flags
 
 
@@ -321,7 +322,7 @@ def write_sweep_report(out_dir: Path, report: dict, records: list[dict]) -> Path
         lines += [_verdict_line({}), ""]
     flags = _study_flags(records)
     if report.get("interrupted"):
-        flags.insert(0, "interrupted: not every point was computed (rerun with --resume)")
+        flags.insert(0, "**interrupted**: not every point was computed (rerun with --resume)")
     lines += _flag_lines(flags)
     lines += _points_table(records, params)
     eff = sorted((e for e in report.get("effects") or [] if number(e.get("change_pct"))
@@ -420,7 +421,7 @@ def write_uq_report(out_dir: Path, summary: dict, records: list[dict]) -> Path:
              + (DASH if p is None else f"{p:.3f}") + ".", ""]
     flags = _study_flags(records)
     if summary.get("interrupted"):
-        flags.insert(0, "interrupted: not every sample was computed (rerun with --resume)")
+        flags.insert(0, "**interrupted**: not every sample was computed (rerun with --resume)")
     lines += _flag_lines(flags)
 
     def row(name, d):

@@ -19,7 +19,7 @@ import pytest
 import tomli_w
 
 from combviz.cli import main
-from test_reports_everywhere import check_report, hours, md_table, opening
+from test_reports_everywhere import check_report, first_number, hours, md_table, opening
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINE = REPO / "sessions" / "ms9e_baseline.toml"
@@ -335,6 +335,16 @@ def test_optimize_writes_the_best_session_and_resumes(tmp_path, cluster):
     assert sess.session.overrides["stops.x_m"] == pytest.approx(best["params"]["stops.x_m"])
     assert "hula.lost_preload_n" in sess.session.overrides  # the baseline's calibration kept
     assert (out / "convergence.png").exists() and (out / "optimize.parquet").exists()
+    # report.md / report.html (issue 22): the baseline and the best as optimize.json has them
+    md, _ = check_report(out)
+    table = {r[""]: r for r in md_table(md, "")}
+    objective = next(v for k, v in table.items() if k.startswith("objective"))
+    assert first_number(objective["best"]) == pytest.approx(best["objective"], rel=1e-3)
+    assert first_number(objective["baseline"]) == pytest.approx(rep["baseline"]["objective"],
+                                                                rel=1e-3)
+    assert table["inspection interval"]["best"] == hours(best["inspection_interval_h"])
+    assert hours(best["inspection_interval_h"]) in opening(md) and best["id"] in opening(md)
+    assert "convergence.png" in md
     again = run_optimize(study, out, scheduler=cluster.address, quiet=True, resume=True)
     assert again["computed"] == 0 and again["best"]["params"] == best["params"]
 

@@ -449,3 +449,62 @@ def write_uq_report(out_dir: Path, summary: dict, records: list[dict]) -> Path:
     lines += _study_settings({**summary, "design": "mc"}, summary.get("parameters") or {})
     return _write(out_dir, f"Tolerance Monte Carlo {Path(str(summary.get('study'))).stem} "
                            f"({summary.get('samples')} samples)", lines)
+
+
+def write_optimize_report(out_dir: Path, report: dict, records: list[dict]) -> Path:
+    """The optimizer's report: the best design's verdict, the warnings of the baseline, the
+    best design and every evaluation (counted), the baseline against the best (objective,
+    interval, what sets it, parameters, constraints), the convergence figure and the
+    settings.  ``report``: optimize.json's content; ``records``: its evaluations."""
+    best, base = report.get("best"), report.get("baseline") or {}
+    obj = report.get("objective") or {}
+    by_id = {rec.get("id"): rec for rec in records}
+    params = list(((best or {}).get("params") or base.get("params") or {}))
+    if best is not None:
+        imp = number(best.get("improvement_pct"))
+        lines = [_verdict_line(point_summary((by_id.get(best["id"]) or {}).get("result") or {}))
+                 + f" The best feasible design of {report.get('evaluations')} evaluated "
+                 f"(point `{best['id']}`): {obj.get('quantity')} = {fmt(best.get('objective'), 4)}"
+                 + ("" if imp is None else f", {imp:+.1f} % against the baseline") + ".", ""]
+    else:
+        lines = [_verdict_line({}) + " No feasible design was found.", ""]
+    flags = []
+    if report.get("interrupted"):
+        flags.append("**interrupted**: the optimizer stopped early (rerun with --resume)")
+    for label, rid in (("best", (best or {}).get("id")),
+                       ("baseline", records[0].get("id") if records else None)):
+        r = (by_id.get(rid) or {}).get("result") or {}
+        mine = _flags(point_summary(r)) if rid and not r.get("error") else []
+        if mine:
+            flags.append(f"**{label}** (`{rid}`): " + "; ".join(mine))
+    others = [rec for rec in records if _flags(point_summary(rec.get("result") or {}))
+              or (rec.get("result") or {}).get("error")]
+    if others:
+        flags.append(f"{len(others)} of {len(records)} evaluations carry a warning or failed "
+                     "(optimize.csv: `error`, `steady`)")
+    lines += _flag_lines(flags)
+    rows = [["objective " + f"({obj.get('sense')} {obj.get('quantity')})",
+             fmt(base.get("objective"), 4), fmt((best or {}).get("objective"), 4)],
+            ["inspection interval", _h(base.get("inspection_interval_h")),
+             _h((best or {}).get("inspection_interval_h"))],
+            ["set by", (base.get("set_by") or {}).get("component") or DASH,
+             ((best or {}).get("set_by") or {}).get("component") or DASH],
+            ["feasible", "yes" if base.get("feasible") else "**no**",
+             "yes" if best is not None else DASH]]
+    rows += [[f"`{k}`", fmt((base.get("params") or {}).get(k), 6),
+              fmt(((best or {}).get("params") or {}).get(k), 6)] for k in params]
+    rows += [[f"constraint {k}", DASH, fmt(v, 4)]
+             for k, v in ((best or {}).get("constraints") or {}).items()]
+    lines += ["## Baseline and best design", "", md_table(["", "baseline", "best"], rows)]
+    if report.get("session_file"):
+        lines += [f"The best design is written as a session: `{report['session_file']}`.", ""]
+    lines += _figure(out_dir, "convergence.png", "Convergence of the optimizer")
+    lines += ["## Settings", "", md_table(["item", "value"], [
+        ["study file", f"`{report.get('study')}`"], ["session", f"`{report.get('session')}`"],
+        ["optimizer", report.get("optimizer")],
+        ["constraints", "; ".join(", ".join(f"{k} {v}" for k, v in c.items() if v is not None)
+                                  for c in report.get("constraints") or []) or DASH],
+        ["evaluations", f"{report.get('computed', 0)} computed, {report.get('skipped', 0)} "
+                        f"resumed, {report.get('failed', 0)} failed"],
+        ["wall time", fmt(report.get("wall_s"), unit="s")]])]
+    return _write(out_dir, f"Optimization {Path(str(report.get('study'))).stem}", lines)

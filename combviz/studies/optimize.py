@@ -258,6 +258,9 @@ def run_optimize(study_path: str | Path, out_dir: str | Path | None = None, *,
         fig = convergence(vals, bests, baseline=base_value, label=f"{obj.quantity} ({obj.sense})",
                           title=f"{study.name}: differential evolution")
         atomic_save_figure(fig, out / "convergence.png")
+    from combviz.report.study_reports import write_optimize_report
+
+    write_optimize_report(out, report, records)  # report.md, report.html
     report["out"] = str(out)
     return report
 

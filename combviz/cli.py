@@ -545,7 +545,7 @@ def cmd_attribute(args) -> int:
     print(f"  inspection interval: A {hours(ia)} ({ia['set_by'] or '-'}), "
           f"B {hours(ib)} ({ib['set_by'] or '-'})")
     print(f"  wrote {rep['out']}/attribution.md, attribution.csv, attribution.png, "
-          "attribution.json")
+          "attribution.json, report.md, report.html")
     return _interrupted(rep)
 
 

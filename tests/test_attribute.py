@@ -237,6 +237,16 @@ def test_one_change_add_equals_total_equals_minus_remove(tmp_path, scheduler):
     # the bracket changes the wear of the sliding groups (nozzle, seals; the stuck stops and
     # fingers have L·V_slip = 0 both ways): the equalities are not 0 == 0
     assert moved >= 2
+    # report.md / report.html (issue 22): A's then B's interval (attribution.json) open it
+    from test_reports_everywhere import check_report, hours, opening
+
+    md, _ = check_report(tmp_path / "out")
+    saved = {p["point"]: p for p in json.loads(
+        (tmp_path / "out" / "attribution.json").read_text())["interval"]}
+    line = opening(md)
+    ia, ib = hours(saved["A"]["interval_h"]), hours(saved["B"]["interval_h"])
+    assert line.index("A = ") < line.index(ia) < line.index("B = ") <= line.rindex(ib)
+    assert "attribution.png" in md and "## The changes" in md
 
 
 def test_split_acoustics_separates_what_moves_the_station_pressures():

@@ -508,3 +508,27 @@ def write_optimize_report(out_dir: Path, report: dict, records: list[dict]) -> P
                         f"resumed, {report.get('failed', 0)} failed"],
         ["wall time", fmt(report.get("wall_s"), unit="s")]])]
     return _write(out_dir, f"Optimization {Path(str(report.get('study'))).stem}", lines)
+
+
+def write_attribute_report(out_dir: Path, rep: dict, attribution_md: str) -> Path:
+    """The attribution's report: A's and B's verdicts on the opening line, the warnings of
+    A and B and the failed points, then attribution.md (the changes, their ΔL, ΔV, ΔL·V,
+    interval and motion path, the figure).  ``rep``: attribution.json's content."""
+    pts = {p["point"]: p for p in rep.get("interval") or []}
+    figs = {k: (v or {}).get("figures") or {} for k, v in (rep.get("point_results") or {}).items()}
+    la, lb = (rep.get("a") or {}).get("label"), (rep.get("b") or {}).get("label")
+    line = []
+    for side, label in (("A", la), ("B", lb)):
+        p = pts.get(side) or {}
+        line.append(f"{side} = {label}: " + _verdict_line(
+            {"inspection_interval_h": p.get("interval_h"), "interval_set_by": p.get("set_by")}))
+    flags = [f"**point {e['point']} failed**: {e['error']}" for e in rep.get("errors") or []]
+    for side, label in (("A", la), ("B", lb)):
+        mine = [] if figs.get(side, {}).get("error") else _flags(point_summary(figs.get(side, {})))
+        if mine:
+            flags.append(f"**{label} ({side})**: " + "; ".join(mine))
+    if rep.get("interrupted"):
+        flags.insert(0, "**interrupted**: not every point was computed (rerun with --resume)")
+    body = attribution_md.split("\n", 1)[1] if attribution_md.startswith("# ") else attribution_md
+    return _write(out_dir, f"Design-change attribution: {la} → {lb}",
+                  [" ".join(line), "", *_flag_lines(flags), body.strip(), ""])

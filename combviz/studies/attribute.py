@@ -952,6 +952,9 @@ def run_attribute(session_a: str | Path, session_b: str | Path, out_dir: str | P
     fig = attribution_figure(rows, title=f"{rep['a']['label']} → {rep['b']['label']}: ΔL·V "
                                          "by change (% of A's group L·V)")
     atomic_save_figure(fig, out / "attribution.png")
+    from combviz.report.study_reports import write_attribute_report
+
+    write_attribute_report(out, rep, (out / "attribution.md").read_text(encoding="utf-8"))
     rep["out"] = str(out)
     rep["stats"] = stats
     return rep

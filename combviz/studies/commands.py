@@ -112,7 +112,8 @@ def cmd_cans(args) -> int:
           f"{rep['by_floating_seal_hours'][:3]}, most nozzle wear at cans "
           f"{rep['by_nozzle_hours'][:3]}, shortest computed interval at cans "
           f"{rep['by_interval'][:3]}")
-    print(f"  wrote {out}/cans.csv, cans.parquet, cans.json, cans.md (why), can_ring.png")
+    print(f"  wrote {out}/cans.csv, cans.parquet, cans.json, cans.md (why), can_ring.png, "
+          "report.md, report.html")
     return _interrupted(rep)
 
 
@@ -135,7 +136,8 @@ def cmd_sweep(args) -> int:
                   f"{e['change_pct']:+8.1f} %")
     for e in rep["errors"][:5]:
         print(f"  failed {e['id']}: {e['error']}")
-    print(f"  wrote {rep['out']}/sweep.csv, sweep.parquet, effects.csv, tornado.png, sweep.json")
+    print(f"  wrote {rep['out']}/sweep.csv, sweep.parquet, effects.csv, tornado.png, sweep.json, "
+          "report.md, report.html")
     return _interrupted(rep)
 
 
@@ -165,7 +167,8 @@ def cmd_optimize(args) -> int:
         for k, v in best["constraints"].items():
             print(f"    constraint {k} = {'-' if v is None else f'{v:.6g}'}")
         print(f"  wrote {rep['session_file']}")
-    print(f"  wrote {rep['out']}/optimize.csv, optimize.parquet, optimize.json, convergence.png")
+    print(f"  wrote {rep['out']}/optimize.csv, optimize.parquet, optimize.json, convergence.png, "
+          "report.md, report.html")
     return _interrupted(rep)
 
 
@@ -186,7 +189,8 @@ def cmd_uq(args) -> int:
         print(f"  {name:<34} {p:>20} {ci[0]:6.3f}-{ci[1]:.3f} {_h(d['p5_h']):>8} "
               f"{_h(d['p50_h']):>8} {_h(d['p95_h']):>8}")
     print(f"  interval set by: {rep['interval_set_by']}")
-    print(f"  wrote {rep['out']}/uq.csv, uq.parquet, uq.json, uq_hist.png")
+    print(f"  wrote {rep['out']}/uq.csv, uq.parquet, uq.json, uq_hist.png, report.md, "
+          "report.html")
     return _interrupted(rep)
 
 

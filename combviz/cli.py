@@ -1,8 +1,9 @@
 """The ``combviz`` command: the argparse parser (``build_parser``), the commands and ``main``.
 
 ``main`` maps outcomes to exit statuses (0 done, 2 bad input, 3 a simulation that cannot go on
-or an internal error, 130 interrupted by Ctrl-C, SIGINT or SIGTERM) and installs the SIGINT
-handler itself, so a command started with SIGINT ignored (a shell's ``&``) still stops on it.
+or an internal error, 4 a run whose figures are not valid (``combviz.verdict.INVALID``), 130
+interrupted by Ctrl-C, SIGINT or SIGTERM) and installs the SIGINT handler itself, so a command
+started with SIGINT ignored (a shell's ``&``) still stops on it.
 The help texts are plain text (``DESCRIPTION``, ``EPILOG``); the CLI reference in docs/ is
 generated from this parser.
 """
@@ -40,6 +41,8 @@ Run "combviz COMMAND --help" for a command's arguments. Documentation: docs/ (mk
 
 Exit status: 0 done; 2 bad input (one line naming the file, key and value; nothing written);
 3 a simulation that cannot go on, or an internal error (its traceback in a log file);
+4 (run) the figures are not valid: not steady, time step too coarse or installed state not
+settled (outputs written; --allow-invalid: 0);
 130 interrupted (Ctrl-C, SIGINT or SIGTERM: a run keeps and writes what it computed)."""
 
 
@@ -187,15 +190,11 @@ def cmd_run(args) -> int:
         lines[-1] = (f"  {st.get('note')}; simulated {res.steps} steps "
                      f"({res.steps * res.dt_s:.4g} s), time series in {out}/")
     inst = summ.get("installed_state") or {}
-    if inst and not (inst.get("settle_converged", True) and inst.get("converged", True)):
-        lines.append(f"  warning: the installed state is not settled (residual "
-                     f"{inst.get('residual_ratio', float('nan')):.1e} of a body's weight; stop "
-                     f"shims {'converged' if inst.get('converged') else 'not converged'}): the "
-                     "run does not start at rest")
-    if (summ.get("stability") or {}).get("accurate") is False:
-        lines.append(f"  warning: {summ['stability']['note']}")
     groups = summ["groups"] if window else {}
     wear = window and summ.get("inspection_interval_h", "absent") != "absent"
+    from combviz import verdict as vd
+
+    lines[:0] = vd.report_lines(summ)  # the verdict first, its sensitivity, flags, calibration
     if wear:
         from combviz.run_report import interval_text
 
@@ -208,10 +207,6 @@ def cmd_run(args) -> int:
         lines.append(f"  inspection interval, computed ({basis} depth): {ih:,.0f} h, set by "
                      f"{interval_text(summ.get('interval_set_by'))}"
                      if ih is not None else "  inspection interval: no component reaches a wear limit")
-        for b, iv in (summ.get("inspection_intervals") or {}).items():
-            if b != basis and iv.get("hours") is not None:
-                lines.append(f"  (with the {b} depth: {iv['hours']:,.0f} h, set by "
-                             f"{interval_text(iv.get('set_by'))})")
         lines += [f"  warning: {c['status']}" for c in (summ.get("components") or {}).values()
                   if c.get("status")]
     if groups:
@@ -243,13 +238,16 @@ def cmd_run(args) -> int:
 
                 def d3(x):  # a depth to 3 significant figures
                     return f"{sig(x, 3) if isinstance(x, int | float) else '-':>9}"
+                lf = vd.life(v)  # its limit or its wear-through hour, whichever is first
                 row += (f" {d3(v.get('wear_depth_mm'))} {d3(v.get('max_wear_depth_mm'))}"
                         f" {f(v.get('limit_mm'), '9.3f')}"
-                        f" {f(v.get('hours_to_limit'), '11,.0f')} {v.get('driver') or '-':>8}")
+                        f" {f(lf['hours'], '11,.0f')} {v.get('driver') or '-':>8}")
                 if v.get("worn_through"):  # the depth above is clipped at the part
                     from combviz.wear.life import through_text
 
                     row += "  " + through_text(v.get("worn_through_at_h"))
+                elif lf["by"] == "worn_through":
+                    row += f"  {lf['note']}"
                 elif v.get("worn_through_junctions"):
                     row += f"  {len(v['worn_through_junctions'])} junction(s) worn through"
             lines.append(row)
@@ -260,7 +258,15 @@ def cmd_run(args) -> int:
     if (out / "report.md").exists():
         lines.append(f"  report: {out / 'report.md'}")
     print("\n".join(lines))
-    return 130 if res.interrupted or (ens is not None and extra is None) else 0
+    if res.interrupted or (ens is not None and extra is None):
+        return 130
+    v = summ.get("verdict") or {}
+    if v.get("invalid") and not args.allow_invalid:
+        print(f"combviz: the figures are not valid ({', '.join(v['invalid'])}): exit status "
+              f"{vd.EXIT_INVALID}; the outputs are written (--allow-invalid: exit 0)",
+              file=sys.stderr)
+        return vd.EXIT_INVALID
+    return 0
 
 
 def _run_ensemble(args, ens, res) -> dict | None:
@@ -350,7 +356,12 @@ def cmd_compare(args) -> int:
     md, csv_path = write_comparison(out, a=a, b=b, name_a=sa.design.name or sa.name,
                                     name_b=sb.design.name or sb.name, ensemble=block)
     print(f"wrote {md} and {csv_path} (runs in {out}/{fa}/, {out}/{fb}/)")
+    from combviz import verdict as vd
+
     for name, s in ((sa.design.name, a), (sb.design.name, b)):
+        # each side's own verdict and flags first (the MS9E-U's worn-through parts...)
+        print("\n".join(f"  {name}: {ln}" if i == 0 else f"  {ln}"
+                        for i, ln in enumerate(vd.report_lines(s))))
         ih = s.get("inspection_interval_h")
         print(f"  {name}: inspection interval (computed) "
               f"{'-' if ih is None else f'{ih:,.0f} h'}, set by {s.get('interval_set_by')}")
@@ -626,6 +637,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="recording sample rate (default: 10 per cycle of the highest harmonic)")
     r.add_argument("--magnification", type=float, default=1000.0, metavar="X",
                    help="the recording's 3D motion magnification (default 1000: 1 um shows as 1 mm)")
+    r.add_argument("--allow-invalid", action="store_true",
+                   help="exit 0 even when a validity flag makes the figures not valid (not "
+                        "steady, time step too coarse, installed state not settled); without "
+                        "it such a run exits 4 (its outputs are written either way)")
     _ensemble_args(r, "after the run, evaluate the session's calibration ensemble and report "
                       "each group's band (median, spread) beside the best fit")
     r.set_defaults(func=cmd_run)

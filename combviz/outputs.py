@@ -225,12 +225,24 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
         out["installed_state"] = res.design.meta["installed"]
     if res.design.meta.get("pressure_loads"):  # areas and phases derived from the geometry
         out["pressure_loads"] = res.design.meta["pressure_loads"]
+    if res.design.meta.get("calibration"):  # the calibration the values come from, its quality
+        out["calibration"] = res.design.meta["calibration"]
     if wear is not None and not wear.empty:
         out["contact_groups"] = group_means(rows)
         extra = wear.summary()
         extra["groups"] = table_groups(res, wear)
         out.update(extra)
-    return json_safe(out)
+    return with_verdict(json_safe(out))
+
+
+def with_verdict(summ: dict) -> dict:
+    """The summary with its ``verdict`` (combviz.verdict: the one line, the life basis and its
+    sensitivity, the validity flags) computed from the summary itself, replacing an old one."""
+    from combviz.verdict import verdict
+
+    summ.pop("verdict", None)
+    summ["verdict"] = json_safe(verdict(summ))
+    return summ
 
 
 # the velocity columns of contacts.csv that read "open" for a contact that never touched
@@ -311,6 +323,8 @@ def write_outputs(res: Results, out_dir: Path, *, session_name: str = "", design
         rows = contact_rows(res, wear)
         if not window:
             _blank_means(summ, rows, no_window_note(res))
+        if extra or not window:  # the verdict reads the band and the steady check
+            with_verdict(summ)
         if "contacts" in outputs:
             atomic_write_text(tmp / "contacts.csv", contacts_csv(rows))
         if "timeseries" in outputs:

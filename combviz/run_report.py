@@ -41,6 +41,7 @@ def report_summary(summary: dict, design) -> dict:
     # each assumption with its reason: the design file's "assumed" values, then what combviz
     # derived from them while building the design (the template's own notes)
     assumptions: list = design_assumptions(summary.get("design_file"))
+    mark_calibrated(assumptions, summary.get("calibration"))
     assumptions += [{"key": None, "value": None, "reason": str(a), "calibrated": False,
                      "file": "derived by the combustor template"}
                     for a in meta.get("assumptions") or []]
@@ -50,6 +51,21 @@ def report_summary(summary: dict, design) -> dict:
         op["can position"] = f"{meta['can_position']} ({meta.get('clock_angle_deg', 0):.1f} deg clockwise from 12 o'clock)"
         s["operating_point"] = op
     return s
+
+
+def mark_calibrated(assumptions: list[dict], calibration: dict | None) -> None:
+    """An assumption is "calibrated" only when the run's calibration sets it (its key, or an
+    element of it: ``misalignment.tp_bore_offset_m.1``); one the design file calls calibrated
+    that the calibration does not set says so (``calibrated_claim``) and is not calibrated."""
+    keys = set((calibration or {}).get("keys") or [])
+    for a in assumptions:
+        k = a.get("key")
+        if not k:
+            continue
+        sets = any(c == k or c.startswith(k + ".") for c in keys)
+        if a.get("calibrated") and not sets:
+            a["calibrated_claim"] = True
+        a["calibrated"] = sets
 
 
 def bodies_table(design) -> list[dict]:

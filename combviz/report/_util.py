@@ -43,10 +43,14 @@ _CONTACT_PATTERNS = (
     (r"(outer|inner)_seal_tp", "{0} floating seal on the TP aft frame"),
 )
 DRIVER_MEANING = {
-    "load": ("small, slow rubbing under a high load; reduce the wear by changing where the "
-             "load goes (move the liner stops, change the load distribution)"),
-    "velocity": ("large, fast harmonic rubbing under a moderate load; reduce the wear by "
-                 "changing the dynamics (mass, inertia, CG location, spring constants)"),
+    # what the label means, not what the group's numbers are: those are said per group
+    # (combviz.verdict.driver_text), a load-driven group may rub fast too
+    "load": ("its load stands out more than its rubbing speed (or its rubbing is not harmonic "
+             "at the excitation); reduce the wear by changing where the load goes (move the "
+             "liner stops, change the load distribution)"),
+    "velocity": ("harmonic rubbing at the excitation whose speed stands out more than its "
+                 "load; reduce the wear by changing the dynamics (mass, inertia, CG location, "
+                 "spring constants)"),
 }
 
 

@@ -153,8 +153,29 @@ def _pct_md(p) -> str:
     return DASH if p is None else f"{p:+.1f} %"
 
 
+def verdict_markdown(a: dict, b: dict, name_a: str, name_b: str) -> list[str]:
+    """Each side's own verdict line, its sensitivity, validity flags and calibration quality
+    (combviz.verdict): a comparison carries both runs' flags, never only the changes."""
+    from combviz import verdict as vd
+
+    out = []
+    for label, name, s in (("A", name_a, a), ("B", name_b, b)):
+        v = s.get("verdict") if isinstance(s.get("verdict"), dict) else vd.verdict(s)
+        out += [f"**{label} = {name}: {v['line']}**", ""]
+        out += [f"- {x}" for x in vd.sensitivity_lines(v)]
+        out += [f"- **{'NOT VALID' if not f['valid'] else 'flag'}** `{f['code']}`: "
+                f"{f['message']}" for f in v.get("flags") or []]
+        q = vd.calibration_quality(s.get("calibration"))
+        if q and not any(f["code"] == "calibration_off" for f in v.get("flags") or []):
+            out.append(f"- {q}")
+        if out[-1] != "":
+            out.append("")
+    return out
+
+
 def comparison_markdown(rows: list[dict], a: dict, b: dict, name_a: str, name_b: str) -> str:
     lines = [f"# Design comparison: {name_a} → {name_b}", ""]
+    lines += verdict_markdown(a, b, name_a, name_b)
     ia, ib = number(a.get("inspection_interval_h")), number(b.get("inspection_interval_h"))
     lines += [f"**Inspection interval (computed): {fmt_hours(ia)} ({name_a}, set by "
               f"{a.get('interval_set_by') or DASH}) → {fmt_hours(ib)} ({name_b}, set by "

@@ -55,6 +55,22 @@ def _set_by_group(summary: dict) -> str | None:
 
 
 def _headline(summary: dict) -> list[str]:
+    """The verdict first (combviz.verdict: one line), the other depth basis below it as a
+    sensitivity with its reason, the validity flags, then the interval in words."""
+    from combviz import verdict as vd
+
+    v = summary.get("verdict") if isinstance(summary.get("verdict"), dict) else None
+    if v is None:
+        v = vd.verdict(summary)
+    out = [f"**Verdict: {v['line']}**", ""]
+    sens = vd.sensitivity_lines(v)
+    if sens:
+        out += [f"- {s[0].upper()}{s[1:]}" for s in sens] + [""]
+    fl = v.get("flags") or []
+    if fl:
+        out += ["Validity flags:", ""]
+        out += [f"- **{'NOT VALID' if not f['valid'] else 'flag'}** `{f['code']}`: {f['message']}"
+                for f in fl] + [""]
     interval = number(summary.get("inspection_interval_h"))
     set_by = summary.get("interval_set_by")
     service = number((summary.get("settings") or {}).get("service_hours"))
@@ -76,13 +92,7 @@ def _headline(summary: dict) -> list[str]:
     basis = summary.get("depth_basis")
     if basis:
         line += f" Depth basis: **{basis}** ({BASIS_MEANING.get(basis, basis)})."
-        for b, iv in (summary.get("inspection_intervals") or {}).items():
-            if b != basis:
-                h = number(iv.get("hours"))
-                line += (f" With the {b} depth it would be {fmt_hours(h)}, set by "
-                         f"{iv.get('set_by') or DASH}." if h is not None
-                         else f" With the {b} depth no component reaches a limit.")
-    return [line, ""]
+    return out + [line, ""]
 
 
 BASIS_MEANING = {
@@ -97,13 +107,22 @@ def _components_section(summary: dict) -> list[str]:
     comps = summary.get("components") or {}
     if not comps:
         return []
+    from combviz import verdict as vd
+
     service = number((summary.get("settings") or {}).get("service_hours"))
     hrs = fmt_hours(service) if service is not None else "the service hours"
+    v = summary.get("verdict") if isinstance(summary.get("verdict"), dict) else vd.verdict(summary)
+    mine: dict[str, list[dict]] = {}
+    for f in v.get("flags") or []:
+        if f.get("where") in comps:
+            mine.setdefault(f["where"], []).append(f)
     rows = []
     for c, d in comps.items():
         bb = d.get("by_basis") or {}
         comp_b, worst_b = bb.get("component") or {}, bb.get("worst_junction") or {}
-        h_c, h_w = number(comp_b.get("hours_to_limit")), number(worst_b.get("hours_to_limit"))
+        h_c = vd.life({**d, **comp_b})["hours"]  # its limit or its wear-through, the first
+        h_w = vd.life({**d, **worst_b, "hours_to_wear_through":
+                       d.get("worst_junction_hours_to_wear_through")})["hours"]
         rows.append([
             f"`{c}`", depth_dual(d.get("limit_mm")),
             depth_dual(comp_b.get("wear_depth_mm")) + (
@@ -113,7 +132,7 @@ def _components_section(summary: dict) -> list[str]:
             fmt_hours(h_w) if h_w is not None else DASH,
             depth_dual(d.get("part_size_mm")) if number(d.get("part_size_mm")) is not None
             else "not given",
-            d.get("status") or "ok"])
+            _component_status(c, d, mine.get(c) or [])])
     out = ["## Components: limits and life", "",
            f"Depth after {hrs} by both readings: the component's (its junctions' total worn "
            "volume over its footprint: the number of junctions × the per-junction footprint) and "
@@ -126,6 +145,65 @@ def _components_section(summary: dict) -> list[str]:
            "Where each limit comes from:", ""]
     out += [f"- `{c}`: {d.get('limit_source') or d.get('note') or DASH}" for c, d in comps.items()]
     return out + [""]
+
+
+_STATUS_WORDS = {"worn_through": "**worn through**", "past_limit": "**past its limit**"}
+
+
+def _component_status(name: str, d: dict, fl: list[dict]) -> str:
+    """The Components table's status: the component's flags (never "ok" past its limit or worn
+    through), what its life is when its limit is deeper than its part, then its status text;
+    "ok" only when none of these."""
+    from combviz.verdict import life
+
+    words = list(dict.fromkeys(_STATUS_WORDS[f["code"]] for f in fl
+                               if f["code"] in _STATUS_WORDS))
+    text = d.get("status")
+    if text and text.startswith(f"{name}: "):
+        text = text[len(name) + 2:]
+    if any(f["code"] == "limit_deeper_than_part" for f in fl):
+        words.append(life(d)["note"])
+        text = None  # the note says it, with the life
+    parts = words + ([text] if text else [])
+    return "; ".join(parts) if parts else "ok"
+
+
+def _calibration_section(summary: dict) -> list[str]:
+    """Where the run's values were fitted and how well: the calibration's source, each target's
+    residual, whether it is within the calibration's tolerance, whether the optimizer converged,
+    which values it set and why this run may be outside it (summary["calibration"])."""
+    from combviz import verdict as vd
+
+    cal = summary.get("calibration")
+    if not isinstance(cal, dict):
+        return []
+    tol = number(cal.get("tolerance"))
+    rows = []
+    for r in cal.get("residuals") or []:
+        res = number(r.get("residual"))
+        rows.append([group_label(r.get("group") or DASH), f"`{r.get('quantity')}`",
+                     fmt(r.get("target"), 4), fmt(r.get("model"), 4),
+                     DASH if res is None else f"{100 * res:+.1f} %",
+                     DASH if res is None or tol is None else
+                     ("within" if abs(res) <= tol else "**outside**")])
+    out = ["## Calibration: where the values were fitted, and how well", "",
+           (vd.calibration_quality(cal) or "calibration") + ".", ""]
+    if cal.get("optimizer"):
+        out += [f"Optimizer: {cal['optimizer']}", ""]
+    if rows:
+        out += [md_table(["group", "quantity", "target", "model", "residual",
+                          f"within {fmt(100 * tol) if tol is not None else DASH} %"], rows)]
+    keys = cal.get("keys") or []
+    if keys:
+        out += ["Values the calibration set (the only ones this report calls calibrated): "
+                + ", ".join(f"`{k}`" for k in keys) + ".", ""]
+    for o in cal.get("outside") or []:
+        out += [f"- **Outside the calibration**: {o}."]
+    if cal.get("outside"):
+        out.append("")
+    for w in cal.get("warnings") or []:
+        out += [f"- Calibration warning: {w}"]
+    return out + ([""] if cal.get("warnings") else [])
 
 
 def _value(v) -> str:
@@ -291,10 +369,15 @@ def _group_sections(summary: dict) -> list[str]:
             by_driver.setdefault(str(d["driver"]), []).append(g)
     if by_driver:
         out += ["### What drives the wear", ""]
+        from combviz.verdict import driver_text
+
         for drv, gs in by_driver.items():
             meaning = DRIVER_MEANING.get(drv.lower())
             out.append(f"- **{drv.capitalize()}-driven** ({', '.join(f'`{g}`' for g in gs)})"
                        + (f": {meaning}." if meaning else "."))
+        out += ["", "Each group against the assembly (the median over the run's wearing "
+                "junctions: the words follow its own numbers):", ""]
+        out += [f"- `{g}`: {driver_text(d)}." for g, d in groups.items() if driver_text(d)]
         details = [(g, _driver_numbers(d.get("driver_numbers"))) for g, d in groups.items()]
         details = [(g, t) for g, t in details if t]
         if details:
@@ -355,7 +438,8 @@ def _assumption_line(a) -> str:
         return f"- {a}"
     reason = (a.get("reason") or DASH).replace(".;", ";").rstrip(". ")
     cal = " *Calibrated*: the session's calibrated value replaces it." if a.get("calibrated") \
-        else ""
+        else (" The design file calls it calibrated, but this run's calibration does not set "
+              "it: the design's value is used." if a.get("calibrated_claim") else "")
     if a.get("key"):
         return f"- `{a['key']}` = `{a.get('value')}`: {reason}.{cal}"
     return f"- {reason} ({a.get('file') or 'combviz'})."
@@ -707,6 +791,7 @@ def write_report(out_dir: Path, *, summary: dict, finger_volumes_mm3: dict[str, 
     lines += _steady_section(summary)
     lines += _group_sections(summary)
     lines += _components_section(summary)
+    lines += _calibration_section(summary)
     lines += _ensemble_section(summary)
     lines += _motion_section(summary)
     lines += _finger_section(summary, volumes, worst_finger, written)

@@ -657,4 +657,63 @@ def load_session(path: str | Path, *, install: bool = True) -> LoadedSession:
         took = [{"file": str(p), "keys": sorted(k for k, (f, _) in origins.items() if f == p)}
                 for p in chain]
         design = design.model_copy(update={"meta": {**design.meta, "overrides_from": took}})
+    cal = calibration_meta(path, sess, overrides)
+    if cal is not None:  # the calibration this run's values come from (summary "calibration")
+        design = design.model_copy(update={"meta": {**design.meta, "calibration": cal}})
     return LoadedSession(path=path, design_path=dpath, design=design, raw_design=rawd, session=sess)
+
+
+def calibration_meta(path: Path, sess: Session, overrides: dict[str, Any]) -> dict | None:
+    """The calibration a session's values come from (its own ``[calibration]``, else that of
+    the last session of its ``overrides_from`` chain that has one), as summary.json carries it:
+    the source, its quality (per-target residuals, tolerance and whether it is met, the
+    optimizer's message and whether it converged), ``keys`` (the values the calibrated session
+    sets: the only ones an output may call calibrated) and ``outside`` (why this run is not
+    the calibrated design: another design, values the calibration did not fit or changed);
+    None when no session of the chain is calibrated."""
+    try:
+        chain = [*overrides_from_sessions(path, sess), (Path(path), sess)]
+    except InputError:  # (already reported by resolve_overrides)
+        return None
+    idx = [i for i, (_, s) in enumerate(chain) if isinstance(s.calibration, dict)
+           and ("residuals" in s.calibration or "within_tolerance" in s.calibration)]
+    if not idx:
+        return None
+    i = idx[-1]
+    cpath, csess = chain[i]
+    c = csess.calibration or {}
+    keys = set(csess.overrides)
+    base = c.get("from_session")
+    if isinstance(base, str) and base.endswith(".toml"):  # the values the fit started from
+        for cand in (Path(base), Path(cpath).parent / Path(base).name):
+            try:
+                if cand.is_file():
+                    keys -= set((read_toml(cand).get("overrides") or {}))
+                    break
+            except (InputError, OSError):
+                break
+    outside = []
+    if sess.design != csess.design and Path(sess.design).stem != Path(csess.design).stem:
+        outside.append(f"design {Path(sess.design).stem}, calibrated on {Path(csess.design).stem}")
+    later = {}
+    for _, s in chain[i + 1:]:
+        later.update(s.overrides)
+    changed = sorted(k for k, v in later.items() if k not in csess.overrides
+                     or csess.overrides[k] != v)
+    if changed:
+        outside.append("values the calibration did not fit: " + ", ".join(changed[:6])
+                       + (f" and {len(changed) - 6} more" if len(changed) > 6 else ""))
+    opt = c.get("optimizer")
+    res = [{k: r.get(k) for k in ("group", "quantity", "target", "model", "residual")}
+           for r in c.get("residuals") or [] if isinstance(r, dict)]
+    return {
+        "source": _short(Path(cpath)), "own": i == len(chain) - 1,
+        "targets": c.get("targets"), "tolerance": c.get("tolerance"),
+        "within_tolerance": c.get("within_tolerance"),
+        "max_abs_residual": c.get("max_abs_residual"), "rms_residual": c.get("rms_residual"),
+        "optimizer": opt,
+        "converged": ("termination condition is satisfied" in opt) if isinstance(opt, str)
+        else None,
+        "residuals": res, "keys": sorted(keys), "outside": outside,
+        "warnings": list(c.get("warnings") or []),
+    }

@@ -479,10 +479,13 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
             "hours_to_wear_through": thr["hours_to_wear_through"],
             "_feat": feat,
         }
-    # driver: medians over wearing junctions
-    loads = np.array([j["mean_load_n"] for j in jout.values()])
-    speeds = np.array([j["mean_wear_velocity_m_s"] for j in jout.values()])
-    amps = np.array([j["_feat"]["amplitude_m"] for j in jout.values()])
+    # driver: medians over the wearing junctions, those that slide under load (L*V > 0): a stuck
+    # junction has no speed and no Archard wear; counted, it made the median speed 0 (most MS9E
+    # fingers stick) and every group "load-driven" whatever its speed (drv.reference_junctions)
+    ref = drv.reference_junctions(jout)
+    loads = np.array([jout[n]["mean_load_n"] for n in ref])
+    speeds = np.array([jout[n]["mean_wear_velocity_m_s"] for n in ref])
+    amps = np.array([jout[n]["_feat"]["amplitude_m"] for n in ref])
     med_l, med_v, med_a = float(np.median(loads)), float(np.median(speeds)), float(np.median(amps))
     for j in jout.values():
         d = drv.classify(

@@ -7,9 +7,10 @@ fixed by changing mass, inertia, CG location, spring constants).
 
 combviz makes this quantitative with three tests:
 
-1. ``velocity_ratio > load_ratio``: relative to the assembly (the medians over all wearing
-   junctions of mean load and of mean rubbing speed V = L*V / L), the junction's rubbing speed
-   stands out more than its load (of the two factors of L*V, the speed is the larger one);
+1. ``velocity_ratio > load_ratio``: relative to the assembly (the medians over the wearing
+   junctions -- those sliding under load, L*V > 0 (``reference_junctions``) -- of mean load and
+   of mean rubbing speed V = L*V / L), the junction's rubbing speed stands out more than its
+   load (of the two factors of L*V, the speed is the larger one);
 2. ``dominant_hz >= 0.5 * excitation_hz``: the strongest line of the rubbing-velocity spectrum
    (sum of the power of its components, mean removed, Hann window) is at or above about the
    excitation frequency (the lowest load harmonic), not a slow drift;
@@ -35,7 +36,8 @@ import numpy as np
 
 RULE = (
     "velocity-driven if all of: (1) velocity_ratio > load_ratio (mean rubbing speed and mean "
-    "load each relative to the median over wearing junctions), (2) dominant_hz >= 0.5 * "
+    "load each relative to the median over the wearing junctions: those sliding under load, "
+    "L*V > 0; all junctions when none slides), (2) dominant_hz >= 0.5 * "
     "excitation_hz (peak of the rubbing-velocity spectrum), (3) harmonic_fraction >= 0.5 "
     "(share of rubbing-velocity variance at the excitation frequency and its harmonics); "
     "else load-driven"
@@ -121,6 +123,17 @@ def combine(features: list[dict], weights: list[float]) -> dict:
         "total": float(sum(w * f["total"] for f, w in zip(features, ws, strict=True))),
         "amplitude_m": float(sum(w * f["amplitude_m"] for f, w in zip(features, ws, strict=True))),
     }
+
+
+def reference_junctions(junctions: dict[str, dict]) -> list[str]:
+    """The junctions the driver's medians are taken over: those that wear, i.e. slide under
+    load (mean load > 0 and mean wear velocity > 0); every junction when none does.  A stuck
+    junction has no sliding speed and no Archard wear: counting it put the median speed at 0
+    where most junctions stick (the MS9E's hula fingers), and then no group could be
+    velocity-driven, whatever its speed."""
+    ref = [n for n, j in junctions.items()
+           if j["mean_load_n"] > 0 and j["mean_wear_velocity_m_s"] > 0]
+    return ref or list(junctions)
 
 
 def _ratio(x: float, ref: float) -> float:

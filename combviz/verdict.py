@@ -329,8 +329,8 @@ def _line(v: dict) -> str:
 
 
 def verdict_line(summary: dict) -> str:
-    """"inspect at N h — set by <component>/<junction> — margin … — band …" (the band when an
-    ensemble ran; "— NOT VALID: codes" when a flag makes the figures not valid)."""
+    """The line "inspect at N h — set by <component>/<junction> — margin … — band …" (the band
+    when an ensemble ran; "— NOT VALID: codes" when a flag makes the figures not valid)."""
     v = summary.get("verdict") if isinstance(summary, dict) else None
     if isinstance(v, dict) and v.get("line"):
         return v["line"]

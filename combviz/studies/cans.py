@@ -35,7 +35,7 @@ from combviz.errors import InputError
 from combviz.studies.evaluate import absolute_session
 from combviz.studies.executor import Job, evaluate_jobs
 from combviz.studies.study import Point, get_by_path, point_id
-from combviz.studies.tables import flat_rows, write_csv, write_json, write_parquet
+from combviz.studies.tables import flag_cell, flat_rows, write_csv, write_json, write_parquet
 
 HULA = "hula_finger"
 NOZZLE = "nozzle"
@@ -150,6 +150,7 @@ def can_rows(records: list[dict], service_h: float) -> list[dict]:
             if c.get("worn_through"):
                 row[f"{prefix}_severity"] = "worn through"
             row[f"{prefix}_limit_mm"] = c.get("limit_mm")
+        v = r.get("verdict") or {}
         row.update({
             "service_hours": service_h,
             "depth_basis": r.get("depth_basis"),
@@ -157,6 +158,8 @@ def can_rows(records: list[dict], service_h: float) -> list[dict]:
             "interval_set_by": sb.get("component"),
             "severity": severity(r.get("inspection_interval_h"), service_h),
             "error": r.get("error"),
+            # the can's own verdict and validity flags (combviz.verdict)
+            "verdict": v.get("line"), "valid": v.get("valid"), "flags": flag_cell(v.get("flags")),
         })
         for prefix, cname, _ in COMPONENTS:
             if row[f"{prefix}_severity"] == "n/a" and not r.get("error") and cname in comps:
@@ -183,7 +186,7 @@ def explain(rows: list[dict], service_h: float) -> list[str]:  # pragma: no muta
     mean = {grp: _mean([r.get(f"{grp}_load_n") for r in ok]) for grp in LOAD_GROUPS}
     head = ["can", "clock", "g axial m/s² (+ onto the stops)", "g across m/s²",
             "g across faces", *[f"{g} load N" for g in LOAD_GROUPS if mean[g] is not None],
-            "computed inspection interval h", "set by"]
+            "computed inspection interval h", "set by", "flags"]
     lines += ["## Gravity in each can's frame and the loads", "",
               "Gravity's part along the liner axis adds to (+) or takes from (−) the pressure "
               "load on the loaded stop faces; its part across the axis hangs the collar on the "
@@ -198,9 +201,11 @@ def explain(rows: list[dict], service_h: float) -> list[str]:  # pragma: no muta
                  f"({_num(r.get('gravity_across_clock_deg'), '.0f')}°)"]
         cells += [f"{_num(r.get(f'{g}_load_n'), '.1f')} ({_pct(r.get(f'{g}_load_n'), mean[g])})"
                   for g in LOAD_GROUPS if mean[g] is not None]
-        cells += [_num(r.get("inspection_interval_h"), ",.0f"), r.get("interval_set_by") or "-"]
+        cells += [_num(r.get("inspection_interval_h"), ",.0f"), r.get("interval_set_by") or "-",
+                  r.get("flags") or "-"]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "Loads: the group's mean load at the can (change from the ring mean).", ""]
+    lines += verdict_lines(ok)
     lines += ["## Which cans wear most, and why", ""]
     for prefix, _cname, label in COMPONENTS:
         vals = [r for r in ok if isinstance(r.get(f"{prefix}_life_h"), int | float)]
@@ -221,6 +226,15 @@ def explain(rows: list[dict], service_h: float) -> list[str]:  # pragma: no muta
                   + ", ".join(f"{r['position']} ({_num(r['inspection_interval_h'], ',.0f')} h, "
                               f"{r.get('interval_set_by') or '-'})" for r in short) + "."]
     return [*lines, ""]
+
+
+def verdict_lines(rows: list[dict]) -> list[str]:
+    """cans.md's verdict of each can (combviz.verdict: its line and its validity flags)."""
+    out = ["## Verdict of each can", ""]
+    for r in rows:
+        out.append(f"- can {r['position']} ({r['clock']}): {r.get('verdict') or '-'}"
+                   + (f"; flags: {r['flags']}" if r.get("flags") else ""))
+    return [*out, ""]
 
 
 def _why(r: dict, mean: dict) -> str:  # pragma: no mutate block

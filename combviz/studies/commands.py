@@ -107,6 +107,8 @@ def cmd_cans(args) -> int:
               f"{_h(r['liner_stop_life_h']):>9} {r['liner_stop_severity']:>7} "
               f"{_h(r['inspection_interval_h']):>10}  "
               f"{r['interval_set_by'] or '-'}")
+        print(f"        verdict: {r.get('verdict') or '-'}"
+              + (f"; flags: {r['flags']}" if r.get("flags") else ""))
     print("  " + rep["severity_rule"].replace("\n", " "))
     print(f"  most hula wear at cans {rep['by_hula_hours'][:3]}, most floating-seal wear at cans "
           f"{rep['by_floating_seal_hours'][:3]}, most nozzle wear at cans "

@@ -152,7 +152,33 @@ def point_figures(res, wear) -> dict:
     out["gravity_m_s2"] = [float(v) for v in res.design.gravity.vector_m_s2]
     st = res.steady()
     out["steady"] = {"steady": st.get("steady"), "max_change": _finite(st.get("max_change"))}
+    out["verdict"] = point_verdict(res, wear, st)
     return out
+
+
+def point_verdict(res, wear, steady: dict) -> dict:
+    """A study point's verdict (combviz.verdict, the same as its run's summary would carry):
+    line, valid, and its flags [{code, valid, message, where}]."""
+    from combviz.engine.sim import time_step_note
+    from combviz.fileio import json_safe
+    from combviz.verdict import verdict
+
+    worst = max(res.stability, key=lambda s: s[1], default=None)
+    accurate, note = time_step_note(worst)
+    meta = res.design.meta or {}
+    summ: dict[str, Any] = {
+        "steady": steady, "interrupted": res.interrupted,
+        "settings": {"stop": res.stop, "service_hours": float(res.run.service_h)},
+        "stability": {"accurate": accurate, "note": note,
+                      "worst_element": worst[0] if worst else None},
+        "installed_state": meta.get("installed"), "calibration": meta.get("calibration"),
+    }
+    if wear is not None and not wear.empty:
+        summ.update(components=wear.components, inspection_interval_h=wear.inspection_interval_h,
+                    interval_set_by=wear.interval_set_by, inspection_intervals=wear.intervals,
+                    depth_basis=wear.depth_basis)
+    v = verdict(json_safe(summ))
+    return {"line": v["line"], "valid": v["valid"], "invalid": v["invalid"], "flags": v["flags"]}
 
 
 def evaluate_point(task: dict) -> dict:

@@ -2,7 +2,9 @@
 
 Columns: ``id``, ``index``, any per-study columns (e.g. ``position``), one column per
 parameter (its name, SI), ``error``, ``inspection_interval_h``, ``interval_group``,
-``interval_component``, ``steady``, ``steady_max_change``, then ``groups.G.Q`` for every contact
+``interval_component``, ``steady``, ``steady_max_change``, ``verdict`` (its line),
+``valid`` and ``flags`` (the validity flags' codes, with the component where one applies;
+``combviz.verdict``), then ``groups.G.Q`` for every contact
 group G and quantity Q (lv_w, load_n, rubbing_velocity_m_s, wear_rate_mm3_per_h, wear_depth_mm
 (at the service hours), max_wear_depth_mm, limit_mm, hours_to_limit) and
 ``components.C.Q`` (hours_to_limit, wear_depth_mm: the worst junction, limit_mm), then
@@ -38,9 +40,13 @@ def flat_row(rec: dict, param_names: list[str]) -> dict:
         row[p] = (rec.get("params") or {}).get(p)
     sb = r.get("set_by") or {}
     st = r.get("steady") or {}
+    v = r.get("verdict") or {}
     row.update({"error": r.get("error"), "inspection_interval_h": r.get("inspection_interval_h"),
                 "interval_group": sb.get("group"), "interval_component": sb.get("component"),
-                "steady": st.get("steady"), "steady_max_change": st.get("max_change")})
+                "steady": st.get("steady"), "steady_max_change": st.get("max_change"),
+                # the point's verdict and validity flags (combviz.verdict), beside its figures
+                "verdict": v.get("line"), "valid": v.get("valid"),
+                "flags": flag_cell(v.get("flags"))})
     for g, v in (r.get("groups") or {}).items():
         for q in GROUP_QUANTITIES:
             row[f"groups.{g}.{q}"] = v.get(q)
@@ -50,6 +56,14 @@ def flat_row(rec: dict, param_names: list[str]) -> dict:
     for k in _META:
         row[k] = r.get(k)
     return row
+
+
+def flag_cell(flags: list[dict] | None) -> str | None:
+    """A point's flags as one cell: 'not_steady; worn_through:hula_finger' (None without a
+    verdict, '' when it has no flag)."""
+    if flags is None:
+        return None
+    return "; ".join(f["code"] + (f":{f['where']}" if f.get("where") else "") for f in flags)
 
 
 def flat_rows(records: list[dict], param_names: list[str]) -> list[dict]:

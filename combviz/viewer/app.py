@@ -872,15 +872,7 @@ class ViewerApp:
                              f"style='color:#b9770e'>figures: <b>provisional</b>, "
                              f"{_esc(fig.note)}</span>")
             else:
-                stdy = fig.summary.get("steady", {})
-                ch = stdy.get("max_change")
-                chk = ("" if ch is None else
-                       f"; max cycle-to-cycle change {100 * ch:.1f} % "
-                       f"({'within' if stdy.get('steady') else 'above'} "
-                       f"{100 * stdy.get('tolerance', 0):.0f} %)")
-                parts.append(f"<span id='combviz-kind' data-kind='steady' style='color:#1e8449'>"
-                             f"figures: <b>steady</b> window{chk}"
-                             f"{'; ' + _esc(fig.note) if fig.note else ''}</span>")
+                parts.append(rs.steady_html(fig.summary, fig.note))
             if fig.after_change_s is not None:
                 what = "the start" if fig.cause == "start" else "the change"
                 parts.append(f"<span id='combviz-latency' data-s='{fig.after_change_s:.3f}'>"

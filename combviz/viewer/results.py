@@ -18,6 +18,10 @@ COLUMNS = (
     ("v_mm_s", "V_rub (mm/s)", "mean_rubbing_velocity_m_s", 1e3, True),
     ("lv_w", "L·V_slip (W)", "mean_lv_w", 1.0, True),
     ("depth_mm", "wear depth (mm)", "wear_depth_mm", 1.0, True),
+    # the worst junction's depth (the sensitivity of the verdict) and the limit beside them
+    ("worst_mm", "worst junction (mm)", "max_wear_depth_mm", 1.0, True),
+    ("limit_mm", "limit (mm)", "limit_mm", 1.0, False),
+    # the group's life: hours to its limit, or to wearing through its part if that is first
     ("hours_to_limit", "hours to limit", "hours_to_limit", 1.0, False),
 )
 
@@ -30,15 +34,23 @@ def group_rows(summary: dict) -> list[dict[str, Any]]:
     (the summary's groups: combviz.figures, per junction); ``state`` "open" for a group none of
     whose junctions ever closes (its V is None and reads "open")."""
     from combviz.report._util import key_name
+    from combviz.verdict import life, verdict
 
+    v_all = summary.get("verdict") if isinstance(summary.get("verdict"), dict) else None
+    if v_all is None and summary.get("groups"):
+        v_all = verdict(summary)
+    fl = (v_all or {}).get("flags") or []
     rows = []
     for g, v in (summary.get("groups") or {}).items():
         row: dict[str, Any] = {"group": g, "label": key_name(g) or g,
                                "state": v.get("state") or "closed"}
         for key, _, skey, factor, _ in COLUMNS:
-            x = v.get(skey)
+            x = life(v)["hours"] if key == "hours_to_limit" else v.get(skey)
             row[key] = None if x is None else float(x) * factor
+        row["worst_junction"] = v.get("worst_junction")
         row["driver"] = v.get("driver")
+        comps = set(v.get("components") or [])  # its components' flags (past limit, worn ...)
+        row["flags"] = [f["code"] for f in fl if f.get("where") in comps]
         rows.append(row)
     return rows
 
@@ -87,7 +99,7 @@ def fmt(x: float | None, key: str) -> str:
         return f"{x:.1f}"
     if key == "v_mm_s":
         return f"{x:.3f}"
-    if key == "depth_mm":  # 3 significant figures (a depth is not known to a micron)
+    if key in ("depth_mm", "worst_mm", "limit_mm"):  # 3 significant figures (not to a micron)
         from combviz.report._util import fmt as sig
 
         return sig(x, 3)
@@ -120,7 +132,7 @@ def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
     depth_title = (f"depth at {service_hours:,.0f} service hours (mm)" if service_hours
                    else "wear depth (mm)")
     heads = ["group", *(us.table_title(k, depth_title if k == "depth_mm" else t, system)
-                        for k, t, *_ in COLUMNS), "driver"]
+                        for k, t, *_ in COLUMNS), "driver", "flags"]
     th = "".join(f"<th style='padding:2px 4px;text-align:{'left' if i == 0 else 'right'}'>"
                  f"{html.escape(h)}</th>" for i, h in enumerate(heads))
     body = []
@@ -131,20 +143,53 @@ def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
         for key, _, _, _, lower in COLUMNS:
             p = ch.get(r["group"], {}).get(key) if ch else None
             val = "" if r[key] is None else f"{r[key]:.9g}"  # SI, whatever is shown
+            tip = (f" title='{html.escape(str(r.get('worst_junction')))}'"
+                   if key == "worst_mm" and r.get("worst_junction") else "")
             cells.append(f"<td style='padding:2px 4px;text-align:right' data-col='{key}' "
-                         f"data-value='{val}'>{_cell(r, key, system)}{_pct_html(p, lower)}</td>")
+                         f"data-value='{val}'{tip}>{_cell(r, key, system)}"
+                         f"{_pct_html(p, lower)}</td>")
         driver = html.escape(r["driver"] or "–")
         cells.append(f"<td style='padding:2px 4px;text-align:right'>{driver}</td>")
+        flags = r.get("flags") or []
+        cells.append(f"<td style='padding:2px 4px;text-align:right;color:#c0392b' "
+                     f"data-col='flags'>{html.escape(', '.join(flags).replace('_', ' '))}</td>")
         body.append(f"<tr data-group='{html.escape(r['group'])}'>{''.join(cells)}</tr>")
     return ("<table id='combviz-groups' style='border-collapse:collapse;font-size:11px;width:100%'>"
             f"<thead><tr style='border-bottom:1px solid #ccc'>{th}</tr></thead>"
             f"<tbody>{''.join(body)}</tbody></table>")
 
 
+def verdict_html(summary: dict) -> str:
+    """The verdict line (combviz.verdict) and each validity flag, red when it makes the figures
+    not valid: what the browser shows first."""
+    from combviz.verdict import sensitivity_lines, verdict
+
+    v = summary.get("verdict") if isinstance(summary.get("verdict"), dict) else None
+    if v is None:
+        if not summary.get("groups"):
+            return ""
+        v = verdict(summary)
+    color = "#1e8449" if v.get("valid") else "#c0392b"
+    items = "".join(
+        f"<li data-code='{html.escape(f['code'])}' data-valid='{str(f['valid']).lower()}' "
+        f"style='color:{'#b9770e' if f['valid'] else '#c0392b'}'>"
+        f"{html.escape(f['message'])}</li>" for f in v.get("flags") or [])
+    sens = "".join(f"<div style='font-size:10px;color:#555'>{html.escape(x)}</div>"
+                   for x in sensitivity_lines(v))
+    return (f"<div id='combviz-verdict' data-valid='{str(bool(v.get('valid'))).lower()}' "
+            f"style='font-size:12px;color:{color}'><b>{html.escape(v['line'])}</b></div>{sens}"
+            + (f"<ul id='combviz-flags' style='font-size:10px;margin:2px 0;padding-left:14px'>"
+               f"{items}</ul>" if items else ""))
+
+
 def interval_html(summary: dict, *, baseline: dict | None = None, system: str = "SI") -> str:
-    """'Inspection interval (computed): 3,898 h, set by junction inner_seal_tp (...)', and the
-    service hours (the assumed period the wear depths are given at) beside it; the limit in
-    the unit ``system``."""
+    """The verdict first (:func:`verdict_html`), then 'Inspection interval (computed): 3,898 h,
+    set by junction inner_seal_tp (...)', and the service hours (the assumed period the wear
+    depths are given at) beside it; the limit in the unit ``system``."""
+    return verdict_html(summary) + _interval_html(summary, baseline=baseline, system=system)
+
+
+def _interval_html(summary: dict, *, baseline: dict | None = None, system: str = "SI") -> str:
     iv = interval(summary)
     sh = (summary.get("settings") or {}).get("service_hours")
     service = ("" if sh is None else
@@ -177,16 +222,16 @@ def table_csv(rows: list[dict], *, baseline: list[dict] | None = None,
     buf = io.StringIO()
     keys = [k for k, *_ in COLUMNS]
     head = ["group", "load_n", "rubbing_velocity_mm_s", "lv_w", "wear_depth_mm",
-            "hours_to_limit", "driver"]
+            "worst_junction_depth_mm", "limit_mm", "hours_to_limit", "driver", "flags"]
     ch = changes(rows, baseline) if baseline else None
     if ch is not None:
-        head += [f"change_{k}_pct" for k in head[1:6]]
+        head += [f"change_{k}_pct" for k in head[1:1 + len(keys)]]
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(head)
     for r in rows:
         line = [r["group"], *(OPEN if k == "v_mm_s" and r[k] is None and r.get("state") == OPEN
                               else "" if r[k] is None else f"{r[k]:.6g}" for k in keys),
-                r["driver"] or ""]
+                r["driver"] or "", " ".join(r.get("flags") or [])]
         if ch is not None:
             line += ["" if ch[r["group"]][k] is None else f"{ch[r['group']][k]:.3f}" for k in keys]
         w.writerow(line)
@@ -194,3 +239,26 @@ def table_csv(rows: list[dict], *, baseline: list[dict] | None = None,
         w.writerow([])
         w.writerow(["inspection_interval_h", f"{interval_h:.6g}", set_by or ""])
     return buf.getvalue()
+
+
+def steady_html(summary: dict, note: str | None = None) -> str:
+    """The status line of a run's steady figures, coloured by the window check's own verdict
+    (green within the tolerance, red above it or when the early stop disagrees: the message
+    of the not_steady flag says why)."""
+    from combviz.verdict import flags
+
+    stdy = summary.get("steady") or {}
+    ch = stdy.get("max_change")
+    ok = stdy.get("steady") is not False
+    flag = next((f for f in flags({k: summary.get(k) for k in ("steady", "settings")})
+                 if f["code"] == "not_steady"), None)
+    ok = ok and flag is None
+    chk = ("" if ch is None else
+           f"; max cycle-to-cycle change {100 * ch:.1f} % "
+           f"({'within' if stdy.get('steady') else 'above'} "
+           f"{100 * (stdy.get('tolerance') or 0):.0f} %)")
+    word = "steady" if ok else "NOT steady"
+    why = "" if flag is None else f"<br>{html.escape(flag['message'])}"
+    return (f"<span id='combviz-kind' data-kind='steady' data-steady='{str(ok).lower()}' "
+            f"style='color:{'#1e8449' if ok else '#c0392b'}'>figures: <b>{word}</b> window{chk}"
+            f"{'; ' + html.escape(note) if note else ''}{why}</span>")

@@ -132,6 +132,8 @@ TABLE_US = {
     "v_mm_s": ("V_rub (in/s)", 1.0 / MM_PER_IN, "{:.5f}"),
     "lv_w": ("L·V_slip (lbf·in/s)", 1.0 / (N_PER_LBF * M_PER_IN), "{:.4g}"),
     "depth_mm": ("wear depth (in)", 1.0 / MM_PER_IN, "{:.5f}"),
+    "worst_mm": ("worst junction (in)", 1.0 / MM_PER_IN, "{:.5f}"),
+    "limit_mm": ("limit (in)", 1.0 / MM_PER_IN, "{:.5f}"),
 }
 
 

@@ -60,6 +60,7 @@ nav:
       - Calibration: calibration.md
       - Test correlation (combviz correlate): correlation.md
       - Life and inspection interval: life.md
+      - The verdict and its validity flags: verdict.md
       - Outputs: outputs.md
       - Reports: reports.md
       - Wear maps: wear-maps.md

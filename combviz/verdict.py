@@ -341,7 +341,14 @@ def sensitivity_lines(v: dict) -> list[str]:
     """'sensitivity (worst_junction depth): 4,967 h, set by floating_seal/inner_seal_tp — the
     deepest junction ... (not the interval)' per other basis."""
     out = []
+    head = v.get("hours")
+    where = _where(v.get("set_by") or {}) if v.get("set_by") else None
     for s in v.get("sensitivity") or []:
+        if s["hours"] is not None and head is not None and round(s["hours"]) == round(head) \
+                and s.get("set_by") == where:
+            out.append(f"sensitivity ({s['basis']} depth): the same {_hours(s['hours'])}, set "
+                       f"by {s['set_by']} (that component reads the same under both bases)")
+            continue
         out.append(f"sensitivity ({s['basis']} depth): {_hours(s['hours'])}"
                    + (f", set by {s['set_by']}" if s.get("set_by") else "")
                    + f" — {s['reason']}")

@@ -29,7 +29,9 @@ def _session(tmp_path, **kw):
 
 def test_run_writes_outputs(tmp_path, capsys):
     out = tmp_path / "out"
-    assert main(["run", str(_session(tmp_path)), "--out", str(out), "--quiet"]) == 0
+    # 0.04 s is not steady: its figures are not valid (exit 4); the outputs are the point here
+    assert main(["run", str(_session(tmp_path)), "--out", str(out), "--quiet",
+                 "--allow-invalid"]) == 0
     summ = json.loads((out / "summary.json").read_text())
     assert summ["session"] == "short" and summ["settings"]["steps"] == 800
     assert {"finger", "collar", "stop_axial", "seal"} <= set(summ["groups"])

@@ -144,7 +144,8 @@ def _short_session(tmp_path, name, design, **extra):
 def test_run_writes_wear_summary_and_report(tmp_path, capsys):
     s = _short_session(tmp_path, "e", "ms9e")
     out = tmp_path / "out"
-    assert main(["run", str(s), "--out", str(out), "--quiet"]) == 0
+    # 0.2 s does not settle the MS9E (not steady: exit 4); its outputs are the point here
+    assert main(["run", str(s), "--out", str(out), "--quiet", "--allow-invalid"]) == 0
     summ = json.loads((out / "summary.json").read_text())
     for g in ("nozzle_liner", "hula_top", "hula_side", "hula_bottom", "floating_seal", "liner_stops"):
         row = summ["groups"][g]

@@ -162,7 +162,7 @@ def table_html(rows: list[dict], *, baseline: list[dict] | None = None,
 def verdict_html(summary: dict) -> str:
     """The verdict line (combviz.verdict) and each validity flag, red when it makes the figures
     not valid: what the browser shows first."""
-    from combviz.verdict import sensitivity_lines, verdict
+    from combviz.verdict import calibration_quality, sensitivity_lines, verdict
 
     v = summary.get("verdict") if isinstance(summary.get("verdict"), dict) else None
     if v is None:
@@ -176,6 +176,10 @@ def verdict_html(summary: dict) -> str:
         f"{html.escape(f['message'])}</li>" for f in v.get("flags") or [])
     sens = "".join(f"<div style='font-size:10px;color:#555'>{html.escape(x)}</div>"
                    for x in sensitivity_lines(v))
+    q = calibration_quality(summary.get("calibration"))
+    if q and not any(f["code"] == "calibration_off" for f in v.get("flags") or []):
+        sens += (f"<div id='combviz-calibration' style='font-size:10px;color:#555'>"
+                 f"{html.escape(q)}</div>")
     return (f"<div id='combviz-verdict' data-valid='{str(bool(v.get('valid'))).lower()}' "
             f"style='font-size:12px;color:{color}'><b>{html.escape(v['line'])}</b></div>{sens}"
             + (f"<ul id='combviz-flags' style='font-size:10px;margin:2px 0;padding-left:14px'>"

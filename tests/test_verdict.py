@@ -284,6 +284,11 @@ def test_study_and_can_rows_carry_the_flags(planted):
         assert code in row["flags"] and code in can["flags"] and code in md, code
     assert row["valid"] is False and can["valid"] is False
     assert row["verdict"].endswith("NOT VALID: not_steady, coarse_dt")
+    # the can's hula life is the wear-through hour (0.4 mm fingers), not the limit's
+    hula = res["components"]["hula_finger"]
+    assert hula["hours_to_wear_through"] < hula["hours_to_limit"]
+    assert can["hula_life_h"] == pytest.approx(hula["hours_to_wear_through"], rel=1e-12)
+    assert row["components.hula_finger.life_h"] == can["hula_life_h"]
 
 
 def test_the_browser_table_and_status_show_the_flags(planted):

@@ -316,9 +316,12 @@ def _summary(lv=2.0, hours=4000.0):
 def test_group_table_interval_and_changes_against_a_baseline():
     base = rs.group_rows(_summary())
     rows = rs.group_rows(_summary(lv=2.2, hours=3000.0))
+    # (issue 22: the worst junction's depth, the limit and the group's validity flags beside)
     assert rows[0] == {"group": "liner_stops", "label": "Liner stops", "state": "closed",
                        "load_n": 1000.0, "v_mm_s": pytest.approx(2.2),
-                       "lv_w": 2.2, "depth_mm": 1.5, "hours_to_limit": None, "driver": "load"}
+                       "lv_w": 2.2, "depth_mm": 1.5, "worst_mm": None, "limit_mm": None,
+                       "hours_to_limit": None, "worst_junction": None, "driver": "load",
+                       "flags": []}
     ch = rs.changes(rows, base)
     assert ch["liner_stops"]["lv_w"] == pytest.approx(10.0)
     assert ch["floating_seal"]["hours_to_limit"] == pytest.approx(-25.0)
@@ -333,7 +336,8 @@ def test_group_table_interval_and_changes_against_a_baseline():
     text = rs.table_csv(rows, baseline=base, interval_h=3000.0, set_by="inner_seal_tp")
     lines = text.strip().splitlines()
     assert lines[0].startswith(
-        "group,load_n,rubbing_velocity_mm_s,lv_w,wear_depth_mm,hours_to_limit")
+        "group,load_n,rubbing_velocity_mm_s,lv_w,wear_depth_mm,worst_junction_depth_mm,limit_mm,"
+        "hours_to_limit")
     assert lines[1].split(",")[:4] == ["liner_stops", "1000", "2.2", "2.2"]
     assert lines[-1] == "inspection_interval_h,3000,inner_seal_tp"
 

@@ -111,6 +111,10 @@ def comparison_rows(a: dict, b: dict) -> list[dict]:
         da, db = ga.get(g) or {}, gb.get(g) or {}
         for key, q, unit, scale, md, (more, less) in GROUP_QUANTITIES:
             va, vb = number(da.get(key)), number(db.get(key))
+            if key == "hours_to_limit":  # the life: its limit, or wearing through if first
+                from combviz.verdict import life
+
+                va, vb = life(da)["hours"], life(db)["hours"]
             if key == "hours_to_limit" and va is None and vb is None:
                 continue  # a group without a wear limit: nothing to compare
             p = change_pct(va, vb)

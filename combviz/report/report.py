@@ -333,8 +333,10 @@ def _group_sections(summary: dict) -> list[str]:
              for g, d in groups.items()]
     hrs = fmt_hours(service) if service is not None else "service"
     wear = []
+    from combviz.verdict import life
+
     for g, d in groups.items():
-        h = number(d.get("hours_to_limit"))
+        h = life(d)["hours"]  # to its limit, or to wearing through its part if that is first
         wear.append([name(g), fmt(d.get("wear_rate_mm3_per_h"), unit="mm³/h"),
                      depth_dual(d.get("wear_depth_mm")), depth_dual(d.get("max_wear_depth_mm")),
                      depth_dual(d.get("limit_mm")),

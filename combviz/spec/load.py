@@ -706,8 +706,11 @@ def calibration_meta(path: Path, sess: Session, overrides: dict[str, Any]) -> di
     opt = c.get("optimizer")
     res = [{k: r.get(k) for k in ("group", "quantity", "target", "model", "residual")}
            for r in c.get("residuals") or [] if isinstance(r, dict)]
+    src = _short(Path(cpath))
+    if Path(cpath).name.startswith(".combviz-point-"):  # a study point's temporary session
+        src = f"{csess.name or 'the study session'} (a study point)"
     return {
-        "source": _short(Path(cpath)), "own": i == len(chain) - 1,
+        "source": src, "own": i == len(chain) - 1,
         "targets": c.get("targets"), "tolerance": c.get("tolerance"),
         "within_tolerance": c.get("within_tolerance"),
         "max_abs_residual": c.get("max_abs_residual"), "rms_residual": c.get("rms_residual"),

@@ -111,6 +111,8 @@ def point_figures(res, wear) -> dict:
         groups[g] = {"lv_w": v["mean_lv_w"], "load_n": v["mean_load_n"],
                      "slip_velocity_m_s": v["mean_slip_velocity_m_s"],
                      "rubbing_velocity_m_s": v["mean_rubbing_velocity_m_s"]}
+    from combviz.verdict import life
+
     components: dict[str, dict] = {}
     out: dict[str, Any] = {"groups": groups, "components": components,
                            "inspection_interval_h": None, "set_by": None}
@@ -122,12 +124,16 @@ def point_figures(res, wear) -> dict:
                 "max_wear_depth_mm": _finite(w.get("max_wear_depth_mm")),
                 "limit_mm": _finite(w.get("limit_mm")),
                 "hours_to_limit": _finite(w.get("hours_to_limit")),
+                # the life: to the limit, or to wearing through the part if that is first
+                "life_h": _finite(life(w)["hours"]),
                 "driver": w.get("driver"),
                 "worn_through": w.get("worn_through"),
                 "worn_through_at_h": _finite(w.get("worn_through_at_h")),
             })
         for c, w in wear.components.items():
             components[c] = {"hours_to_limit": _finite(w.get("hours_to_limit")),
+                             # its life (limit or wear-through, the first): the cans' severity
+                             "life_h": _finite(w.get("life_h")),
                              "wear_depth_mm": _finite(w.get("wear_depth_mm")),
                              "limit_mm": _finite(w.get("limit_mm")),
                              "worst_junction": w.get("worst_junction"),

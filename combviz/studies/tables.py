@@ -6,8 +6,9 @@ parameter (its name, SI), ``error``, ``inspection_interval_h``, ``interval_group
 ``valid`` and ``flags`` (the validity flags' codes, with the component where one applies;
 ``combviz.verdict``), then ``groups.G.Q`` for every contact
 group G and quantity Q (lv_w, load_n, rubbing_velocity_m_s, wear_rate_mm3_per_h, wear_depth_mm
-(at the service hours), max_wear_depth_mm, limit_mm, hours_to_limit) and
-``components.C.Q`` (hours_to_limit, wear_depth_mm: the worst junction, limit_mm), then
+(at the service hours), max_wear_depth_mm, limit_mm, hours_to_limit, life_h: the hours to the
+limit or to wearing through the part, whichever is first) and
+``components.C.Q`` (hours_to_limit, life_h, wear_depth_mm: the worst junction, limit_mm), then
 ``wall_s``, ``cpu_s`` (the task's CPU time: below wall_s when the machine is shared),
 ``worker_pid``, ``host``.
 """
@@ -24,8 +25,8 @@ from combviz.fileio import atomic_write, atomic_write_text, json_safe
 
 GROUP_QUANTITIES = ["lv_w", "load_n", "slip_velocity_m_s", "rubbing_velocity_m_s",
                     "wear_rate_mm3_per_h",
-                    "wear_depth_mm", "max_wear_depth_mm", "limit_mm", "hours_to_limit"]
-COMPONENT_QUANTITIES = ["hours_to_limit", "wear_depth_mm", "limit_mm",
+                    "wear_depth_mm", "max_wear_depth_mm", "limit_mm", "hours_to_limit", "life_h"]
+COMPONENT_QUANTITIES = ["hours_to_limit", "life_h", "wear_depth_mm", "limit_mm",
                         "worst_junction_hours_to_limit", "worst_junction_wear_depth_mm"]
 _META = ["wall_s", "cpu_s", "worker_pid", "host"]
 

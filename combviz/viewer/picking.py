@@ -60,6 +60,7 @@ CONTACT_FIGURES = (
     ("v_mm_s", "mean_rubbing_velocity_m_s", 1e3),
     ("lv_w", "mean_lv_w", 1.0),
     ("depth_mm", "wear_depth_mm", 1.0),
+    ("limit_mm", "limit_mm", 1.0),
     ("hours_to_limit", "hours_to_limit", 1.0),
 )
 
@@ -77,7 +78,10 @@ def contact_row(summary: dict, contact: str) -> dict:
 
 def _titles(system: str, service_hours) -> list[tuple[str, str]]:
     out = []
+    mine = {k for k, *_ in CONTACT_FIGURES}  # a contact has no worst junction of its own
     for key, title, *_ in rs.COLUMNS:
+        if key not in mine:
+            continue
         if key == "depth_mm" and service_hours:
             title = f"depth at {service_hours:,.0f} service hours (mm)"
         out.append((key, us.table_title(key, title, system)))

@@ -136,7 +136,7 @@ def _steady_flag(summary: dict) -> dict | None:
     check = (f"the window check finds a {100 * ch:.2f} % change of a contact's mean L*V or L "
              f"between the last two blocks of cycles"
              + (f" at {st['worst_contact']}" if st.get("worst_contact") else "")
-             + (f" (tolerance {100 * tol:.1f} %)" if tol is not None else "")
+             + (f" (tolerance {100 * tol:.3g} %)" if tol is not None else "")
              if ch is not None else (st.get("note") or "the window check has no result"))
     if stop and stop.get("stop_when_steady") and not stop.get("stopped"):
         changes = ", ".join(f"{100 * c:.2f} %" for c in (stop.get("changes") or [])[-2:]) or "-"

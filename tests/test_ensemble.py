@@ -88,7 +88,9 @@ def setup(tmp_path_factory):
                                                "run": SHORT_RUN})
         for side, sess in (("a", sa), ("b", sb)):
             out = tmp / "runs" / sess.stem
-            assert _run("run", sess, "--out", out, "--no-record", "--quiet") == 0
+            # 0.15 s runs need not be steady (exit 4): their figures are compared here
+            assert _run("run", sess, "--out", out, "--no-record", "--quiet",
+                        "--allow-invalid") == 0
             indep[side].append(_figures(out / "summary.json"))
     return {"tmp": tmp, "a": a, "b": b, "indep": indep}
 
@@ -97,7 +99,7 @@ def setup(tmp_path_factory):
 def ens_run(setup):
     out = setup["tmp"] / "runs" / "a_ensemble"
     assert _run("run", setup["a"], "--ensemble", "--out", out, "--no-record", "--quiet",
-                "--workers", "2") == 0
+                "--workers", "2", "--allow-invalid") == 0
     return out
 
 

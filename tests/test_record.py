@@ -222,7 +222,9 @@ def recorded(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
     s = _baseline_session(tmp)
     out = tmp / "out"
-    assert main(["run", str(s), "--out", str(out), "--quiet"]) == 0
+    # a shortened MS9E need not be steady (exit 4 without --allow-invalid): the recording is
+    # the point here
+    assert main(["run", str(s), "--out", str(out), "--quiet", "--allow-invalid"]) == 0
     summ = json.loads((out / "summary.json").read_text())
     return out, summ, read_rrd(out / "recording.rrd")
 
@@ -408,7 +410,8 @@ def test_ctrl_c_on_the_cli_keeps_the_recording(tmp_path):
 def test_no_record_and_replay(tmp_path, capsys):
     s = _baseline_session(tmp_path, "plain", duration_s=0.05, ramp_s=0.01, steady_window_s=0.02)
     out = tmp_path / "out"
-    assert main(["run", str(s), "--out", str(out), "--quiet", "--no-record"]) == 0
+    assert main(["run", str(s), "--out", str(out), "--quiet", "--no-record",
+                 "--allow-invalid"]) == 0  # 0.05 s: not steady, not the point here
     assert not (out / "recording.rrd").exists() and "recording" not in json.loads(
         (out / "summary.json").read_text())
     bad = tmp_path / "x.rrd"
@@ -453,7 +456,7 @@ def test_record_options(tmp_path, capsys):
     s = _baseline_session(tmp_path, "opt", duration_s=0.03, ramp_s=0.01, steady_window_s=0.01)
     out = tmp_path / "out"
     assert main(["run", str(s), "--out", str(out), "--quiet", "--magnification", "50",
-                 "--record-rate", "500"]) == 0
+                 "--record-rate", "500", "--allow-invalid"]) == 0  # 0.03 s: not steady
     rrd = read_rrd(out / "recording.rrd")
     props = rrd["/__properties/combviz"]["static"]
     assert props["magnification"] == [50.0] and props["record_stride_steps"] == [40]

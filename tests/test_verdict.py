@@ -101,7 +101,7 @@ def test_not_steady_and_why_the_early_stop_disagrees():
                  settings={"service_hours": 8000.0, "stop": stop})
     (f,) = vd.flags(s)
     assert f["code"] == "not_steady" and f["valid"] is False
-    assert "4.30 %" in f["message"] and "3.0 %" in f["message"]
+    assert "4.30 %" in f["message"] and "(tolerance 3 %)" in f["message"]
     assert "early stop judged the run steady" in f["message"] and "0.20 %" in f["message"]
     v = vd.verdict(s)
     assert not v["valid"] and v["line"].endswith("— NOT VALID: not_steady")

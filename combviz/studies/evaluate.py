@@ -111,6 +111,8 @@ def point_figures(res, wear) -> dict:
         groups[g] = {"lv_w": v["mean_lv_w"], "load_n": v["mean_load_n"],
                      "slip_velocity_m_s": v["mean_slip_velocity_m_s"],
                      "rubbing_velocity_m_s": v["mean_rubbing_velocity_m_s"]}
+    from combviz.verdict import life
+
     components: dict[str, dict] = {}
     out: dict[str, Any] = {"groups": groups, "components": components,
                            "inspection_interval_h": None, "set_by": None}
@@ -122,12 +124,16 @@ def point_figures(res, wear) -> dict:
                 "max_wear_depth_mm": _finite(w.get("max_wear_depth_mm")),
                 "limit_mm": _finite(w.get("limit_mm")),
                 "hours_to_limit": _finite(w.get("hours_to_limit")),
+                # the life: to the limit, or to wearing through the part if that is first
+                "life_h": _finite(life(w)["hours"]),
                 "driver": w.get("driver"),
                 "worn_through": w.get("worn_through"),
                 "worn_through_at_h": _finite(w.get("worn_through_at_h")),
             })
         for c, w in wear.components.items():
             components[c] = {"hours_to_limit": _finite(w.get("hours_to_limit")),
+                             # its life (limit or wear-through, the first): the cans' severity
+                             "life_h": _finite(w.get("life_h")),
                              "wear_depth_mm": _finite(w.get("wear_depth_mm")),
                              "limit_mm": _finite(w.get("limit_mm")),
                              "worst_junction": w.get("worst_junction"),
@@ -152,7 +158,33 @@ def point_figures(res, wear) -> dict:
     out["gravity_m_s2"] = [float(v) for v in res.design.gravity.vector_m_s2]
     st = res.steady()
     out["steady"] = {"steady": st.get("steady"), "max_change": _finite(st.get("max_change"))}
+    out["verdict"] = point_verdict(res, wear, st)
     return out
+
+
+def point_verdict(res, wear, steady: dict) -> dict:
+    """A study point's verdict (combviz.verdict, the same as its run's summary would carry):
+    line, valid, and its flags [{code, valid, message, where}]."""
+    from combviz.engine.sim import time_step_note
+    from combviz.fileio import json_safe
+    from combviz.verdict import verdict
+
+    worst = max(res.stability, key=lambda s: s[1], default=None)
+    accurate, note = time_step_note(worst)
+    meta = res.design.meta or {}
+    summ: dict[str, Any] = {
+        "steady": steady, "interrupted": res.interrupted,
+        "settings": {"stop": res.stop, "service_hours": float(res.run.service_h)},
+        "stability": {"accurate": accurate, "note": note,
+                      "worst_element": worst[0] if worst else None},
+        "installed_state": meta.get("installed"), "calibration": meta.get("calibration"),
+    }
+    if wear is not None and not wear.empty:
+        summ.update(components=wear.components, inspection_interval_h=wear.inspection_interval_h,
+                    interval_set_by=wear.interval_set_by, inspection_intervals=wear.intervals,
+                    depth_basis=wear.depth_basis)
+    v = verdict(json_safe(summ))
+    return {"line": v["line"], "valid": v["valid"], "invalid": v["invalid"], "flags": v["flags"]}
 
 
 def evaluate_point(task: dict) -> dict:

@@ -37,45 +37,23 @@ REPORT = "report.md"  # and report.html beside it
 
 
 def _verdict_line(summary: dict) -> str:
-    """The opening line of a report: the inspection interval and what sets it, from a
-    run-like summary (the "inspection interval ... set by ..." text of ``combviz run``)."""
-    from combviz.run_report import interval_text
+    """The opening line of a report: the run's one verdict (``combviz.verdict.verdict_line``:
+    "inspect at N h — set by <component>/<junction> — margin … — band …"), from a run-like
+    summary; a study point's own verdict when it carries one."""
+    from combviz.verdict import verdict_line
 
-    ih = number(summary.get("inspection_interval_h"))
-    if ih is None:
-        return ("**Inspection interval (computed): not determined** — no component with a wear "
-                "limit reaches it in the results.")
-    return (f"**Inspection interval (computed): {fmt_hours(ih)}**, set by "
-            f"**{interval_text(summary.get('interval_set_by')) or DASH}**.")
+    return f"**{verdict_line(summary)}**."
 
 
 def _flags(summary: dict) -> list[str]:
-    """The warnings a run-like summary carries (the ones ``combviz run`` prints): interrupted,
-    not steady, a time step too coarse, each component's status (past its limit, worn
-    through) and each group worn through."""
-    out = []
-    if summary.get("interrupted"):
-        out.append("run interrupted: the results cover only the part computed")
-    st = summary.get("steady") or {}
-    if st and st.get("steady") is False:
-        ch = number(st.get("max_change"))
-        out.append("not steady" + (f": largest block-to-block change {100 * ch:.2g} %"
-                                   if ch is not None else "")
-                   + " — the figures are provisional")
-    stab = summary.get("stability") or {}
-    if stab.get("accurate") is False:
-        out.append(f"time step: {stab.get('note') or 'too coarse for the stiffest element'}")
-    for c, d in (summary.get("components") or {}).items():
-        if (d or {}).get("status"):
-            out.append(str(d["status"]))
-        elif (d or {}).get("worn_through"):
-            out.append(f"{c}: worn through")
-    for g, d in (summary.get("groups") or {}).items():
-        if (d or {}).get("worn_through"):
-            from combviz.wear.life import through_text
+    """The validity flags a run-like summary carries (``combviz.verdict.flags``: not steady, a
+    time step too coarse, not settled, interrupted, worn through, past the limit, outside the
+    calibration), as messages; a study point's own flags when it carries them."""
+    from combviz.verdict import flags
 
-            out.append(f"{g}: {through_text((d or {}).get('worn_through_at_h'))}")
-    return out
+    v = summary.get("verdict") if isinstance(summary, dict) else None
+    fl = v.get("flags") if isinstance(v, dict) and v.get("flags") is not None else flags(summary)
+    return [str(f.get("message")) for f in fl]
 
 
 def point_summary(result: dict) -> dict:
@@ -88,7 +66,8 @@ def point_summary(result: dict) -> dict:
             "components": result.get("components") or {},
             "groups": result.get("groups") or {},
             "steady": result.get("steady") or {},
-            "depth_basis": result.get("depth_basis")}
+            "depth_basis": result.get("depth_basis"),
+            "verdict": result.get("verdict")}
 
 
 def _flag_lines(flags: list[str]) -> list[str]:

@@ -78,7 +78,7 @@ def check_report(folder: Path) -> tuple[str, str]:
     assert len([r for r in refs if r.startswith("data:image/png;base64,")]) == len(figs)
     for f in figs:
         assert (folder / f).is_file(), f
-    assert "Inspection interval" in opening(md)  # the verdict line opens every report
+    assert "inspect at " in opening(md) or "no inspection interval" in opening(md)  # the verdict line opens every report
     return md, html
 
 

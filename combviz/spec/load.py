@@ -376,10 +376,10 @@ def load_design_dict(raw: dict[str, Any], *, file: Path,
     try:
         design = Design.model_validate(raw)
         if install and generated and raw.get("meta", {}).get("start") == "installed":
-            from combviz.combustor.install import install
+            from combviz.combustor.install_cache import cached_install
 
-            try:
-                installed = install(raw, design_file=str(file))
+            try:  # from the installed-state cache when this design was solved before
+                installed = cached_install(raw, design_file=str(file))
             except InputError as exc:
                 if not (exc.key or "").startswith("contacts."):
                     raise

@@ -1,0 +1,144 @@
+"""A disk cache of installed states (``combviz.combustor.install.install``), so a warm
+``combviz run`` of a design it has installed before skips the statics and shim solve (about
+1.5 s of the MS9E's warm run).
+
+* **Key**: a hash of the built design dict (``build_design``'s output: every value that reaches
+  the solve, in canonical JSON with exact float reprs), the design file's name (it is named in
+  the solve's error messages) and the code version: the sources of the packages the solve runs
+  (``combviz/engine``, ``combviz/combustor``, ``combviz/laws``, ``combviz/spec``) and the
+  versions of Python, numpy, numba and pybullet.  A changed design, a changed solver or another
+  library is a different key: a miss, solved afresh.
+* **Where**: ``$XDG_CACHE_HOME/combviz/installed/`` (default ``~/.cache``), or
+  ``COMBVIZ_CACHE_DIR/installed/``; never the user's output folder.  ``COMBVIZ_NO_CACHE=1``
+  turns it off.  An unwritable cache is no error: the state is solved as without one.
+* **Entries** are JSON (Python's float repr round-trips every double exactly, NaN and the
+  infinities included) holding the key and a hash of the state; a corrupt, truncated or stale
+  entry (unreadable, another key, a hash that does not match) is ignored, solved afresh and
+  rewritten atomically (``combviz.fileio.atomic_write_text``).
+* Only a successful solve is stored: an interference raises as before, every time.
+* A hit returns the same values as the solve (tests/test_install_cache.py checks the state bit
+  for bit and a run's summary.json against a cold run's); lists where the solve made tuples.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+VERSION = 1  # of the entry format
+_PKG = Path(__file__).resolve().parents[1]
+_CODE_DIRS = ("engine", "combustor", "laws", "spec")
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("COMBVIZ_CACHE_DIR")
+    base = Path(root) if root else (Path(os.environ.get("XDG_CACHE_HOME") or
+                                         Path.home() / ".cache") / "combviz")
+    return base / "installed"
+
+
+def enabled() -> bool:
+    return os.environ.get("COMBVIZ_NO_CACHE", "").strip() not in ("1", "true", "yes")
+
+
+def _version(dist: str) -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return "-"
+
+
+@functools.cache
+def code_key() -> str:
+    """Hash of the sources the installed state depends on and of the libraries' versions."""
+    h = hashlib.sha256(f"v{VERSION} {sys.version} np {np.__version__}".encode())
+    for dist in ("numba", "pybullet"):
+        h.update(f" {dist} {_version(dist)}".encode())
+    for d in _CODE_DIRS:
+        for f in sorted((_PKG / d).rglob("*.py")):
+            h.update(str(f.relative_to(_PKG)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _plain(x):
+    """JSON's types for hashing and storing: numpy arrays and scalars as lists and numbers,
+    tuples as lists."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def _dumps(x) -> str:
+    return json.dumps(_plain(x), sort_keys=True, separators=(",", ":"), allow_nan=True)
+
+
+def design_key(raw: dict, design_file: str) -> str:
+    h = hashlib.sha256(code_key().encode())
+    h.update(Path(design_file).name.encode())
+    h.update(_dumps(raw).encode())
+    return h.hexdigest()
+
+
+def _path(key: str) -> Path:
+    return cache_dir() / f"{key[:32]}.json"
+
+
+def load(key: str) -> dict | None:
+    """The cached installed design dict of ``key``, or None (absent, corrupt or stale)."""
+    try:
+        entry = json.loads(_path(key).read_text(encoding="utf-8"))
+        state = entry["state"]
+        if (entry.get("version") != VERSION or entry.get("key") != key
+                or entry.get("state_sha256") != hashlib.sha256(_dumps(state).encode()).hexdigest()
+                or not isinstance(state, dict)):
+            return None
+        return state
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def store(key: str, state: dict) -> None:
+    """Write the entry atomically; a cache that cannot be written is skipped."""
+    from combviz.fileio import atomic_write_text
+
+    plain = _plain(state)
+    text = json.dumps({"version": VERSION, "key": key,
+                       "state_sha256": hashlib.sha256(_dumps(plain).encode()).hexdigest(),
+                       "state": plain}, allow_nan=True)
+    try:
+        atomic_write_text(_path(key), text)
+    except OSError:
+        pass
+
+
+def cached_install(raw: dict, *, design_file: str = "<design>", solve=None) -> dict:
+    """``install(raw, design_file=...)``, from the cache when this design was installed before
+    by this code; a miss solves and stores the state."""
+    if solve is None:
+        from combviz.combustor.install import install as solve
+    if not enabled():
+        return solve(raw, design_file=design_file)
+    key = design_key(raw, design_file)
+    hit = load(key)
+    if hit is not None:
+        return hit
+    state = solve(raw, design_file=design_file)
+    store(key, state)
+    return state

@@ -37,6 +37,14 @@ def _jobs(tmp, tag):
             for i in range(4)] + [(tmp / f"{tag}_none.png", _nothing, (), {}, None)]
 
 
+@pytest.fixture(autouse=True)
+def no_figure_cache(request, monkeypatch):
+    """The drawing itself is tested here: no figure comes from the figure cache (but in the
+    cache's own tests, which give it a folder of their own)."""
+    if "figure_cache" not in request.fixturenames:
+        monkeypatch.setenv("COMBVIZ_NO_CACHE", "1")
+
+
 @pytest.fixture
 def no_other_threads(monkeypatch):
     """The test process as a command's is when it draws its report: one Python thread (earlier
@@ -114,3 +122,71 @@ def test_workers_leave_no_traceback_under_a_commands_signal_handlers(
         signal.signal(signal.SIGTERM, old)
     err = capfd.readouterr().err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+
+
+DRAWN: list[int] = []
+
+
+def _counted(seed: int, title: str) -> Figure:
+    DRAWN.append(seed)
+    return _line(seed, title)
+
+
+@pytest.fixture
+def figure_cache(tmp_path, monkeypatch):
+    monkeypatch.delenv("COMBVIZ_NO_CACHE", raising=False)
+    monkeypatch.setenv("COMBVIZ_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("COMBVIZ_FIGURE_WORKERS", "1")
+    DRAWN.clear()
+    return tmp_path / "cache" / "figures"
+
+
+def _counted_jobs(tmp, tag, seeds=(0, 1, 2)):
+    return [(tmp / f"{tag}_{i}.png", _counted, (s,), {"title": f"figure {i}"}, None)
+            for i, s in enumerate(seeds)]
+
+
+def test_figure_cache_copies_a_figure_drawn_before_and_draws_what_changed(tmp_path, figure_cache):
+    assert _render.render(_counted_jobs(tmp_path, "a")) == [True] * 3
+    assert DRAWN == [0, 1, 2] and len(list(figure_cache.glob("*.png"))) == 3
+    DRAWN.clear()
+    assert _render.render(_counted_jobs(tmp_path, "b")) == [True] * 3
+    assert DRAWN == [], "a figure with the same data was drawn again"
+    for i in range(3):
+        assert (tmp_path / f"a_{i}.png").read_bytes() == (tmp_path / f"b_{i}.png").read_bytes()
+    # one figure's data changed: that one is drawn, and is the new data's figure
+    assert _render.render(_counted_jobs(tmp_path, "c", seeds=(0, 7, 2))) == [True] * 3
+    assert DRAWN == [7]
+    assert (tmp_path / "c_1.png").read_bytes() != (tmp_path / "a_1.png").read_bytes()
+    _render.render([(tmp_path / "fresh.png", _line, (7,), {"title": "figure 1"}, None)])
+    assert (tmp_path / "c_1.png").read_bytes() == (tmp_path / "fresh.png").read_bytes()
+    # another title is another figure
+    DRAWN.clear()
+    _render.render([(tmp_path / "t.png", _counted, (0,), {"title": "other"}, None)])
+    assert DRAWN == [0]
+
+
+def test_a_damaged_figure_entry_is_drawn_again(tmp_path, figure_cache):
+    _render.render(_counted_jobs(tmp_path, "a", seeds=(3,)))
+    (entry,) = figure_cache.glob("*.png")
+    good = entry.read_bytes()
+    entry.write_bytes(good[: len(good) // 2])  # truncated
+    DRAWN.clear()
+    _render.render(_counted_jobs(tmp_path, "b", seeds=(3,)))
+    assert DRAWN == [3], "a truncated entry was copied"
+    assert (tmp_path / "b_0.png").read_bytes() == good
+    (entry,) = figure_cache.glob("*.png")  # rewritten, the damaged one gone
+    assert entry.read_bytes() == good
+
+
+def test_figure_cache_off_and_unpicklable_jobs_draw(tmp_path, figure_cache, monkeypatch):
+    _render.render(_counted_jobs(tmp_path, "a", seeds=(4,)))
+    monkeypatch.setenv("COMBVIZ_NO_CACHE", "1")
+    DRAWN.clear()
+    _render.render(_counted_jobs(tmp_path, "b", seeds=(4,)))
+    assert DRAWN == [4]
+    monkeypatch.delenv("COMBVIZ_NO_CACHE")
+    job = (tmp_path / "l.png", lambda: _counted(5, "lambda"), (), {}, None)
+    DRAWN.clear()
+    assert _render.render([job]) == [True] and _render.render([job]) == [True]
+    assert DRAWN == [5, 5]  # a lambda has no stable key: never cached

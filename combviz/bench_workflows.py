@@ -2,41 +2,103 @@
 compiled kernels already in the cache: one untimed warm-up first):
 
 - ``run_s``: ``combviz run SESSION --out TMP`` as a command (Python start-up, load and install,
-  the run, the outputs with the recording), wall time of the process;
+  the run, the outputs with the recording and the report), wall time of the process, the
+  session unchanged (the installed state and the report's figures come from their caches);
+  median of 3.  ``run_changed_s``: the same with one design value changed each time (the aft
+  mount's Kz, a value no run had before: the installed state is solved and every figure
+  drawn), median of 3.  Each with the CPU time (user + system) of the process and its children.
 - ``cans_s``: ``combviz cans SESSION --workers 2`` as a command (14 can positions on a local
   Dask cluster of 2 workers, its start-up included);
 - ``live_change_s``: in the browser session's simulation thread (``combviz serve`` without the
-  browser), from a change of a control (the aft mount's longitudinal stiffness Kz) to the steady
-  figures of the changed design; median of 3 changes.
+  browser), from a change of a control (the aft mount's Kz) to the steady figures of the
+  changed design; median of 3 changes.
+- ``browser``: ``combviz serve`` as a command driven by a headless Chromium (Playwright), the
+  animation running: from typing a new Kz into its field (and Tab) to the page showing the
+  provisional figures (``provisional_s``) and the steady figures (``steady_s``) of the changed
+  design; median of 3 changes.  Left out (with the reason) where Playwright or Chromium is
+  missing.
+- ``cold_run_s`` (``--cold``): ``combviz run`` with empty caches (numba's compiled kernels, the
+  installed state and the figures), as the first run after installing.
 
-Targets (issue 11): run < 3 s, cans < 10 s on 2 workers, a live change < 1 s server-side."""
+``--json FILE`` writes the result (dated, with the machine's core count and load average)
+atomically; ``--write-docs`` also writes ``docs/_gen/timings.json``, the one place the README,
+the docs and ``--help`` take their stated timings from (``combviz.timings``), and rewrites the
+figures quoted in the README and docs (``<!--t:KEY-->`` marks).  Timings are wall times on a
+machine that may be shared: the load average is recorded beside them."""
 
 from __future__ import annotations
 
+import json
 import os
+import re
+import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 DEFAULT_SESSION = "sessions/ms9e_baseline.toml"
-TARGETS = {"run_s_max": 3.0, "cans_s_max": 10.0, "live_change_s_max": 1.0}
+TARGETS = {"run_s_max": 3.0, "cans_s_max": 10.0, "live_change_s_max": 1.0,
+           "browser_provisional_s_max": 1.5, "browser_steady_s_max": 2.5}
 # a control that changes the figures (the aft mount's longitudinal stiffness); the stop
 # clearances never close on the MS9E, so a change of one would time a run whose answer is known
 LIVE_CONTROL = "transition_piece.aft_mount.kz_n_per_m"
+LIVE_LABEL = "Kz, longitudinal (N/µm)"  # its field in the browser
+SCHEMA = 1
 
 
-def _command(args: list[str]) -> float:
+def _command(args: list[str], env: dict | None = None) -> tuple[float, float]:
+    """(wall s, CPU s of the process and its children) of ``combviz ARGS``."""
     t0 = time.perf_counter()
+    c0 = os.times()
     r = subprocess.run([sys.executable, "-m", "combviz.cli", *args], capture_output=True,
-                       text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                       text=True, env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})})
     wall = time.perf_counter() - t0
+    c1 = os.times()
     if r.returncode != 0:
         raise RuntimeError(f"combviz {' '.join(args)} failed ({r.returncode}): "
                            f"{(r.stderr or r.stdout).strip().splitlines()[-1:]}")
-    return wall
+    cpu = (c1.children_user - c0.children_user) + (c1.children_system - c0.children_system)
+    return wall, cpu
+
+
+def changed_session(session: str, tmp: Path, factor: float) -> Path:
+    """A copy of ``session`` in ``tmp`` with the aft mount's Kz times ``factor`` (a design no
+    run had before: nothing of it is in a cache)."""
+    import tomllib
+
+    import tomli_w
+
+    from combviz.spec.load import builtin_designs, load_session
+
+    src = Path(session)
+    raw = tomllib.loads(src.read_text(encoding="utf-8"))
+    sess = load_session(session)
+    if not (isinstance(raw.get("design"), str) and raw["design"] in builtin_designs()):
+        raw["design"] = str(Path(sess.design_path).resolve())
+    raw.pop("calibration", None)  # bookkeeping of how the values were found; paths relative
+    v0 = _get(sess, raw, LIVE_CONTROL)
+    raw.setdefault("overrides", {})[LIVE_CONTROL] = v0 * factor
+    raw["name"] = f"{raw.get('name', src.stem)}_kz{factor:.6f}".replace(".", "_")
+    out = tmp / f"{raw['name']}.toml"
+    out.write_text(tomli_w.dumps(raw), encoding="utf-8")
+    return out
+
+
+def _get(sess, raw: dict, key: str) -> float:
+    """The SI value of a template key: the session's override, else the design's."""
+    if key in (raw.get("overrides") or {}):
+        return float(raw["overrides"][key])
+    from combviz.combustor.spec import CombustorSpec
+
+    v = CombustorSpec.model_validate(sess.raw_design)
+    for part in key.split("."):
+        v = getattr(v, part)
+    return float(v)
 
 
 def _live_change(session: str, tmp: Path, say) -> list[float]:
@@ -66,26 +128,170 @@ def _live_change(session: str, tmp: Path, say) -> list[float]:
     return times
 
 
-def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None) -> dict:
+# the page's status line: which figures it shows, and how long after which change
+_WATCH = """() => {
+  window.__cv = {arm: null, prov: null, steady: null, before: null};
+  const read = () => {
+    const k = document.querySelector('#combviz-kind');
+    const l = document.querySelector('#combviz-latency');
+    return [k ? k.dataset.kind : null, l ? l.dataset.s : null];
+  };
+  window.__cvRead = read;
+  new MutationObserver(() => {
+    const w = window.__cv;
+    if (w.arm === null) return;
+    const [kind, lat] = read();
+    if (lat === w.before) return;  // still the figures from before the edit
+    const now = performance.now();
+    if (kind === 'provisional' && w.prov === null) w.prov = now - w.arm;
+    if (kind === 'steady' && w.steady === null) w.steady = now - w.arm;
+  }).observe(document.body, {subtree: true, childList: true, characterData: true,
+                              attributes: true});
+}"""
+_ARM = """() => { const w = window.__cv; w.prov = null; w.steady = null;
+  w.before = window.__cvRead()[1]; w.arm = performance.now(); }"""
+
+
+def browser_unavailable() -> str | None:
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "the Python playwright package is not installed (pip install -e '.[test]')"
+    if shutil.which("chromium") is None:
+        return "no chromium on PATH"
+    return None
+
+
+def _serve(session: str, tmp: Path) -> tuple[subprocess.Popen, str, list[str]]:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "combviz.cli", "serve", str(Path(session).resolve()), "--port",
+         "0", "--sessions", str(tmp / "sessions")], cwd=tmp, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    out: list[str] = []
+    found = threading.Event()
+    url: list[str] = []
+
+    def read() -> None:
+        for line in proc.stdout:
+            out.append(line)
+            m = re.search(r"open (http://127\.0\.0\.1:\d+/)", line)
+            if m and not url:
+                url.append(m.group(1))
+                found.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    if not found.wait(180):
+        proc.kill()
+        proc.wait(10)
+        raise RuntimeError("combviz serve did not start: " + "".join(out[-5:]))
+    return proc, url[0], out
+
+
+def _browser_changes(session: str, tmp: Path, say, *, changes: int = 3) -> dict:
+    """Typing a new Kz in the page, the animation running: seconds to the provisional and to
+    the steady figures shown."""
+    from playwright.sync_api import sync_playwright
+
+    proc, url, _ = _serve(session, tmp)
+    prov, steady = [], []
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=shutil.which("chromium"),
+                                        args=["--no-sandbox", "--disable-gpu",
+                                              "--enable-unsafe-swiftshader"])
+            try:
+                page = browser.new_page(viewport={"width": 1500, "height": 950})
+                page.goto(url)
+                page.wait_for_selector("#combviz-kind[data-kind='steady']", timeout=240_000)
+                page.evaluate(_WATCH)
+                box = page.locator(f"xpath=//label[normalize-space(.)='{LIVE_LABEL}']"
+                                   "/ancestor::div[.//input][1]//input")
+                v0 = float(box.input_value(timeout=60_000))
+                for i, f in enumerate((0.5, 0.8, 1.0)[:changes]):
+                    page.evaluate(_ARM)
+                    box.fill(f"{v0 * f:g}")
+                    box.press("Tab")
+                    page.wait_for_function("() => window.__cv.steady !== null",
+                                           timeout=240_000, polling=50)
+                    w = page.evaluate("() => window.__cv")
+                    prov.append(None if w["prov"] is None else w["prov"] / 1e3)
+                    steady.append(w["steady"] / 1e3)
+                    say(f"browser change {i + 1}/{changes}: provisional "
+                        f"{'-' if prov[-1] is None else f'{prov[-1]:.2f} s'}, steady "
+                        f"{steady[-1]:.2f} s")
+            finally:
+                browser.close()
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    shown = [x for x in prov if x is not None]
+    return {"provisional_s": round(statistics.median(shown), 2) if shown else None,
+            "steady_s": round(statistics.median(steady), 2),
+            "provisional_changes_s": [None if x is None else round(x, 2) for x in prov],
+            "steady_changes_s": [round(x, 2) for x in steady],
+            "animation": "running (the session's default speed)"}
+
+
+def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None, repeats: int = 3,
+                       cans: bool = True, live: bool = True, browser: bool = True,
+                       cold: bool = False) -> dict:
     say = say or (lambda m: print(m, file=sys.stderr))
+    t_start = datetime.now(UTC)
+    load0 = os.getloadavg()
+    out: dict = {"schema": SCHEMA, "session": session,
+                 "measured": t_start.strftime("%Y-%m-%dT%H:%M:%SZ"),
+                 "date": t_start.strftime("%Y-%m-%d"), "cpus": os.cpu_count()}
     with tempfile.TemporaryDirectory(prefix="combviz-bench-") as d:
         tmp = Path(d)
+        if cold:  # before the warm-up: nothing of this run is in a cache
+            env = {"NUMBA_CACHE_DIR": str(tmp / "numba"), "COMBVIZ_CACHE_DIR": str(tmp / "c")}
+            say("cold run (empty caches: numba compiles the kernels)")
+            w, c = _command(["run", session, "--out", str(tmp / "cold"), "--quiet"], env)
+            out["cold_run_s"], out["cold_run_cpu_s"] = round(w, 2), round(c, 2)
+            say(f"cold run: {w:.2f} s")
         say("warm-up run (compiles the kernels if the cache is cold)")
         _command(["run", session, "--out", str(tmp / "warm"), "--quiet"])
-        run_s = [_command(["run", session, "--out", str(tmp / f"run{i}"), "--quiet"])
-                 for i in range(3)]
-        say(f"run: {min(run_s):.2f} s")
-        cans_s = _command(["cans", session, "--workers", "2", "--out", str(tmp / "cans")])
-        say(f"cans: {cans_s:.2f} s")
-        live = _live_change(session, tmp, say)
-    out = {
-        "session": session,
-        "run_s": round(statistics.median(run_s), 2),
-        "cans_s": round(cans_s, 2),
-        "live_change_s": round(statistics.median(live), 2),
-        "live_changes_s": [round(t, 2) for t in live],
-        "targets": TARGETS,
-        "cpus": os.cpu_count(),
-    }
-    out["meets_targets"] = {k: out[k.removesuffix("_max")] <= v for k, v in TARGETS.items()}
+        runs = [_command(["run", session, "--out", str(tmp / f"run{i}"), "--quiet"])
+                for i in range(repeats)]
+        out["run_s"] = round(statistics.median(w for w, _ in runs), 2)
+        out["run_cpu_s"] = round(statistics.median(c for _, c in runs), 2)
+        out["runs_s"] = [round(w, 2) for w, _ in runs]
+        say(f"run: {out['run_s']:.2f} s")
+        stamp = time.time_ns() % 997  # a value no earlier bench ran: nothing cached
+        changed = [_command(["run", str(changed_session(session, tmp, 1.0 + 0.01 * (i + 1)
+                                                        + 1e-6 * stamp)),
+                             "--out", str(tmp / f"changed{i}"), "--quiet"])
+                   for i in range(repeats)]
+        out["run_changed_s"] = round(statistics.median(w for w, _ in changed), 2)
+        out["run_changed_cpu_s"] = round(statistics.median(c for _, c in changed), 2)
+        out["runs_changed_s"] = [round(w, 2) for w, _ in changed]
+        say(f"run of a changed design: {out['run_changed_s']:.2f} s")
+        if cans:
+            w, _ = _command(["cans", session, "--workers", "2", "--out", str(tmp / "cans")])
+            out["cans_s"] = round(w, 2)
+            say(f"cans: {w:.2f} s")
+        if live:
+            lv = _live_change(session, tmp, say)
+            out["live_change_s"] = round(statistics.median(lv), 2)
+            out["live_changes_s"] = [round(t, 2) for t in lv]
+        if browser:
+            why = browser_unavailable()
+            out["browser"] = ({"skipped": why} if why else
+                              _browser_changes(session, tmp, say, changes=repeats))
+    load1 = os.getloadavg()
+    out["load_average"] = {"start": [round(x, 2) for x in load0],
+                           "end": [round(x, 2) for x in load1]}
+    out["targets"] = TARGETS
+    flat = {**out, **{f"browser_{k}": v for k, v in (out.get("browser") or {}).items()}}
+    out["meets_targets"] = {k: flat[k.removesuffix("_max")] <= v for k, v in TARGETS.items()
+                            if isinstance(flat.get(k.removesuffix("_max")), int | float)}
     return out
+
+
+def write_json(result: dict, path: Path) -> Path:
+    from combviz.fileio import atomic_write_text
+
+    return atomic_write_text(path, json.dumps(result, indent=2) + "\n")

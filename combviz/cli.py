@@ -442,9 +442,30 @@ def cmd_bench_record(args) -> int:
 
 
 def cmd_bench_workflows(args) -> int:
-    from combviz.bench_workflows import run_workflow_bench
+    from combviz.bench_workflows import run_workflow_bench, write_json
 
-    return _print_result(run_workflow_bench(args.session), as_json=args.json)
+    if args.repeats < 1:
+        raise InputError("at least one repeat", key="--repeats", value=args.repeats)
+    result = run_workflow_bench(args.session, repeats=args.repeats, cans=not args.no_cans,
+                                live=not args.no_live, browser=not args.no_browser,
+                                cold=args.cold)
+    if args.json not in (None, "-"):
+        print(f"wrote {write_json(result, Path(args.json))}", file=sys.stderr)
+    if args.write_docs:
+        from combviz import timings
+
+        data = timings.update(result)
+        repo = Path(__file__).resolve().parents[1]
+        for f in timings.doc_files(repo):
+            if f.is_file():
+                old = f.read_text(encoding="utf-8")
+                new = timings.rewrite(old, data)
+                if new != old:
+                    from combviz.fileio import atomic_write_text
+
+                    atomic_write_text(f, new)
+                    print(f"updated {f}", file=sys.stderr)
+    return _print_result(result, as_json=args.json == "-")
 
 
 def cmd_calibrate(args) -> int:
@@ -612,7 +633,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     from combviz import __version__
 
-    p = argparse.ArgumentParser(prog="combviz", description=DESCRIPTION, epilog=EPILOG,
+    import textwrap
+
+    from combviz.timings import help_lines
+
+    timed = textwrap.fill(help_lines(), 95)  # combviz/timings.json, from bench-workflows
+    p = argparse.ArgumentParser(prog="combviz", description=DESCRIPTION,
+                                epilog=EPILOG + (f"\n\n{timed}" if timed else ""),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"combviz {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
@@ -689,7 +716,18 @@ def build_parser() -> argparse.ArgumentParser:
     bw = sub.add_parser("bench-workflows",
                         help="wall time of a run, the can ring and a live browser change (warm)")
     bw.add_argument("session", nargs="?", default="sessions/ms9e_baseline.toml")
-    bw.add_argument("--json", action="store_true", help="print one JSON line")
+    bw.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE",
+                    help="write the dated result to FILE as JSON (no FILE: print one JSON line)")
+    bw.add_argument("--write-docs", action="store_true",
+                    help="also write combviz/timings.json and the timings the README and docs "
+                         "quote")
+    bw.add_argument("--cold", action="store_true",
+                    help="also time a first run with empty caches (numba compiles: minutes)")
+    bw.add_argument("--repeats", type=int, default=3, metavar="N",
+                    help="runs and changes timed (median; default 3)")
+    bw.add_argument("--no-cans", action="store_true", help="skip the can ring")
+    bw.add_argument("--no-live", action="store_true", help="skip the server-side live change")
+    bw.add_argument("--no-browser", action="store_true", help="skip the browser (Playwright)")
     bw.set_defaults(func=cmd_bench_workflows)
     from combviz.viewer.cli import register as register_viewer
 
@@ -697,6 +735,8 @@ def build_parser() -> argparse.ArgumentParser:
     _register_attribute(sub)  # attribute: design-change attribution
     _register_correlate(sub)  # correlate: model accelerometers against a test
     _describe_commands(sub)
+    if timed:
+        sub.choices["run"].epilog = f"{timed}\n\n{sub.choices['run'].epilog}"
     return p
 
 

@@ -275,3 +275,49 @@ def test_api_page_example_names_what_exists():
     inspect.signature(Simulation).bind("design", dt_s=5e-5, design_file="x")
     inspect.signature(write_outputs).bind("res", Path("out"), session_name="s", design_file="x")
     assert "sim.close()" in code
+
+
+# ------------------------------------------------------------------ the stated timings
+
+
+def test_stated_timings_are_the_ones_bench_workflows_wrote(capsys):
+    """README, docs and --help quote combviz/timings.json (written by bench-workflows
+    --write-docs): every marked figure and date is the file's, the Quick start's pages quote
+    the warm, cold and suite times, and --help states the same."""
+    from combviz import timings
+
+    data = timings.load()
+    for key, f in data["figures"].items():
+        assert isinstance(f["value"], int | float) and f["value"] > 0, key
+        assert re.fullmatch(r"\d{4}-\d{2}-\d{2}", f["measured"]), key
+        assert f.get("by"), key
+    found: dict[str, set[str]] = {}
+    for path in timings.doc_files(REPO):
+        md = path.read_text(encoding="utf-8")
+        for kind, key, written in timings.quoted(md):
+            assert key in data["figures"], f"{path.name}: no timing '{key}' in timings.json"
+            want = timings.text(key, data) if kind == "value" else timings.date(key, data)
+            assert written == want, f"{path.name}: {key} is quoted as {written!r}, not {want!r}"
+            found.setdefault(path.name, set()).add(key)
+        assert timings.rewrite(md, data) == md, path.name
+    for page in ("README.md", "getting-started.md"):
+        assert {"run_warm_s", "run_cold_s", "suite_s"} <= found.get(page, set()), page
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert timings.help_lines(data) in out
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    assert timings.text("run_warm_s", data) in " ".join(capsys.readouterr().out.split())
+
+
+def test_write_docs_rewrites_every_marked_timing():
+    from combviz import timings
+
+    data = {"figures": {"run_warm_s": {"value": 2.345, "measured": "2031-01-02"},
+                        "suite_s": {"value": 600.0, "measured": "2031-01-03"}}}
+    md = ("warm 9.8 s<!--t:run_warm_s--> (2026-12-24<!--t:date:run_warm_s-->), suite "
+          "16 min<!--t:suite_s-->, 2026-12-24<!--t:date:suite_s-->; untouched 5 s")
+    assert timings.rewrite(md, data) == (
+        "warm 2.3 s<!--t:run_warm_s--> (2031-01-02<!--t:date:run_warm_s-->), suite "
+        "10 min<!--t:suite_s-->, 2031-01-03<!--t:date:suite_s-->; untouched 5 s")

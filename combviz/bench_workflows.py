@@ -261,14 +261,19 @@ def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None, repeats: int
         out["runs_s"] = [round(w, 2) for w, _ in runs]
         say(f"run: {out['run_s']:.2f} s")
         stamp = time.time_ns() % 997  # a value no earlier bench ran: nothing cached
-        changed = [_command(["run", str(changed_session(session, tmp, 1.0 + 0.01 * (i + 1)
-                                                        + 1e-6 * stamp)),
-                             "--out", str(tmp / f"changed{i}"), "--quiet"])
-                   for i in range(repeats)]
-        out["run_changed_s"] = round(statistics.median(w for w, _ in changed), 2)
-        out["run_changed_cpu_s"] = round(statistics.median(c for _, c in changed), 2)
-        out["runs_changed_s"] = [round(w, 2) for w, _ in changed]
-        say(f"run of a changed design: {out['run_changed_s']:.2f} s")
+        try:
+            files = [changed_session(session, tmp, 1.0 + 0.01 * (i + 1) + 1e-6 * stamp)
+                     for i in range(repeats)]
+        except (AttributeError, KeyError, ValueError, TypeError) as exc:  # no aft mount's Kz
+            out["run_changed"] = {"skipped": f"the design has no {LIVE_CONTROL} ({exc!r:.80})"}
+            files = []
+        if files:
+            changed = [_command(["run", str(f), "--out", str(tmp / f"changed{i}"), "--quiet"])
+                       for i, f in enumerate(files)]
+            out["run_changed_s"] = round(statistics.median(w for w, _ in changed), 2)
+            out["run_changed_cpu_s"] = round(statistics.median(c for _, c in changed), 2)
+            out["runs_changed_s"] = [round(w, 2) for w, _ in changed]
+            say(f"run of a changed design: {out['run_changed_s']:.2f} s")
         if cans:
             w, _ = _command(["cans", session, "--workers", "2", "--out", str(tmp / "cans")])
             out["cans_s"] = round(w, 2)

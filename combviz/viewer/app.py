@@ -27,11 +27,16 @@ from combviz.viewer import picking as pk
 from combviz.viewer import results as rs
 from combviz.viewer import scene as sc
 from combviz.viewer import sessions as ss
+from combviz.viewer import pacing
 from combviz.viewer import unitsys as us
 from combviz.viewer.commands import Command
 from combviz.viewer.simthread import DEFAULT_SPEED, SPEEDS, SimThread
 
 GUI_HZ = 10.0  # scene poses and panels (software WebGL in a busy browser falls behind faster)
+# while a changed design's run computes its figures the animation gives the solver the GIL:
+# fewer frames, and a sleep after every frame however long it took (combviz.viewer.pacing)
+GUI_BUSY_HZ = 4.0
+GUI_MIN_SLEEP_S = 0.02
 # a number field is read once it has rested this long: the browser sends every keystroke, and
 # "0.25 m" on the way to "0.25 mm" (or "1e" on the way to "1e2") is not a value to refuse
 TYPING_PAUSE_S = 0.8
@@ -102,6 +107,9 @@ class ViewerApp:
         self._marker_handles: list = []
         self._arrows = None
         self._arrow_key: tuple = ()
+        self._arrow_pts: np.ndarray | None = None  # the arrows last sent
+        self._pose_diff = pacing.PoseDiff()  # body transforms last sent: only changes go out
+        self._pacer = pacing.FramePacer(GUI_HZ, busy_hz=GUI_BUSY_HZ, min_sleep_s=GUI_MIN_SLEEP_S)
         self._arrow_m_per_n = sc.arrow_scale_m_per_n(0.0, 1.0)
         self._guide_handles: list = []
         self._points = np.zeros((1, 3))  # the assembly's vertices at t = 0 (fit view)
@@ -466,15 +474,15 @@ class ViewerApp:
 
     # ------------------------------------------------------------------ the GUI thread
     def _loop(self) -> None:
-        period = 1.0 / GUI_HZ
         while not self._stop.is_set():
-            t0 = time.perf_counter()
+            t0 = self._pacer.clock()
             try:
                 self._commit_typed()
                 self._update()
             except Exception:
                 traceback.print_exc()
-            self._stop.wait(max(0.0, period - (time.perf_counter() - t0)))
+            busy = (self.shared.status or {}).get("mode") in ("settling", "analysing")
+            self._stop.wait(self._pacer.wait_s(t0, busy=busy))
 
     def _changed(self, what: str, version: int) -> bool:
         if self._seen.get(what) != version:
@@ -582,6 +590,7 @@ class ViewerApp:
                 pass
         self._part_handles, self._heat_handles, self._marker_handles = [], [], []
         self._body_frames = {}
+        self._pose_diff.forget()  # new nodes: every transform is sent again
         for name in ("ground", *layout.body_names):
             s = layout.slot(name)
             self._body_frames[name] = scene.add_frame(f"/assembly/{name}", show_axes=False,
@@ -695,17 +704,17 @@ class ViewerApp:
     def _show_frame(self, layout: sc.Layout, frame) -> None:
         t, bodies, contacts = frame
         pos, wxyz, rots = sc.magnified_poses(layout, bodies, self.view.magnification)
-        for name, h in self._body_frames.items():
-            s = layout.slot(name)
-            h.position = tuple(pos[s])
-            h.wxyz = tuple(wxyz[s])
+        pacing.send_poses(self._body_frames, layout, pos, wxyz, self._pose_diff)  # moved only
         scene = self.server.scene
         if self.view.arrows:
             scale = self._arrow_m_per_n * self.view.arrow_scale
             pts, idx = sc.contact_arrows(layout, contacts, pos, rots, scale_m_per_n=scale)
             key = (tuple(idx.tolist()), scale)
             if self._arrows is not None and key == self._arrow_key:
-                self._arrows.points = pts.astype(np.float32)  # same arrows: move them
+                pts32 = pts.astype(np.float32)
+                if self._arrow_pts is None or not np.array_equal(pts32, self._arrow_pts):
+                    self._arrows.points = pts32  # same arrows: move them (when they moved)
+                    self._arrow_pts = pts32
             elif len(idx):
                 if self._arrows is not None:
                     self._arrows.remove()
@@ -717,6 +726,7 @@ class ViewerApp:
                                                 head_radius=0.008 * size,
                                                 head_length=0.016 * size)
                 self._arrow_key = key
+                self._arrow_pts = pts.astype(np.float32)
             elif self._arrows is not None:  # no contact loaded (a mode shape): no arrows
                 self._arrows.remove()
                 self._arrows = None

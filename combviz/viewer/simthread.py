@@ -60,7 +60,11 @@ DEFAULT_SPEED = "1/200 real time"
 PROVISIONAL_AFTER_S = 0.15  # simulated seconds after the ramp before provisional figures
 PROVISIONAL_CYCLES = 8
 HISTORY_CYCLES = 8
-FRAME_EVERY_S = 0.03  # wall seconds between published frames while a run goes flat out
+FRAME_EVERY_S = 0.03  # wall seconds between published frames of the live animation
+# and while a changed design's run computes its figures: the browser then draws at most
+# app.GUI_BUSY_HZ frames a second, and each published frame (its chart history) is the
+# solver's own work
+RUN_FRAME_EVERY_S = 0.25
 
 
 class _Abort(Exception):
@@ -638,7 +642,7 @@ class SimThread:
 
     def _on_sample(self, sim, k: int) -> None:
         """Called by Simulation.run at every sample: record, publish, check the queue."""
-        self._sample(sim)
+        self._sample(sim, every_s=RUN_FRAME_EVERY_S)
         if len(self.queue):
             cmds = self.queue.drain()
             restart = [c for c in cmds if c.kind in RESTART_KINDS or c.kind == "stop"]
@@ -654,12 +658,12 @@ class SimThread:
             self._provisional_done = True
             self._provisional(sim)
 
-    def _sample(self, sim) -> None:
+    def _sample(self, sim, every_s: float = FRAME_EVERY_S) -> None:
         t = sim.t - sim.dt_s  # the forces just computed belong to the state before the step
         ring = self._ring
         ring.add(t, sim.bs, sim.co, sim.aout, sim.lv)
         now = time.perf_counter()
-        if now - self._last_frame_wall >= FRAME_EVERY_S or self._paused:
+        if now - self._last_frame_wall >= every_s or self._paused:
             self._last_frame_wall = now
             self._publish_frame(sim, t)
 

@@ -827,5 +827,24 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(sig, old if old is not None else signal.SIG_DFL)
 
 
+def entry() -> None:
+    """The ``combviz`` command (console script and ``python -m combviz.cli``): ``main``, then,
+    when no other thread runs, the exit handlers and the process's exit without the
+    interpreter's teardown (freeing every module of numba, PyBullet, rerun and matplotlib took
+    about 1.2 s of a warm ``combviz run``, 2.4 s on the loaded machine). Everything is written
+    and flushed by then; ``main`` itself returns normally (for callers in Python)."""
+    import atexit
+    import threading
+
+    rc = main()
+    if threading.active_count() > 1:  # a thread still running: the normal exit waits for it
+        sys.exit(rc)
+    for f in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            f.flush()
+    atexit._run_exitfuncs()  # logging's, multiprocessing's, rerun's flush...
+    os._exit(rc if isinstance(rc, int) else 1)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -284,8 +284,12 @@ def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None, repeats: int
             out["live_changes_s"] = [round(t, 2) for t in lv]
         if browser:
             why = browser_unavailable()
-            out["browser"] = ({"skipped": why} if why else
-                              _browser_changes(session, tmp, say, changes=repeats))
+            try:
+                out["browser"] = ({"skipped": why} if why else
+                                  _browser_changes(session, tmp, say, changes=repeats))
+            except Exception as exc:  # noqa: BLE001 - the other figures are still measured
+                out["browser"] = {"failed": f"{type(exc).__name__}: {str(exc)[:300]}"}
+                say(f"browser: failed: {out['browser']['failed']}")
     load1 = os.getloadavg()
     out["load_average"] = {"start": [round(x, 2) for x in load0],
                            "end": [round(x, 2) for x in load1]}

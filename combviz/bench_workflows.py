@@ -204,13 +204,15 @@ def _browser_changes(session: str, tmp: Path, say, *, changes: int = 3) -> dict:
                 page.goto(url)
                 page.wait_for_selector("#combviz-kind[data-kind='steady']", timeout=240_000)
                 page.evaluate(_WATCH)
+                # the aft mount's folder starts closed: open it (a hidden field takes no typing)
+                page.get_by_text("Aft mount", exact=True).first.click(timeout=120_000)
                 box = page.locator(f"xpath=//label[normalize-space(.)='{LIVE_LABEL}']"
                                    "/ancestor::div[.//input][1]//input")
                 v0 = float(box.input_value(timeout=60_000))
                 for i, f in enumerate((0.5, 0.8, 1.0)[:changes]):
                     page.evaluate(_ARM)
-                    box.fill(f"{v0 * f:g}")
-                    box.press("Tab")
+                    box.fill(f"{v0 * f:g}", timeout=120_000)
+                    box.press("Tab", timeout=120_000)
                     page.wait_for_function("() => window.__cv.steady !== null",
                                            timeout=240_000, polling=50)
                     w = page.evaluate("() => window.__cv")
@@ -237,7 +239,7 @@ def _browser_changes(session: str, tmp: Path, say, *, changes: int = 3) -> dict:
 
 def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None, repeats: int = 3,
                        cans: bool = True, live: bool = True, browser: bool = True,
-                       cold: bool = False) -> dict:
+                       cold: bool = False, run: bool = True) -> dict:
     say = say or (lambda m: print(m, file=sys.stderr))
     t_start = datetime.now(UTC)
     load0 = os.getloadavg()
@@ -254,26 +256,27 @@ def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None, repeats: int
             say(f"cold run: {w:.2f} s")
         say("warm-up run (compiles the kernels if the cache is cold)")
         _command(["run", session, "--out", str(tmp / "warm"), "--quiet"])
-        runs = [_command(["run", session, "--out", str(tmp / f"run{i}"), "--quiet"])
-                for i in range(repeats)]
-        out["run_s"] = round(statistics.median(w for w, _ in runs), 2)
-        out["run_cpu_s"] = round(statistics.median(c for _, c in runs), 2)
-        out["runs_s"] = [round(w, 2) for w, _ in runs]
-        say(f"run: {out['run_s']:.2f} s")
-        stamp = time.time_ns() % 997  # a value no earlier bench ran: nothing cached
-        try:
-            files = [changed_session(session, tmp, 1.0 + 0.01 * (i + 1) + 1e-6 * stamp)
-                     for i in range(repeats)]
-        except (AttributeError, KeyError, ValueError, TypeError) as exc:  # no aft mount's Kz
-            out["run_changed"] = {"skipped": f"the design has no {LIVE_CONTROL} ({exc!r:.80})"}
-            files = []
-        if files:
-            changed = [_command(["run", str(f), "--out", str(tmp / f"changed{i}"), "--quiet"])
-                       for i, f in enumerate(files)]
-            out["run_changed_s"] = round(statistics.median(w for w, _ in changed), 2)
-            out["run_changed_cpu_s"] = round(statistics.median(c for _, c in changed), 2)
-            out["runs_changed_s"] = [round(w, 2) for w, _ in changed]
-            say(f"run of a changed design: {out['run_changed_s']:.2f} s")
+        if run:
+            runs = [_command(["run", session, "--out", str(tmp / f"run{i}"), "--quiet"])
+                    for i in range(repeats)]
+            out["run_s"] = round(statistics.median(w for w, _ in runs), 2)
+            out["run_cpu_s"] = round(statistics.median(c for _, c in runs), 2)
+            out["runs_s"] = [round(w, 2) for w, _ in runs]
+            say(f"run: {out['run_s']:.2f} s")
+            stamp = time.time_ns() % 997  # a value no earlier bench ran: nothing cached
+            try:
+                files = [changed_session(session, tmp, 1.0 + 0.01 * (i + 1) + 1e-6 * stamp)
+                         for i in range(repeats)]
+            except (AttributeError, KeyError, ValueError, TypeError) as exc:  # no aft mount's Kz
+                out["run_changed"] = {"skipped": f"the design has no {LIVE_CONTROL} ({exc!r:.80})"}
+                files = []
+            if files:
+                changed = [_command(["run", str(f), "--out", str(tmp / f"changed{i}"), "--quiet"])
+                           for i, f in enumerate(files)]
+                out["run_changed_s"] = round(statistics.median(w for w, _ in changed), 2)
+                out["run_changed_cpu_s"] = round(statistics.median(c for _, c in changed), 2)
+                out["runs_changed_s"] = [round(w, 2) for w, _ in changed]
+                say(f"run of a changed design: {out['run_changed_s']:.2f} s")
         if cans:
             w, _ = _command(["cans", session, "--workers", "2", "--out", str(tmp / "cans")])
             out["cans_s"] = round(w, 2)

@@ -448,7 +448,7 @@ def cmd_bench_workflows(args) -> int:
         raise InputError("at least one repeat", key="--repeats", value=args.repeats)
     result = run_workflow_bench(args.session, repeats=args.repeats, cans=not args.no_cans,
                                 live=not args.no_live, browser=not args.no_browser,
-                                cold=args.cold)
+                                cold=args.cold, run=not args.no_run)
     if args.json not in (None, "-"):
         print(f"wrote {write_json(result, Path(args.json))}", file=sys.stderr)
     if args.write_docs:
@@ -725,6 +725,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also time a first run with empty caches (numba compiles: minutes)")
     bw.add_argument("--repeats", type=int, default=3, metavar="N",
                     help="runs and changes timed (median; default 3)")
+    bw.add_argument("--no-run", action="store_true",
+                    help="skip the timed runs (warm and changed; the warm-up still runs)")
     bw.add_argument("--no-cans", action="store_true", help="skip the can ring")
     bw.add_argument("--no-live", action="store_true", help="skip the server-side live change")
     bw.add_argument("--no-browser", action="store_true", help="skip the browser (Playwright)")

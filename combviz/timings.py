@@ -17,6 +17,9 @@ FROM_BENCH = {
                             "the report included"),
     "run_changed_s": ("run_changed_s", "the same run with one design value changed (the "
                                        "installed state solved, every figure drawn)"),
+    "run_warm_cpu_s": ("run_cpu_s", "the CPU time (user + system) of that warm run and its "
+                                    "children: its wall time on an idle machine, about"),
+    "run_changed_cpu_s": ("run_changed_cpu_s", "the CPU time of the run after a change"),
     "run_cold_s": ("cold_run_s", "the first run after installing (numba compiles the kernels)"),
     "cans_s": ("cans_s", "`combviz cans` (14 cans, 2 workers)"),
     "live_change_s": ("live_change_s", "a live change in `combviz serve`, server side, to the "
@@ -54,7 +57,8 @@ def help_lines(data: dict | None = None) -> str:
     try:
         d = data or load()
         return (f"Timings (2 cores, measured {date('run_warm_s', d)} by combviz bench-workflows):"
-                f" run of the MS9E {text('run_warm_s', d)} warm, {text('run_changed_s', d)} "
+                f" run of the MS9E {text('run_warm_s', d)} warm ({text('run_warm_cpu_s', d)} of "
+                f"CPU on a shared machine), {text('run_changed_s', d)} "
                 f"with a changed design, {text('run_cold_s', d)} the first time; a browser "
                 f"change {text('browser_steady_s', d)} to steady figures.")
     except (OSError, ValueError, KeyError):

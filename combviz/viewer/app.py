@@ -23,11 +23,11 @@ import viser
 import viser.uplot
 
 from combviz.viewer import controls as ctl
+from combviz.viewer import pacing
 from combviz.viewer import picking as pk
 from combviz.viewer import results as rs
 from combviz.viewer import scene as sc
 from combviz.viewer import sessions as ss
-from combviz.viewer import pacing
 from combviz.viewer import unitsys as us
 from combviz.viewer.commands import Command
 from combviz.viewer.simthread import DEFAULT_SPEED, SPEEDS, SimThread

@@ -163,3 +163,13 @@ def test_run_from_the_cache_writes_the_cold_runs_summary(tmp_path):
     cold, warm = (_summary(o) for o in outs)
     assert same_bits(cold, warm) == []
     assert cold["installed_state"]  # the installed state is in what was compared
+
+
+def test_the_cache_keeps_its_newest_entries(cache, monkeypatch):
+    monkeypatch.setattr(ic, "KEEP", 2)
+    keys = [f"{i:x}" * 64 for i in range(1, 4)]
+    for i, k in enumerate(keys):
+        ic.store(k, {"meta": {"n": i}})
+        os.utime(ic._path(k), (1e9 + i, 1e9 + i))  # stored one after the other
+    assert ic.load(keys[0]) is None
+    assert ic.load(keys[1]) == {"meta": {"n": 1}} and ic.load(keys[2]) == {"meta": {"n": 2}}

@@ -15,6 +15,7 @@
   infinities included) holding the key and a hash of the state; a corrupt, truncated or stale
   entry (unreadable, another key, a hash that does not match) is ignored, solved afresh and
   rewritten atomically (``combviz.fileio.atomic_write_text``).
+* The newest ``KEEP`` entries are kept.
 * Only a successful solve is stored: an interference raises as before, every time.
 * A hit returns the same values as the solve (tests/test_install_cache.py checks the state bit
   for bit and a run's summary.json against a cold run's); lists where the solve made tuples.
@@ -32,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 VERSION = 1  # of the entry format
+KEEP = 500  # entries (about 0.1 MB each for the MS9E): the oldest beyond are removed
 _PKG = Path(__file__).resolve().parents[1]
 _CODE_DIRS = ("engine", "combustor", "laws", "spec")
 
@@ -124,6 +126,9 @@ def store(key: str, state: dict) -> None:
                        "state": plain}, allow_nan=True)
     try:
         atomic_write_text(_path(key), text)
+        entries = sorted(cache_dir().glob("*.json"), key=lambda p: p.stat().st_mtime)
+        for old in entries[:-KEEP]:  # a study's hundreds of designs do not pile up
+            old.unlink(missing_ok=True)
     except OSError:
         pass
 

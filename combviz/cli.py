@@ -164,6 +164,8 @@ def cmd_run(args) -> int:
     st = summ["steady"]
     perf = summ["performance"]
     files = sorted(p.name for p in out.iterdir() if p.suffix != ".png" and p.name[0] != ".")
+    files = [f"{n} {summ['recording']['size_mb']:.2f} MB" if n == "recording.rrd" and (
+        summ.get("recording") or {}).get("size_mb") is not None else n for n in files]
     lines = [
         f"wrote {out}/ ({', '.join(files)})",
         f"  {res.steps} steps in {perf['wall_s']:.2f} s ({perf['realtime_factor']:.2f}x real time)",

@@ -220,7 +220,7 @@ def read_rrd(path) -> dict:
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
-    s = _baseline_session(tmp)
+    s = _baseline_session(tmp, outputs=["summary", "contacts", "timeseries"])
     out = tmp / "out"
     assert main(["run", str(s), "--out", str(out), "--quiet"]) == 0
     summ = json.loads((out / "summary.json").read_text())
@@ -250,19 +250,64 @@ def test_run_writes_a_recording_with_every_contact(recorded):
     assert rrd["/__properties/combviz"]["static"]["magnification"] == [1000.0]
 
 
-def test_row_counts_follow_the_samples(recorded):
-    _, summ, rrd = recorded
+def _cycles_of(t, summ):
+    """The cycle of each time on the run's grid: cycles of settings.cycle_s, one starting at
+    the window's start (a run that does not stop when steady counts them from there)."""
+    st = summ["settings"]
+    return np.floor((np.asarray(t) - st["window_start_s"]) / st["cycle_s"] + 1e-9).astype(int)
+
+
+def test_rows_are_one_per_cycle_accelerometers_every_sample(recorded):
+    out, summ, rrd = recorded
     rec, st = summ["recording"], summ["settings"]
+    ts = np.load(out / "timeseries.npz")["t_s"]
     n = rec["samples"]
+    assert rec["mode"] == "per_cycle" and n == len(ts)  # the run's own samples, tapped
     assert n == math.ceil(st["steps"] / rec["stride_steps"])
-    assert rec["rate_hz"] >= 10 * 175.0  # 10 samples per cycle of the 175 Hz harmonic
+    cycles = np.unique(_cycles_of(ts, summ))
+    assert rec["rows"] == len(cycles) < n / 10
     for path in ("/contacts/hula/finger_01", "/contacts/hula/finger_44", "/world/liner",
-                 "/world/liner/forces/hula", "/accelerometers"):
+                 "/world/liner/forces/hula", "/bodies/displacement_um"):
         e = rrd[path]
-        assert len(e["t"]) == n, path
-        assert np.allclose(np.diff(e["t"]), rec["stride_steps"] * st["dt_s"], rtol=1e-6)
+        assert len(e["t"]) == len(cycles), path
+        # a row at each cycle's middle (the last one, cut short, at its last sample)
+        assert np.array_equal(np.unique(_cycles_of(e["t"], summ)), cycles), path
+        mid = st["window_start_s"] + (cycles[:-1] + 0.5) * st["cycle_s"]
+        assert np.allclose(e["t"][:-1], mid, atol=1e-9), path
+    acc = rrd["/accelerometers"]
+    assert len(acc["t"]) == n and np.allclose(acc["t"], ts, atol=1e-9)
     assert all(len(v) == 4 for v in rrd["/contacts/hula/finger_01"]["rows"]["Scalars:scalars"])
     assert all(len(v) == 44 for v in rrd["/world/liner/forces/hula"]["rows"]["Arrows3D:vectors"])
+    props = rrd["/__properties/combviz"]["static"]
+    assert props["record_mode"] == ["per_cycle"]
+
+
+def test_cycle_means_are_those_of_the_runs_samples(recorded):
+    """Each contact's logged row is the mean over its cycle of the run's own samples
+    (timeseries.npz): load, rubbing and slip speed (zero where the contact is open), L·V."""
+    out, summ, rrd = recorded
+    z = np.load(out / "timeseries.npz")
+    t, names = z["t_s"], list(z["contact_names"])
+    load = z["load_n"]
+    closed = load > 0
+    rub = np.where(closed, np.linalg.norm(z["rubbing_velocity_m_s"], axis=2), 0.0)
+    slip = np.where(closed, np.linalg.norm(z["slip_velocity_m_s"], axis=2), 0.0)
+    per_sample = np.stack([load, 1e3 * rub, 1e3 * slip, load * rub], axis=-1)
+    cyc = _cycles_of(t, summ)
+    ks = np.unique(cyc)
+    want = np.stack([per_sample[cyc == k].mean(axis=0) for k in ks])  # (cycles, nc, 4)
+    checked = 0
+    for path, e in rrd.items():
+        if not path.startswith("/contacts/") or not len(e["t"]):
+            continue
+        j = names.index(path.rsplit("/", 1)[1])
+        got = np.array(e["rows"]["Scalars:scalars"])
+        assert np.allclose(got, want[:, j], rtol=1e-9, atol=1e-9), path
+        checked += 1
+    assert checked == 70
+    # the means move from cycle to cycle (so the check above tells a cycle from its neighbour)
+    f1 = want[:, names.index("finger_01"), 0]
+    assert np.ptp(f1) > 1e-3 * abs(f1).max()
 
 
 def test_logged_finger_loads_average_to_the_summary(recorded):
@@ -280,8 +325,6 @@ def test_logged_finger_loads_average_to_the_summary(recorded):
         mean = vals[m, 0].mean()
         want = summ["contacts"][name]["mean_load_n"]
         worst = max(worst, abs(mean - want) / want)
-        # L·V column is load x rubbing speed
-        assert np.allclose(vals[:, 3], vals[:, 0] * vals[:, 1] * 1e-3)
     assert worst < 0.01
 
 
@@ -368,7 +411,8 @@ def test_interrupted_run_leaves_a_valid_recording(tmp_path):
     _verify(out / "recording.rrd")
     rrd = read_rrd(out / "recording.rrd")
     t = rrd["/contacts/hula/finger_01"]["t"]
-    assert len(t) == rec.samples and t[-1] <= res.t_end_s and t[-1] < sess.run.duration_s - 0.01
+    assert len(t) == rec.rows and t[-1] <= res.t_end_s and t[-1] < sess.run.duration_s - 0.01
+    assert len(rrd["/accelerometers"]["t"]) == rec.samples  # per cycle: every sample went out
     assert rrd["/__properties/summary"]["static"]["interrupted"] == [True]
     # (the nozzle: the MS9E's fingers stay stuck, and only sliding wears)
     assert len(rrd["/world/ground/wear/nozzle_tip"]["rows"]["Mesh3D:vertex_colors"]) >= 2

@@ -22,6 +22,12 @@ LEGEND_MAX = 12  # a plot with more series than this hides its legend (hover nam
 Y_PAD = 0.08  # of the steady range, above and below
 EYE_DIRECTION = np.array([0.3, -1.1, 0.55])  # from the assembly's middle: front, above
 EYE_FOV_RAD = np.radians(60.0)  # rerun's 3D view's vertical field of view (a close bound)
+# width / height of the views in the default layout (side panels collapsed, columns 3 : 2 : 3,
+# the time panel below): the assembly's view about 0.85 on a 1280 x 800 window, the wear map's
+# about 0.57; a little narrower, so that a smaller window still frames them
+ASSEMBLY_ASPECT = 0.75
+WEAR_ASPECT = 0.5
+LEGEND_V = (0.12 + 0.08)  # the colour bar's strip past the map's low-v edge (meshes.colour_bar)
 
 
 def _only(k: int) -> list[bool]:
@@ -124,8 +130,13 @@ def default_blueprint(recorder, *, wear_focus: str | None = None) -> rrb.Bluepri
     mag = f"{recorder.magnification:g}"
     labels_on = rr.Points3D.from_fields(show_labels=True)  # the peak depth labels
     if wear_focus is not None:
+        surf = _surface_of(recorder, wear_focus)
+        eye = None
+        if surf is not None:  # face-on: the eye on the map's normal, u across, v up
+            pos, target, up = face_on_eye(surf, aspect=WEAR_ASPECT)
+            eye = rrb.EyeControls3D(position=pos, look_target=target, eye_up=up)
         wear_view = rrb.Spatial3DView(name=f"wear map: {wear_focus.rsplit('/', 1)[-1]}",
-                                      origin=wear_focus, defaults=[labels_on])
+                                      origin=wear_focus, defaults=[labels_on], eye_controls=eye)
     else:
         bodies = sorted({p.split("/")[1] for p in _wear_entities(recorder)})
         wear_view = rrb.Spatial3DView(name="wear maps", origin="world",
@@ -135,7 +146,7 @@ def default_blueprint(recorder, *, wear_focus: str | None = None) -> rrb.Bluepri
         rrb.Horizontal(
             rrb.Spatial3DView(name=f"assembly (motion x{mag}, forces)", origin="world",
                               defaults=[rr.Points3D.from_fields(show_labels=False)],
-                              eye_controls=_eye(recorder.bounds_m)),
+                              eye_controls=_eye(recorder.bounds_m, aspect=ASSEMBLY_ASPECT)),
             wear_view,
             rrb.Tabs(*tabs, active_tab=0),
             column_shares=[3, 2, 3],
@@ -145,6 +156,9 @@ def default_blueprint(recorder, *, wear_focus: str | None = None) -> rrb.Bluepri
                       time_selection=time_selection(p.window_s),
                       loop_mode="selection" if p.window_s else None,
                       play_state="playing" if p.window_s else None),
+        # the views get the window's width (the side panels open with a click)
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
         collapse_panels=False,
     )
 
@@ -170,13 +184,43 @@ def eye_position(bounds_m, *, fov_rad: float = EYE_FOV_RAD, aspect: float = 1.0,
     return c + dist * d, c
 
 
-def _eye(bounds_m) -> rrb.EyeControls3D | None:
+def _eye(bounds_m, *, aspect: float = ASSEMBLY_ASPECT) -> rrb.EyeControls3D | None:
     """A camera beside the assembly, looking at its middle (z up), the whole assembly in view
-    (the 3D view is taller than wide in the default layout: aspect 0.8)."""
+    (the 3D view is taller than wide in the default layout)."""
     if bounds_m is None:
         return None
-    pos, c = eye_position(bounds_m, aspect=0.8)
+    pos, c = eye_position(bounds_m, aspect=aspect)
     return rrb.EyeControls3D(position=pos, look_target=c, eye_up=[0.0, 0.0, 1.0])
+
+
+def face_on_eye(surface, *, fov_rad: float = EYE_FOV_RAD, aspect: float = WEAR_ASPECT,
+                margin: float = 1.15) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(eye position, look target, eye up) that look at a wear map's surface face-on (its
+    body frame, the frame of the map's entity): the eye on the surface's normal u x v through
+    the middle of the map and its colour bar, u across the view and v up, far enough for the
+    map (u size by v size, the bar below it) to fill the view (vertical field of view
+    ``fov_rad``, width / height ``aspect``)."""
+    from combviz.record.meshes import surface_points
+
+    su, sv = surface.size
+    v_mid = -0.5 * LEGEND_V * sv  # the map spans v in [-sv / 2, sv / 2], its bar below
+    c = surface_points(surface, np.array([0.0]), np.array([v_mid]))[0, 0]
+    tu, tv = surface.tangent_axes(c[None, :])
+    tu, tv = tu[0] / np.linalg.norm(tu[0]), tv[0] / np.linalg.norm(tv[0])
+    n = np.cross(tu, tv)
+    n /= np.linalg.norm(n)
+    half_u, half_v = 0.5 * su, 0.5 * (1.0 + LEGEND_V) * sv
+    ty = np.tan(0.5 * fov_rad)
+    dist = margin * max(half_v / ty, half_u / (ty * aspect))
+    return c + dist * n, c, tv
+
+
+def _surface_of(recorder, ent: str):
+    """The wear map's Surface shown by entity ``ent``."""
+    for key, (e, _, _) in recorder._wear_meshes.items():
+        if e == ent:
+            return recorder.wear.surfaces[key]
+    return None
 
 
 def _wear_entities(recorder) -> list[str]:

@@ -123,6 +123,16 @@ def default_rate_hz(design, *, per_cycle: int = 10) -> float:
     return per_cycle * f if f else 1000.0
 
 
+def run_sample_stride(run, design, dt_s: float) -> int:
+    """Steps between a run's own samples (timeseries.npz), as Simulation.run samples: at
+    ``run.sample_rate_hz``, else 20 per cycle of the highest load harmonic (2 kHz without one),
+    at most every step.  A per-cycle recording taps the same steps, so its cycle means are the
+    means of the run's own samples."""
+    f = highest_harmonic_hz(design)
+    rate = run.sample_rate_hz or min(20.0 * f if f else 2000.0, 1.0 / dt_s)
+    return max(1, int(round(1.0 / (rate * dt_s))))
+
+
 def stride_steps(rate_hz: float, dt_s: float) -> int:
     """Steps between recorded samples: the largest stride that samples at ``rate_hz`` or
     faster (at least 1)."""
@@ -133,6 +143,37 @@ def window_start_s(run) -> float:
     """Start of the steady window of a Run, as Simulation.configure sets it (from t = 0)."""
     window = run.steady_window_s or 0.5 * (run.duration_s - run.ramp_s)
     return run.duration_s - window
+
+
+def cycle_grid(run, design) -> tuple[float, float]:
+    """(origin s, cycle s) of the cycles a run accumulates, as Simulation.configure sets them
+    (from t = 0): cycle k spans origin + [k, k + 1) cycle.  A run that stops when steady counts
+    its cycles from the end of its ramp, any other from the start of its steady window; the
+    cycle is ``run.cycle_s``, else the period of the lowest load harmonic, else a quarter of the
+    window.  The steady window of either starts on this grid."""
+    window = run.steady_window_s or 0.5 * (run.duration_s - run.ramp_s)
+    if run.stop_when_steady:
+        window = run.duration_s - run.ramp_s
+    f = [h[1] for ld in design.loads.values() for h in ld.harmonics_si() if h[1] > 0 and h[0] != 0]
+    cycle = run.cycle_s or (1.0 / min(f) if f else window / 4)
+    return run.duration_s - window, float(cycle)
+
+
+def cycle_index(t_s: np.ndarray, origin_s: float, cycle_s: float) -> np.ndarray:
+    """The cycle of the grid (origin, cycle) each time falls in (negative before the origin)."""
+    return np.floor((np.asarray(t_s, float) - origin_s) / cycle_s + 1e-9).astype(np.int64)
+
+
+def steady_blocks(n_cycles: int, block_cycles: int | None = None) -> list[tuple[int, int]]:
+    """The steady check's blocks of a window of ``n_cycles`` complete cycles (cycle indices
+    from the window's start, [first, last) each): ``block_cycles`` cycles each (default the
+    check's own, combviz.engine.steady: one cycle below 8, else n // 4), the last block taking
+    the cycles left over.  No blocks without a cycle."""
+    if n_cycles <= 0:
+        return []
+    k = block_cycles or max(1, n_cycles // 4)
+    nb = max(1, n_cycles // k)
+    return [(b * k, (b + 1) * k if b < nb - 1 else n_cycles) for b in range(nb)]
 
 
 # --------------------------------------------------------------------------- contacts

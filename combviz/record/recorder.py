@@ -76,6 +76,7 @@ class Recorder:
         dt_s: float,
         raw_design: dict | None = None,
         rate_hz: float | None = None,
+        per_cycle: bool | None = None,
         magnification: float = DEFAULT_MAGNIFICATION,  # of the 3D motion (stored as a property)
         force_scale_m_per_n: float = DEFAULT_FORCE_SCALE_M_PER_N,
         window_start_s: float | None = None,
@@ -98,24 +99,35 @@ class Recorder:
         if rate_hz is not None and not (rate_hz > 0 and math.isfinite(rate_hz)):
             raise InputError("the recording rate must be a positive number of Hz",
                              key="--record-rate", value=rate_hz)
-        self.rate_hz = float(rate_hz) if rate_hz else cv.default_rate_hz(design)
-        self.stride = cv.stride_steps(self.rate_hz, self.dt_s)
+        run = design.run
+        # per cycle (the default without a rate): the contacts' series, the poses and the
+        # forces are logged as one mean per load cycle of the samples the run itself takes
+        # (timeseries.npz's steps); with a rate, every sample at that rate
+        self.per_cycle = (rate_hz is None) if per_cycle is None else bool(per_cycle)
+        self.cycle_origin_s, self.cycle_s = cv.cycle_grid(run, design)
+        if self.per_cycle:
+            self.stride = cv.run_sample_stride(run, design, self.dt_s)
+            self.rate_hz = 1.0 / (self.stride * self.dt_s)
+        else:
+            self.rate_hz = float(rate_hz) if rate_hz else cv.default_rate_hz(design)
+            self.stride = cv.stride_steps(self.rate_hz, self.dt_s)
         self.sample_dt_s = self.stride * self.dt_s
         if not (magnification > 0 and math.isfinite(magnification)):
             raise InputError("the magnification must be a positive number", key="--magnification",
                              value=magnification)
         self.magnification = float(magnification)
         self.force_scale = float(force_scale_m_per_n)
-        run = design.run
         self.window_start_s = cv.window_start_s(run) if window_start_s is None else window_start_s
+        # wear deposits are binned per cycle of the run's cycle grid (a frame per cycle) and
+        # shown per block of the steady check (close); given a frame length, per frame of it
+        # from the window's start, as before
+        self.wear_blocks = wear_frame_s is None
         if wear_frame_s is None:
-            f = cv.highest_harmonic_hz(design)
-            cycle = run.cycle_s or (1.0 / min(h[1] for ld in design.loads.values()
-                                              for h in ld.harmonics_si() if h[1] > 0 and h[0] != 0)
-                                    if f else None)
-            window = run.duration_s - self.window_start_s
-            wear_frame_s = max(cycle or 0.0, window / max(1, wear_frames))
+            wear_origin_s, wear_frame_s = self.cycle_origin_s, self.cycle_s
+        else:
+            wear_origin_s = self.window_start_s
         self.wear_frame_s = float(wear_frame_s)
+        self.wear_snapshots = 0  # wear frames logged (close)
         self.wear_mesh_stride = int(wear_mesh_stride)
         self.block = int(block_samples)
         self.samples = 0
@@ -137,8 +149,14 @@ class Recorder:
         self._origins_sent = False
         self.t_first: float | None = None
         self.t_last: float | None = None
-        self.wear = WearTrack(design, layout, window_start_s=self.window_start_s,
+        self.wear = WearTrack(design, layout, window_start_s=wear_origin_s,
                               frame_s=self.wear_frame_s)
+        # per-cycle mode: the cycle being averaged (carried over blocks), the rows sent
+        self._cyc: dict | None = None
+        self._pending: list[tuple] = []  # cycle rows not sent yet
+        self._cyc_rows_t: list[np.ndarray] = []
+        self._cyc_rows_scal: list[np.ndarray] = []
+        self.rows = 0  # rows per contact series logged
         # arrow groups: (body slot, family) -> contact indices
         self._arrow_groups: dict[tuple[int, str], list[int]] = {}
         slots_a = layout.contact_body_a.tolist()
@@ -223,6 +241,13 @@ class Recorder:
             "magnification_note": ("the 3D view shows each body's displacement and rotation "
                                    "since t = 0 multiplied by this factor; scalar series are true"),
             "force_scale_m_per_n": self.force_scale,
+            "record_mode": "per_cycle" if self.per_cycle else "full_rate",
+            "record_mode_note": ("contacts, poses, forces and displacements: one mean per load "
+                                 "cycle (sim_time at the cycle's middle) of the samples at "
+                                 "record_rate_hz; accelerometers every sample"
+                                 if self.per_cycle else "every sample at record_rate_hz"),
+            "cycle_s": self.cycle_s,
+            "cycle_origin_s": self.cycle_origin_s,
             "record_rate_hz": 1.0 / self.sample_dt_s,
             "record_rate_requested_hz": self.rate_hz,
             "record_stride_steps": self.stride,
@@ -236,6 +261,12 @@ class Recorder:
         }
         self._property("combviz", props)
         self._property("contacts", {"table_json": table})
+        # the layout first: a viewer opening the file lays it out as the run's blueprint (sent
+        # again at close with the steady window, the y-ranges and the wear map in focus)
+        # instead of building and drawing a view per entity while the data streams in
+        from combviz.record.blueprint import default_blueprint
+
+        self.rec.send_blueprint(default_blueprint(self), make_active=True, make_default=True)
 
     def _property(self, name: str, values: dict) -> None:
         clean = {}
@@ -304,23 +335,107 @@ class Recorder:
             del sim.step
             sim.taps.remove(entry)
 
-    def flush(self) -> None:
-        """Send the buffered samples as columns."""
+    def flush(self, *, final: bool = False) -> None:
+        """Send the buffered samples as columns (per cycle: the cycles completed so far, all
+        of them when ``final``)."""
         n = self._n
-        if n == 0:
+        if n == 0 and not (final and self._cyc is not None):
             return
         with _sigint_deferred():
-            self._send_block(n)
+            self._send_block(n, final=final)
             self._n = 0
 
-    def _send_block(self, n: int) -> None:
+    def _cycle_means(self, t, scal, bodies, force, *, final: bool):
+        """The means of the cycles completed by this block of samples (and the one carried
+        over from the block before): (row times at each cycle's middle, scalars (m, nc, 4),
+        body states (m, nb, 13), forces on a (m, nc, 3)).  The cycle still running is carried
+        to the next block (sent when ``final``)."""
+        rows: list[dict] = []
+        if len(t):
+            k = cv.cycle_index(t, self.cycle_origin_s, self.cycle_s)
+            cuts = np.flatnonzero(np.diff(k)) + 1
+            for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)], strict=True):
+                c = int(k[a])
+                acc = self._cyc
+                if acc is not None and acc["k"] != c:
+                    rows.append(acc)
+                    acc = None
+                if acc is None:
+                    acc = {"k": c, "n": 0, "scal": 0.0, "bodies": 0.0, "force": 0.0,
+                           "qref": bodies[a, :, 3:7].copy(), "t_last": 0.0}
+                st = bodies[a:b].copy()
+                # quaternions on the first one's side before averaging (q and -q: one rotation)
+                sign = np.where(np.sum(st[:, :, 3:7] * acc["qref"], axis=-1) < 0, -1.0, 1.0)
+                st[:, :, 3:7] *= sign[..., None]
+                acc["n"] += b - a
+                acc["scal"] = acc["scal"] + scal[a:b].sum(axis=0)
+                acc["bodies"] = acc["bodies"] + st.sum(axis=0)
+                acc["force"] = acc["force"] + force[a:b].sum(axis=0)
+                acc["t_last"] = float(t[b - 1])
+                self._cyc = acc
+        if final and self._cyc is not None:
+            rows.append(self._cyc)
+            self._cyc = None
+        if not rows:
+            return None
+        m = np.array([r["n"] for r in rows], float)
+        tm = np.array([min(self.cycle_origin_s + (r["k"] + 0.5) * self.cycle_s, r["t_last"])
+                       for r in rows])
+        sc = np.stack([r["scal"] for r in rows]) / m[:, None, None]
+        bs = np.stack([r["bodies"] for r in rows]) / m[:, None, None]
+        qn = np.linalg.norm(bs[:, :, 3:7], axis=-1, keepdims=True)
+        bs[:, :, 3:7] /= np.where(qn > 0, qn, 1.0)
+        fo = np.stack([r["force"] for r in rows]) / m[:, None, None]
+        return tm, sc, bs, fo
+
+    def _send_block(self, n: int, *, final: bool = False) -> None:
         rr, rec, lay = self._rr, self.rec, self.layout
         t = self._t[:n].copy()
         bodies = self._bodies[:n]
         contacts = self._contacts[:n]
-        times = [rr.TimeColumn(TIMELINE, duration=t)]
-        # contact scalars, one entity per contact
+        if n and not self._origins_sent:
+            self._send_origins(contacts[0], bodies[0])
+        na = self._accel.shape[1]
+        if na and n:  # every sample, in either mode (combviz correlate reads them back)
+            rec.send_columns("accelerometers", indexes=[rr.TimeColumn(TIMELINE, duration=t)],
+                             columns=rr.Scalars.columns(scalars=self._accel[:n].ravel()
+                                                        ).partition(np.full(n, na)))
+        if n:
+            self.wear.add(t, bodies, contacts, self.sample_dt_s)
         scal = cv.contact_scalars(contacts)
+        force = cv.contact_force_on_a(contacts)
+        if self.per_cycle:
+            got = self._cycle_means(t, scal, bodies, force, final=final)
+            if got is not None:
+                self._cyc_rows_t.append(got[0])
+                self._cyc_rows_scal.append(got[1])
+                self._pending.append(got)
+            # the rows go out in few chunks (a viewer ingests a chunk per entity at a time)
+            if self._pending and (final or sum(len(g[0]) for g in self._pending) >= 512):
+                rows = [np.concatenate(x) for x in zip(*self._pending, strict=True)]
+                self._pending = []
+                self._send_rows(*rows)
+            return
+        self._send_rows(t, scal, bodies, force)
+
+    def _send_origins(self, contacts0: np.ndarray, bodies0: np.ndarray) -> None:
+        """The force arrows' origins: static, at the contact points of the first sample."""
+        rr, lay = self._rr, self.layout
+        pts = cv.to_body_points(contacts0[:, K.CO_P:K.CO_P + 3], lay.contact_body_a, bodies0, lay)
+        for (slot, fam), idx in self._arrow_groups.items():
+            self.rec.log(f"{self._entity_body(slot)}/forces/{fam}",
+                         rr.Arrows3D.from_fields(origins=pts[idx].astype(np.float32)),
+                         static=True)
+        self._origins_sent = True
+
+    def _send_rows(self, t: np.ndarray, scal: np.ndarray, bodies: np.ndarray,
+                   force: np.ndarray) -> None:
+        """Rows at times t: contact scalars (n, nc, 4), body states (n, nb, 13), contact
+        forces on body a (n, nc, 3), world frame."""
+        rr, rec, lay = self._rr, self.rec, self.layout
+        n = len(t)
+        self.rows += n
+        times = [rr.TimeColumn(TIMELINE, duration=t)]
         steady = t >= self.window_start_s - 1e-12
         if steady.any():
             r = self.steady_range
@@ -342,25 +457,12 @@ class Recorder:
                          columns=rr.Scalars.columns(scalars=disp.ravel()).partition(
                              np.full(n, disp.shape[1] * 3)))
         # contact forces: arrows on body a, origins static at the contact points
-        force = cv.contact_force_on_a(contacts)
-        if not self._origins_sent:
-            pts = cv.to_body_points(contacts[0, :, K.CO_P:K.CO_P + 3], lay.contact_body_a,
-                                    bodies[0], lay)
-            for (slot, fam), idx in self._arrow_groups.items():
-                rec.log(f"{self._entity_body(slot)}/forces/{fam}",
-                        rr.Arrows3D.from_fields(origins=pts[idx].astype(np.float32)), static=True)
-            self._origins_sent = True
         for (slot, fam), idx in self._arrow_groups.items():
             vec = cv.rotate_into(q[:, slot, None, :], force[:, idx]) * self.force_scale
             rec.send_columns(f"{self._entity_body(slot)}/forces/{fam}", indexes=times,
                              columns=rr.Arrows3D.columns(
                                  vectors=vec.reshape(-1, 3).astype(np.float32)
                              ).partition(np.full(n, len(idx))))
-        na = self._accel.shape[1]
-        if na:
-            rec.send_columns("accelerometers", indexes=times, columns=rr.Scalars.columns(
-                scalars=self._accel[:n].ravel()).partition(np.full(n, na)))
-        self.wear.add(t, bodies, contacts, self.sample_dt_s)
 
     # ------------------------------------------------------------------ closing
     def close(self, *, results=None, wear=None, summary: dict | None = None) -> dict:
@@ -372,9 +474,20 @@ class Recorder:
         if self.closed:
             return self.info()
         t0 = time.perf_counter()
-        self.flush()
+        if results is not None and getattr(results, "window_start_s", None) is not None:
+            # the run's own window (a run that stops when steady ends it where it stopped)
+            self.window_start_s = float(results.window_start_s)
+        self.flush(final=True)
+        if self.per_cycle and self._cyc_rows_t:  # the y-ranges of the rows, in that window
+            t = np.concatenate(self._cyc_rows_t)
+            scal = np.concatenate(self._cyc_rows_scal)
+            steady = t >= self.window_start_s - 1e-12
+            self.steady_range = np.tile([np.inf, -np.inf], (len(self.paths), len(cv.QUANTITIES), 1))
+            if steady.any():
+                self.steady_range[:, :, 0] = scal[steady].min(axis=0)
+                self.steady_range[:, :, 1] = scal[steady].max(axis=0)
         with _sigint_deferred():
-            worst = self._send_wear(results, wear)
+            worst = self._send_wear(results, wear, summary)
             if summary is not None:
                 self._send_summary(summary)
             from combviz.record.blueprint import default_blueprint
@@ -407,7 +520,7 @@ class Recorder:
         if self.closed:
             return None
         try:
-            self.flush()
+            self.flush(final=True)
         finally:
             self.rec.flush()
             self.rec.disconnect()
@@ -419,6 +532,9 @@ class Recorder:
         return {
             "file": self.path.name,
             "samples": self.samples,
+            "mode": "per_cycle" if self.per_cycle else "full_rate",
+            "rows": self.rows,  # of each contact's series (per cycle: one per cycle)
+            "wear_snapshots": self.wear_snapshots,
             "rate_hz": 1.0 / self.sample_dt_s,
             "stride_steps": self.stride,
             "magnification": self.magnification,
@@ -429,7 +545,26 @@ class Recorder:
             "size_mb": None if size is None else size / 1e6,
         }
 
-    def _send_wear(self, results, wear) -> str | None:
+    def wear_blocks_frames(self, results=None, summary: dict | None = None
+                           ) -> tuple[float, list[tuple[int, int]]] | None:
+        """(window start s, the steady check's blocks as cycle ranges from it) for the wear
+        snapshots: the blocks of ``summary["steady"]`` (block_cycles, cycles_in_window), else
+        those combviz.engine.steady would make of the window's whole cycles.  None when the
+        wear is not binned per cycle or the window holds no whole cycle."""
+        if not self.wear_blocks:
+            return None
+        t0 = self.window_start_s
+        t_end = getattr(results, "t_end_s", None) if results is not None else None
+        st = (summary or {}).get("steady") or {}
+        n, k = st.get("cycles_in_window"), st.get("block_cycles")
+        if not n:
+            end = t_end if t_end is not None else (self.t_last or t0)
+            n = int(math.floor((end - t0) / self.cycle_s + 1e-6))
+            k = None
+        blocks = cv.steady_blocks(int(n), int(k) if k else None)
+        return (t0, blocks) if blocks else None
+
+    def _send_wear(self, results, wear, summary: dict | None = None) -> str | None:
         """Wear frames: colours of every map surface on the timeline, its peak depth, each
         wearing contact's depth.  Returns the entity of the deepest surface (relative to its
         colour scale), for the blueprint."""
@@ -440,15 +575,19 @@ class Recorder:
         whole = None
         if results is not None:
             whole = bool(results.window_mask().sum() < 2)
+        bl = self.wear_blocks_frames(results, summary)
+        by_block = {} if bl is None else {"window_s": bl[0], "blocks": bl[1]}
         if wear is not None and not wear.empty:
             volumes = {r["contact"]: r["wear_volume_mm3"] * 1e-9 for r in wear.contacts}
             radii = {}
             for m in wear.maps.values():
                 radii.update(m.get("patch_radius_m", {}))
-            frames = list(track.frames(volumes_m3=volumes, patch_radii_m=radii, whole_run=whole))
+            frames = list(track.frames(volumes_m3=volumes, patch_radii_m=radii, whole_run=whole,
+                                       **by_block))
         else:
             frames = list(track.frames(service_hours=self.design.run.service_h,
-                                       dt_s=self.sample_dt_s, whole_run=whole))
+                                       dt_s=self.sample_dt_s, whole_run=whole, **by_block))
+        self.wear_snapshots = len(frames)
         if not frames:
             return None
         # colour scale: the component's wear limit, else the surface's final peak depth

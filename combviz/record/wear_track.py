@@ -196,24 +196,34 @@ class WearTrack:
                 cell[(u, v)] = cell.get((u, v), 0.0) + s
 
     # ------------------------------------------------------------------ replay
-    def counted_frames(self, *, whole_run: bool | None = None) -> list[int]:
-        """Frames that count: the steady window's (index >= 0), or every frame when the window
-        holds fewer than 2 samples (as combviz.wear.analyse falls back to the whole run)."""
+    def counted_frames(self, *, whole_run: bool | None = None, first: int = 0) -> list[int]:
+        """Frames that count: the steady window's (index >= ``first``, the window's first
+        frame), or every frame when the window holds fewer than 2 samples (as
+        combviz.wear.analyse falls back to the whole run)."""
         if whole_run is None:
-            whole_run = sum(n for f, n in self._samples.items() if f >= 0) < 2
-        return sorted(f for f in self._samples if whole_run or f >= 0)
+            whole_run = sum(n for f, n in self._samples.items() if f >= first) < 2
+        return sorted(f for f in self._samples if whole_run or f >= first)
 
     def frames(self, *, volumes_m3: dict[str, float] | None = None,
                patch_radii_m: dict[str, float] | None = None, service_hours: float | None = None,
-               dt_s: float | None = None, whole_run: bool | None = None) -> Iterator[Frame]:
+               dt_s: float | None = None, whole_run: bool | None = None,
+               window_s: float | None = None, blocks: list[tuple[int, int]] | None = None
+               ) -> Iterator[Frame]:
         """Replay the counted frames in time order (see the module docstring).
+
+        ``window_s``: the start of the window that counts (default the frames' origin);
+        ``blocks``: frame ranges [a, b) from the window's first frame (the steady check's
+        blocks of cycles, with a frame per cycle): one Frame per block, at its end, the frames
+        past the last block in the last, those before the window (a whole-run fallback) in the
+        first.
 
         ``volumes_m3``: each contact's worn volume after the service hours (a WearResult's
         rows); without it the sampled deposits are projected: volume = sum of rate * dt x
         service time / counted time (``service_hours``, ``dt_s`` then needed).
         ``patch_radii_m``: each map contact's patch radius (a WearResult's maps); without it
         the rule of combviz.wear.analyse is applied to the projected depth."""
-        frames = self.counted_frames(whole_run=whole_run)
+        f0 = 0 if window_s is None else int(self.frame_of(np.array([window_s]))[0])
+        frames = self.counted_frames(whole_run=whole_run, first=f0)
         if not frames:
             return
         totals = np.zeros(len(self.tracked))
@@ -235,9 +245,23 @@ class WearTrack:
         depth = {k: np.zeros(s.cells) for k, s in self.surfaces.items()}
         parts = self._part_surfaces(frames)
         vol_so_far = np.zeros(len(self.tracked))
-        for f in frames:
+        groups = [[f] for f in frames]
+        if blocks:
+            starts = np.array([a for a, _ in blocks])
+            b_of = np.clip(np.searchsorted(starts, np.array(frames) - f0, side="right") - 1,
+                           0, len(blocks) - 1)
+            groups = [[f for f, b in zip(frames, b_of, strict=True) if b == k]
+                      for k in range(len(blocks))]
+            groups = [g for g in groups if g]
+        for group in groups:
             changed: set[str] = set()
-            for j, cell in self._bins.get(f, {}).items():
+            merged: dict[int, dict[tuple[int, int], float]] = {}  # the group's deposits
+            for f in group:
+                for j, cell in self._bins.get(f, {}).items():
+                    m = merged.setdefault(j, {})
+                    for key, w in cell.items():
+                        m[key] = m.get(key, 0.0) + w
+            for j, cell in merged.items():
                 tr = self.tracked[j]
                 w = np.array(list(cell.values())) * scale[j]
                 vol_so_far[j] += w.sum()
@@ -258,6 +282,10 @@ class WearTrack:
                 if lim is not None:  # worn through: the replay's map clips at the part too
                     np.minimum(depth[key], lim, out=depth[key])
                 changed.add(key)
+            f = group[-1]
+            if blocks:  # at the block's end (its last cycle's, past any cycle left out)
+                k = int(b_of[frames.index(f)])
+                f = max(f, f0 + blocks[k][1] - 1)
             t = min(self.window_start_s + (f + 1) * self.frame_s, self.t_last)
             yield Frame(
                 t_s=t,

@@ -589,19 +589,111 @@ def test_poses_magnify_the_motion_from_the_installed_state_not_the_sag():
 # --------------------------------------------------------------------------- the blueprint
 
 
-def read_blueprint(path) -> dict:
-    """{blueprint entity: {component: last value}} of a recording's default blueprint."""
+def read_blueprint(path, *, final: bool = True) -> dict:
+    """{blueprint entity: {component: last value}} of a recording's default blueprint: the one
+    sent at close (its time panel selects the steady window), or with ``final=False`` the
+    provisional one sent first."""
     from rerun.chunk import RrdReader
 
     r = RrdReader(path)
-    out: dict[str, dict] = {}
-    for ch in r.stream(store=r.blueprints()[0]):
-        rb = ch.to_record_batch()
-        e = out.setdefault(ch.entity_path, {})
-        for n in rb.schema.names:
-            if n not in ("rerun.controls.RowId", "blueprint", "log_time"):
-                e[n] = rb.column(n).to_pylist()[-1]
+    stores = []
+    for store in r.blueprints():
+        out: dict[str, dict] = {}
+        for ch in r.stream(store=store):
+            rb = ch.to_record_batch()
+            e = out.setdefault(ch.entity_path, {})
+            for n in rb.schema.names:
+                if n not in ("rerun.controls.RowId", "blueprint", "log_time"):
+                    e[n] = rb.column(n).to_pylist()[-1]
+        stores.append(out)
+    assert len(stores) == 2  # the layout first, the final one at close
+    done = [("TimePanelBlueprint:time_selection" in bp.get("/time_panel", {})) for bp in stores]
+    assert sorted(done) == [False, True]
+    return stores[done.index(final)]
+
+
+def _spatial_views(bp: dict) -> dict[str, dict]:
+    """3D views by display name: origin and eye (position, look target, up)."""
+    out = {}
+    for ent, comps in bp.items():
+        if comps.get("ViewBlueprint:class_identifier") == ["3D"]:
+            eye = bp.get(f"{ent}/EyeControls3D") or {}
+            out[comps["ViewBlueprint:display_name"][0]] = {
+                "origin": (comps.get("ViewBlueprint:space_origin") or [None])[0],
+                **{k: np.array(eye[f"EyeControls3D:{k}"][0], float) if eye.get(
+                    f"EyeControls3D:{k}") else None for k in ("position", "look_target", "eye_up")}}
     return out
+
+
+def _in_view(points, eye, target, up, *, fov_rad, aspect):
+    """Camera coordinates of points: (|x| / (tan(fov/2) aspect z), |y| / (tan(fov/2) z)),
+    both <= 1 for a point inside the view, and z (along the view axis)."""
+    f = (target - eye) / np.linalg.norm(target - eye)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    rel = np.asarray(points, float) - eye
+    z = rel @ f
+    ty = np.tan(0.5 * fov_rad)
+    return np.abs(rel @ r) / (ty * aspect * z), np.abs(rel @ u) / (ty * z), z
+
+
+def test_blueprint_frames_the_assembly_and_looks_at_the_wear_map_face_on(recorded):
+    from combviz.record import blueprint as bpm
+
+    out, summ, rrd = recorded
+    views = _spatial_views(read_blueprint(out / "recording.rrd"))
+    asm = next(v for n, v in views.items() if n.startswith("assembly"))
+    # the assembly's bounding box, from the meshes in the recording
+    pts = np.concatenate([np.array(e["static"]["Mesh3D:vertex_positions"]) for p, e in rrd.items()
+                          if "/geometry/" in p])
+    lo, hi = pts.min(0), pts.max(0)
+    assert np.allclose(asm["look_target"], 0.5 * (lo + hi), atol=1e-6)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+    cx, cy, z = _in_view(corners, asm["position"], asm["look_target"], asm["eye_up"],
+                         fov_rad=bpm.EYE_FOV_RAD, aspect=bpm.ASSEMBLY_ASPECT)
+    assert (z > 0).all() and cx.max() <= 1.0 and cy.max() <= 1.0  # all of it in view
+    assert max(cx.max(), cy.max()) > 0.7  # and not lost in the distance
+    # the wear map in focus: the eye on its normal (the plane of its mesh's vertices)
+    wv = next(v for n, v in views.items() if n.startswith("wear map: "))
+    mesh = np.array(rrd["/" + wv["origin"].lstrip("/")]["static"]["Mesh3D:vertex_positions"])
+    c = mesh - mesh.mean(0)
+    normal = np.linalg.svd(c, full_matrices=False)[2][-1]
+    axis = wv["position"] - wv["look_target"]
+    assert abs(axis @ normal) / np.linalg.norm(axis) > 0.98, wv["origin"]
+    mx, my, mz = _in_view(mesh, wv["position"], wv["look_target"], wv["eye_up"],
+                          fov_rad=bpm.EYE_FOV_RAD, aspect=bpm.WEAR_ASPECT)
+    assert (mz > 0).all() and mx.max() <= 1.0 and my.max() <= 1.0
+    assert max(mx.max(), my.max()) > 0.6
+    # the layout sent first has the same views, without the window
+    first = read_blueprint(out / "recording.rrd", final=False)
+    assert "/time_panel" in first and len(_views(first)) == len(_views(
+        read_blueprint(out / "recording.rrd")))
+
+
+def test_wear_has_a_snapshot_per_steady_block(recorded):
+    """The steady check's blocks of the window (combviz.engine.steady: n whole cycles, blocks
+    of n // 4 cycles, the last taking what is left), counted from the run's settings."""
+    out, summ, rrd = recorded
+    st = summ["settings"]
+    n = int(np.floor((st["window_end_s"] - st["window_start_s"]) / st["cycle_s"] + 1e-6))
+    k = max(1, n // 4)
+    blocks = n // k
+    assert n >= 8 and blocks >= 4
+    assert summ["recording"]["wear_snapshots"] == blocks
+    # each block's end; the last block takes the rest of the window (a part cycle here), its
+    # snapshot at the window's last sample
+    ends = st["window_start_s"] + k * st["cycle_s"] * np.arange(1, blocks + 1)
+    ends[-1] = np.load(out / "timeseries.npz")["t_s"][-1]
+    for path in ("/world/liner/wear/finger_01", "/world/ground/wear/nozzle_tip"):
+        t = rrd[path]["t"]
+        assert len(t) == 1 + blocks and t[0] == 0.0, path  # unworn, then a map per block
+        assert np.allclose(t[1:], ends, atol=1e-6), path
+    w = rrd["/wear/hula"]
+    assert len(w["t"]) == blocks and np.allclose(w["t"], ends, atol=1e-6)
+    depth = np.array(w["rows"]["Scalars:scalars"])
+    assert (np.diff(depth, axis=0) >= -1e-12).all() and (depth[-1] > depth[0]).any()
 
 
 def _views(bp: dict) -> dict[str, dict]:

@@ -439,7 +439,8 @@ def cmd_replay(args) -> int:
 def cmd_bench_record(args) -> int:
     from combviz.record.bench import run_record_bench
 
-    result = run_record_bench(args.session, rate_hz=args.record_rate, compare=not args.no_compare)
+    result = run_record_bench(args.session, rate_hz=args.record_rate, compare=not args.no_compare,
+                              first_frame=args.first_frame)
     return _print_result(result, as_json=args.json)
 
 
@@ -625,7 +626,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--no-record", action="store_true", help="do not write DIR/recording.rrd")
     r.add_argument("--record-rate", type=float, default=None, metavar="HZ",
-                   help="recording sample rate (default: 10 per cycle of the highest harmonic)")
+                   help="log every sample at this rate (default: one mean per load cycle of the "
+                        "run's own samples)")
     r.add_argument("--magnification", type=float, default=1000.0, metavar="X",
                    help="the recording's 3D motion magnification (default 1000: 1 um shows as 1 mm)")
     _ensemble_args(r, "after the run, evaluate the session's calibration ensemble and report "
@@ -686,6 +688,9 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument("session", nargs="?", default="sessions/ms9e_baseline.toml")
     br.add_argument("--record-rate", type=float, default=None, metavar="HZ")
     br.add_argument("--no-compare", action="store_true", help="skip the run without recording")
+    br.add_argument("--first-frame", action="store_true",
+                    help="also time the recording's first frame in the rerun web viewer "
+                         "(headless Chromium, WebGL on SwiftShader)")
     br.add_argument("--json", action="store_true", help="print one JSON line")
     br.set_defaults(func=cmd_bench_record)
     bw = sub.add_parser("bench-workflows",

@@ -764,3 +764,34 @@ def test_blueprint_plots_finger_series_by_group_with_names(recorded):
         sum(1 for c in hula if summ["contacts"][c]["group"] == g) for g in groups) < 44
     # every series is named after its contact
     assert rrd["/contacts/hula/finger_07"]["static"]["SeriesLines:names"][0] == "finger_07 load N"
+
+
+# --------------------------------------------------------------------------- in a browser
+
+
+def test_the_web_viewer_opens_the_recording_and_draws_it(recorded, tmp_path):
+    """combviz.record.browser.first_frame: the rerun web viewer (served as `combviz replay
+    --web` serves it) in headless Chromium with WebGL on SwiftShader lays out the recording's
+    final blueprint and paints a frame with the assembly in it.  No timing is asserted (the
+    bench quotes it)."""
+    from combviz.record import browser as brw
+
+    exe, why = brw.browser_or_reason()
+    if exe is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"browser tests must run in CI: {why}")
+        pytest.skip(why)
+    out, _, _ = recorded
+    shot = tmp_path / "first_frame.png"
+    r = brw.first_frame(out / "recording.rrd", screenshot=shot)
+    names = _views(read_blueprint(out / "recording.rrd"))
+    assert r["views"] == len(brw.final_view_names(out / "recording.rrd")) > len(names)
+    assert 0 < r["wasm_s"] <= r["recording_s"] <= r["views_s"] <= r["first_frame_s"]
+    import matplotlib.image as mpimg
+
+    img = (mpimg.imread(shot)[..., :3] * 255).round()
+    # the liner's colour (meshes.BODY_COLORS, shaded) is on the page: the assembly is drawn
+    liner = np.array([120, 150, 200])
+    blue = (np.abs(img - liner * (img.mean(-1, keepdims=True) / liner.mean())) < 20).all(-1)
+    blue &= img[..., 2] > img[..., 0] + 30
+    assert blue.mean() > 0.01

@@ -44,13 +44,16 @@ def _one(sess, out: Path, *, record: bool, rate_hz: float | None) -> dict:
         size = (out / "recording.rrd").stat().st_size
         r.update(record_s=rec.record_s, record_init_s=rec.init_s,
                  record_in_loop_s=rec.record_s - rec.init_s - rec.close_s,
-                 record_close_s=rec.close_s, samples=rec.samples, rate_hz=1.0 / rec.sample_dt_s,
+                 record_close_s=rec.close_s, samples=rec.samples, mode=rec.info()["mode"],
+                 rows=rec.rows, wear_snapshots=rec.wear_snapshots, rate_hz=1.0 / rec.sample_dt_s,
                  stride_steps=rec.stride, size_mb=size / 1e6)
     return r
 
 
 def run_record_bench(session: str = DEFAULT_SESSION, *, rate_hz: float | None = None,
-                     compare: bool = True) -> dict:
+                     compare: bool = True, first_frame: bool = False) -> dict:
+    """The recorder's costs; with ``first_frame`` also the recording's first frame in the
+    rerun web viewer in headless Chromium (combviz.record.browser.first_frame: ``replay``)."""
     from combviz.spec.load import load_session
 
     sess = load_session(session)
@@ -60,12 +63,20 @@ def run_record_bench(session: str = DEFAULT_SESSION, *, rate_hz: float | None = 
         # without first, so that the run with the recording pays for importing rerun and trimesh
         plain = _one(sess, Path(d) / "without", record=False, rate_hz=None) if compare else None
         rec = _one(sess, Path(d) / "with", record=True, rate_hz=rate_hz)
+        replay = None
+        if first_frame:
+            from combviz.record.browser import first_frame as measure
+
+            replay = measure(Path(d) / "with" / "recording.rrd")
     sim_s = rec["simulated_s"]
     out = {
         "session": sess.name,
         "simulated_s": sim_s,
         "steps": rec["steps"],
         "samples": rec["samples"],
+        "mode": rec["mode"],
+        "rows_per_series": rec["rows"],
+        "wear_snapshots": rec["wear_snapshots"],
         "rate_hz": round(rec["rate_hz"], 2),
         "stride_steps": rec["stride_steps"],
         "run_s": round(rec["run_s"], 3),
@@ -90,5 +101,7 @@ def run_record_bench(session: str = DEFAULT_SESSION, *, rate_hz: float | None = 
         out["measured_share_of_run"] = round(extra / rec["run_s"], 4)
     out["meets_targets"] = bool(out["share_of_run"] < TARGETS["share_of_run_max"]
                                 and out["mb_per_simulated_s"] < TARGETS["mb_per_simulated_s_max"])
+    if replay is not None:
+        out["replay"] = replay
     out["versions"] = {"python": platform.python_version(), "rerun_sdk": version("rerun-sdk")}
     return out

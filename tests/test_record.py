@@ -786,7 +786,8 @@ def test_the_web_viewer_opens_the_recording_and_draws_it(recorded, tmp_path):
     r = brw.first_frame(out / "recording.rrd", screenshot=shot)
     names = _views(read_blueprint(out / "recording.rrd"))
     assert r["views"] == len(brw.final_view_names(out / "recording.rrd")) > len(names)
-    assert 0 < r["wasm_s"] <= r["recording_s"] <= r["views_s"] <= r["first_frame_s"]
+    assert 0 < r["wasm_s"] <= r["recording_s"] <= r["first_frame_s"]
+    assert r["views_s"] <= r["first_frame_s"]
     import matplotlib.image as mpimg
 
     img = (mpimg.imread(shot)[..., :3] * 255).round()

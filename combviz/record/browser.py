@@ -9,9 +9,12 @@ The page is polled for the viewer's own state (``WebHandle.viewer_state()``, the
 
 * ``wasm_s``: the viewer app started;
 * ``recording_s``: the recording is open;
-* ``views_s``: the views of the recording's final blueprint (the one sent at close, after all
-  the data) are laid out: everything before it in the file has been ingested;
-* ``first_frame_s``: the next frame the page paints after that (``requestAnimationFrame``).
+* ``views_s``: the views of the recording's final blueprint (the one sent at close) are laid
+  out.  The viewer takes in a file's blueprint ahead of its data: the views are there, empty;
+* ``first_frame_s``: the first frame seen with the assembly drawn in its 3D view (page
+  screenshots of that view, polled, until the liner's colour covers part of it): the data has
+  arrived and is drawn.  An upper bound by up to one screenshot's time (``shot_s``, slow on a
+  busy software rasterizer).
 
 Used by ``combviz bench-record --first-frame`` and offered to ``combviz bench-workflows``
 (:func:`replay_first_frame_bench`)."""
@@ -62,7 +65,7 @@ _POLL_JS = r"""
     if (want.length && want.every((n) => have.has(n)) && names.length >= want.length) {
       cv.views_s = t();
       clearInterval(timer);
-      requestAnimationFrame(() => { cv.first_frame_s = t(); });
+      requestAnimationFrame(() => { cv.frame_s = t(); });
     }
   }, 100);
 }
@@ -89,6 +92,21 @@ def final_view_names(path: str | Path) -> list[str]:
         if final:
             break
     return best
+
+
+def assembly_fraction(png: bytes) -> float:
+    """The share of a screenshot's pixels in the liner's colour (meshes.BODY_COLORS, shaded):
+    blue-grey, blue well above red."""
+    import io
+
+    import matplotlib.image as mpimg
+    import numpy as np
+
+    img = mpimg.imread(io.BytesIO(png))[..., :3] * 255.0
+    liner = np.array([120.0, 150.0, 200.0])
+    shade = img.mean(-1, keepdims=True) / liner.mean()
+    near = (np.abs(img - liner * shade) < 20).all(-1) & (img[..., 2] > img[..., 0] + 30)
+    return float(near.mean())
 
 
 def browser_or_reason() -> tuple[str | None, str | None]:
@@ -141,16 +159,25 @@ def first_frame(path: str | Path, *, timeout_s: float = 900.0, width: int = 1280
                 page.evaluate(_POLL_JS, want)
                 t_end = time.monotonic() + timeout_s
                 cv: dict = {}
+                drawn_s = shot_s = None
+                # the assembly's view: the left 3/8 of the window below the top bar
+                clip = {"x": 8, "y": 60, "width": int(0.375 * width) - 16,
+                        "height": int(0.7 * height)}
                 while time.monotonic() < t_end:
                     # the page's main thread is busy drawing: an evaluation may wait for it
                     cv = page.evaluate("() => window.__cv")
-                    if cv.get("first_frame_s") is not None:
-                        break
+                    if cv.get("views_s") is not None:
+                        t0 = time.monotonic()
+                        png = page.screenshot(clip=clip, timeout=300_000)
+                        now = page.evaluate("() => performance.now() / 1000")
+                        if assembly_fraction(png) > 0.01:
+                            drawn_s, shot_s = now, time.monotonic() - t0
+                            break
                     time.sleep(0.5)
-                else:
+                if drawn_s is None:
                     raise CombvizError(
-                        f"the rerun web viewer did not lay out {path.name}'s views within "
-                        f"{timeout_s:g} s (shown: {len(cv.get('names', []))} of {len(want)})")
+                        f"the rerun web viewer did not draw {path.name} within {timeout_s:g} s "
+                        f"(views shown: {len(cv.get('names', []))} of {len(want)})")
                 if screenshot is not None:
                     page.screenshot(path=str(screenshot), timeout=300_000)
                 version = browser.version
@@ -158,10 +185,12 @@ def first_frame(path: str | Path, *, timeout_s: float = 900.0, width: int = 1280
                 browser.close()
     finally:
         _stop_group(proc)
-    r = {k: round(float(cv[k]), 3) for k in ("wasm_s", "recording_s", "views_s", "first_frame_s")
+    r = {k: round(float(cv[k]), 3) for k in ("wasm_s", "recording_s", "views_s")
          if cv.get(k) is not None}
     return {
         **r,
+        "first_frame_s": round(float(drawn_s), 3),
+        "shot_s": round(float(shot_s), 3),
         "viewer_start_s": round(serve_s, 3),
         "views": len(want),
         "size_mb": round(path.stat().st_size / 1e6, 3),

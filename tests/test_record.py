@@ -220,7 +220,7 @@ def read_rrd(path) -> dict:
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
-    s = _baseline_session(tmp)
+    s = _baseline_session(tmp, outputs=["summary", "contacts", "timeseries"])
     out = tmp / "out"
     # a shortened MS9E need not be steady (exit 4 without --allow-invalid): the recording is
     # the point here
@@ -252,19 +252,64 @@ def test_run_writes_a_recording_with_every_contact(recorded):
     assert rrd["/__properties/combviz"]["static"]["magnification"] == [1000.0]
 
 
-def test_row_counts_follow_the_samples(recorded):
-    _, summ, rrd = recorded
+def _cycles_of(t, summ):
+    """The cycle of each time on the run's grid: cycles of settings.cycle_s, one starting at
+    the window's start (a run that does not stop when steady counts them from there)."""
+    st = summ["settings"]
+    return np.floor((np.asarray(t) - st["window_start_s"]) / st["cycle_s"] + 1e-9).astype(int)
+
+
+def test_rows_are_one_per_cycle_accelerometers_every_sample(recorded):
+    out, summ, rrd = recorded
     rec, st = summ["recording"], summ["settings"]
+    ts = np.load(out / "timeseries.npz")["t_s"]
     n = rec["samples"]
+    assert rec["mode"] == "per_cycle" and n == len(ts)  # the run's own samples, tapped
     assert n == math.ceil(st["steps"] / rec["stride_steps"])
-    assert rec["rate_hz"] >= 10 * 175.0  # 10 samples per cycle of the 175 Hz harmonic
+    cycles = np.unique(_cycles_of(ts, summ))
+    assert rec["rows"] == len(cycles) < n / 10
     for path in ("/contacts/hula/finger_01", "/contacts/hula/finger_44", "/world/liner",
-                 "/world/liner/forces/hula", "/accelerometers"):
+                 "/world/liner/forces/hula", "/bodies/displacement_um"):
         e = rrd[path]
-        assert len(e["t"]) == n, path
-        assert np.allclose(np.diff(e["t"]), rec["stride_steps"] * st["dt_s"], rtol=1e-6)
+        assert len(e["t"]) == len(cycles), path
+        # a row at each cycle's middle (the last one, cut short, at its last sample)
+        assert np.array_equal(np.unique(_cycles_of(e["t"], summ)), cycles), path
+        mid = st["window_start_s"] + (cycles[:-1] + 0.5) * st["cycle_s"]
+        assert np.allclose(e["t"][:-1], mid, atol=1e-9), path
+    acc = rrd["/accelerometers"]
+    assert len(acc["t"]) == n and np.allclose(acc["t"], ts, atol=1e-9)
     assert all(len(v) == 4 for v in rrd["/contacts/hula/finger_01"]["rows"]["Scalars:scalars"])
     assert all(len(v) == 44 for v in rrd["/world/liner/forces/hula"]["rows"]["Arrows3D:vectors"])
+    props = rrd["/__properties/combviz"]["static"]
+    assert props["record_mode"] == ["per_cycle"]
+
+
+def test_cycle_means_are_those_of_the_runs_samples(recorded):
+    """Each contact's logged row is the mean over its cycle of the run's own samples
+    (timeseries.npz): load, rubbing and slip speed (zero where the contact is open), L·V."""
+    out, summ, rrd = recorded
+    z = np.load(out / "timeseries.npz")
+    t, names = z["t_s"], list(z["contact_names"])
+    load = z["load_n"]
+    closed = load > 0
+    rub = np.where(closed, np.linalg.norm(z["rubbing_velocity_m_s"], axis=2), 0.0)
+    slip = np.where(closed, np.linalg.norm(z["slip_velocity_m_s"], axis=2), 0.0)
+    per_sample = np.stack([load, 1e3 * rub, 1e3 * slip, load * rub], axis=-1)
+    cyc = _cycles_of(t, summ)
+    ks = np.unique(cyc)
+    want = np.stack([per_sample[cyc == k].mean(axis=0) for k in ks])  # (cycles, nc, 4)
+    checked = 0
+    for path, e in rrd.items():
+        if not path.startswith("/contacts/") or not len(e["t"]):
+            continue
+        j = names.index(path.rsplit("/", 1)[1])
+        got = np.array(e["rows"]["Scalars:scalars"])
+        assert np.allclose(got, want[:, j], rtol=1e-9, atol=1e-9), path
+        checked += 1
+    assert checked == 70
+    # the means move from cycle to cycle (so the check above tells a cycle from its neighbour)
+    f1 = want[:, names.index("finger_01"), 0]
+    assert np.ptp(f1) > 1e-3 * abs(f1).max()
 
 
 def test_logged_finger_loads_average_to_the_summary(recorded):
@@ -282,8 +327,6 @@ def test_logged_finger_loads_average_to_the_summary(recorded):
         mean = vals[m, 0].mean()
         want = summ["contacts"][name]["mean_load_n"]
         worst = max(worst, abs(mean - want) / want)
-        # L·V column is load x rubbing speed
-        assert np.allclose(vals[:, 3], vals[:, 0] * vals[:, 1] * 1e-3)
     assert worst < 0.01
 
 
@@ -370,7 +413,8 @@ def test_interrupted_run_leaves_a_valid_recording(tmp_path):
     _verify(out / "recording.rrd")
     rrd = read_rrd(out / "recording.rrd")
     t = rrd["/contacts/hula/finger_01"]["t"]
-    assert len(t) == rec.samples and t[-1] <= res.t_end_s and t[-1] < sess.run.duration_s - 0.01
+    assert len(t) == rec.rows and t[-1] <= res.t_end_s and t[-1] < sess.run.duration_s - 0.01
+    assert len(rrd["/accelerometers"]["t"]) == rec.samples  # per cycle: every sample went out
     assert rrd["/__properties/summary"]["static"]["interrupted"] == [True]
     # (the nozzle: the MS9E's fingers stay stuck, and only sliding wears)
     assert len(rrd["/world/ground/wear/nozzle_tip"]["rows"]["Mesh3D:vertex_colors"]) >= 2
@@ -548,19 +592,111 @@ def test_poses_magnify_the_motion_from_the_installed_state_not_the_sag():
 # --------------------------------------------------------------------------- the blueprint
 
 
-def read_blueprint(path) -> dict:
-    """{blueprint entity: {component: last value}} of a recording's default blueprint."""
+def read_blueprint(path, *, final: bool = True) -> dict:
+    """{blueprint entity: {component: last value}} of a recording's default blueprint: the one
+    sent at close (its time panel selects the steady window), or with ``final=False`` the
+    provisional one sent first."""
     from rerun.chunk import RrdReader
 
     r = RrdReader(path)
-    out: dict[str, dict] = {}
-    for ch in r.stream(store=r.blueprints()[0]):
-        rb = ch.to_record_batch()
-        e = out.setdefault(ch.entity_path, {})
-        for n in rb.schema.names:
-            if n not in ("rerun.controls.RowId", "blueprint", "log_time"):
-                e[n] = rb.column(n).to_pylist()[-1]
+    stores = []
+    for store in r.blueprints():
+        out: dict[str, dict] = {}
+        for ch in r.stream(store=store):
+            rb = ch.to_record_batch()
+            e = out.setdefault(ch.entity_path, {})
+            for n in rb.schema.names:
+                if n not in ("rerun.controls.RowId", "blueprint", "log_time"):
+                    e[n] = rb.column(n).to_pylist()[-1]
+        stores.append(out)
+    assert len(stores) == 2  # the layout first, the final one at close
+    done = [("TimePanelBlueprint:time_selection" in bp.get("/time_panel", {})) for bp in stores]
+    assert sorted(done) == [False, True]
+    return stores[done.index(final)]
+
+
+def _spatial_views(bp: dict) -> dict[str, dict]:
+    """3D views by display name: origin and eye (position, look target, up)."""
+    out = {}
+    for ent, comps in bp.items():
+        if comps.get("ViewBlueprint:class_identifier") == ["3D"]:
+            eye = bp.get(f"{ent}/EyeControls3D") or {}
+            out[comps["ViewBlueprint:display_name"][0]] = {
+                "origin": (comps.get("ViewBlueprint:space_origin") or [None])[0],
+                **{k: np.array(eye[f"EyeControls3D:{k}"][0], float) if eye.get(
+                    f"EyeControls3D:{k}") else None for k in ("position", "look_target", "eye_up")}}
     return out
+
+
+def _in_view(points, eye, target, up, *, fov_rad, aspect):
+    """Camera coordinates of points: (|x| / (tan(fov/2) aspect z), |y| / (tan(fov/2) z)),
+    both <= 1 for a point inside the view, and z (along the view axis)."""
+    f = (target - eye) / np.linalg.norm(target - eye)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    rel = np.asarray(points, float) - eye
+    z = rel @ f
+    ty = np.tan(0.5 * fov_rad)
+    return np.abs(rel @ r) / (ty * aspect * z), np.abs(rel @ u) / (ty * z), z
+
+
+def test_blueprint_frames_the_assembly_and_looks_at_the_wear_map_face_on(recorded):
+    from combviz.record import blueprint as bpm
+
+    out, summ, rrd = recorded
+    views = _spatial_views(read_blueprint(out / "recording.rrd"))
+    asm = next(v for n, v in views.items() if n.startswith("assembly"))
+    # the assembly's bounding box, from the meshes in the recording
+    pts = np.concatenate([np.array(e["static"]["Mesh3D:vertex_positions"]) for p, e in rrd.items()
+                          if "/geometry/" in p])
+    lo, hi = pts.min(0), pts.max(0)
+    assert np.allclose(asm["look_target"], 0.5 * (lo + hi), atol=1e-6)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+    cx, cy, z = _in_view(corners, asm["position"], asm["look_target"], asm["eye_up"],
+                         fov_rad=bpm.EYE_FOV_RAD, aspect=bpm.ASSEMBLY_ASPECT)
+    assert (z > 0).all() and cx.max() <= 1.0 and cy.max() <= 1.0  # all of it in view
+    assert max(cx.max(), cy.max()) > 0.7  # and not lost in the distance
+    # the wear map in focus: the eye on its normal (the plane of its mesh's vertices)
+    wv = next(v for n, v in views.items() if n.startswith("wear map: "))
+    mesh = np.array(rrd["/" + wv["origin"].lstrip("/")]["static"]["Mesh3D:vertex_positions"])
+    c = mesh - mesh.mean(0)
+    normal = np.linalg.svd(c, full_matrices=False)[2][-1]
+    axis = wv["position"] - wv["look_target"]
+    assert abs(axis @ normal) / np.linalg.norm(axis) > 0.98, wv["origin"]
+    mx, my, mz = _in_view(mesh, wv["position"], wv["look_target"], wv["eye_up"],
+                          fov_rad=bpm.EYE_FOV_RAD, aspect=bpm.WEAR_ASPECT)
+    assert (mz > 0).all() and mx.max() <= 1.0 and my.max() <= 1.0
+    assert max(mx.max(), my.max()) > 0.6
+    # the layout sent first has the same views, without the window
+    first = read_blueprint(out / "recording.rrd", final=False)
+    assert "/time_panel" in first and len(_views(first)) == len(_views(
+        read_blueprint(out / "recording.rrd")))
+
+
+def test_wear_has_a_snapshot_per_steady_block(recorded):
+    """The steady check's blocks of the window (combviz.engine.steady: n whole cycles, blocks
+    of n // 4 cycles, the last taking what is left), counted from the run's settings."""
+    out, summ, rrd = recorded
+    st = summ["settings"]
+    n = int(np.floor((st["window_end_s"] - st["window_start_s"]) / st["cycle_s"] + 1e-6))
+    k = max(1, n // 4)
+    blocks = n // k
+    assert n >= 8 and blocks >= 4
+    assert summ["recording"]["wear_snapshots"] == blocks
+    # each block's end; the last block takes the rest of the window (a part cycle here), its
+    # snapshot at the window's last sample
+    ends = st["window_start_s"] + k * st["cycle_s"] * np.arange(1, blocks + 1)
+    ends[-1] = np.load(out / "timeseries.npz")["t_s"][-1]
+    for path in ("/world/liner/wear/finger_01", "/world/ground/wear/nozzle_tip"):
+        t = rrd[path]["t"]
+        assert len(t) == 1 + blocks and t[0] == 0.0, path  # unworn, then a map per block
+        assert np.allclose(t[1:], ends, atol=1e-6), path
+    w = rrd["/wear/hula"]
+    assert len(w["t"]) == blocks and np.allclose(w["t"], ends, atol=1e-6)
+    depth = np.array(w["rows"]["Scalars:scalars"])
+    assert (np.diff(depth, axis=0) >= -1e-12).all() and (depth[-1] > depth[0]).any()
 
 
 def _views(bp: dict) -> dict[str, dict]:
@@ -631,3 +767,35 @@ def test_blueprint_plots_finger_series_by_group_with_names(recorded):
         sum(1 for c in hula if summ["contacts"][c]["group"] == g) for g in groups) < 44
     # every series is named after its contact
     assert rrd["/contacts/hula/finger_07"]["static"]["SeriesLines:names"][0] == "finger_07 load N"
+
+
+# --------------------------------------------------------------------------- in a browser
+
+
+def test_the_web_viewer_opens_the_recording_and_draws_it(recorded, tmp_path):
+    """combviz.record.browser.first_frame: the rerun web viewer (served as `combviz replay
+    --web` serves it) in headless Chromium with WebGL on SwiftShader lays out the recording's
+    final blueprint and paints a frame with the assembly in it.  No timing is asserted (the
+    bench quotes it)."""
+    from combviz.record import browser as brw
+
+    exe, why = brw.browser_or_reason()
+    if exe is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"browser tests must run in CI: {why}")
+        pytest.skip(why)
+    out, _, _ = recorded
+    shot = tmp_path / "first_frame.png"
+    r = brw.first_frame(out / "recording.rrd", screenshot=shot)
+    names = _views(read_blueprint(out / "recording.rrd"))
+    assert r["views"] == len(brw.final_view_names(out / "recording.rrd")) > len(names)
+    assert 0 < r["wasm_s"] <= r["recording_s"] <= r["first_frame_s"]
+    assert r["views_s"] <= r["first_frame_s"]
+    import matplotlib.image as mpimg
+
+    img = (mpimg.imread(shot)[..., :3] * 255).round()
+    # the liner's colour (meshes.BODY_COLORS, shaded) is on the page: the assembly is drawn
+    liner = np.array([120, 150, 200])
+    blue = (np.abs(img - liner * (img.mean(-1, keepdims=True) / liner.mean())) < 20).all(-1)
+    blue &= img[..., 2] > img[..., 0] + 30
+    assert blue.mean() > 0.01

@@ -17,6 +17,9 @@ compiled kernels already in the cache: one untimed warm-up first):
   provisional figures (``provisional_s``) and the steady figures (``steady_s``) of the changed
   design; median of 3 changes.  Left out (with the reason) where Playwright or Chromium is
   missing.
+- ``replay_first_frame_s``: the run's recording opened in the rerun web viewer in a headless
+  Chromium (WebGL on SwiftShader, no GPU), from loading the page to the first screenshot with
+  the assembly drawn (``combviz.record.browser.first_frame``); ``--no-replay`` leaves it out.
 - ``cold_run_s`` (``--cold``): ``combviz run`` with empty caches (numba's compiled kernels, the
   installed state and the figures), as the first run after installing.
 
@@ -43,7 +46,8 @@ from pathlib import Path
 
 DEFAULT_SESSION = "sessions/ms9e_baseline.toml"
 TARGETS = {"run_s_max": 3.0, "cans_s_max": 10.0, "live_change_s_max": 1.0,
-           "browser_provisional_s_max": 1.5, "browser_steady_s_max": 2.5}
+           "browser_provisional_s_max": 1.5, "browser_steady_s_max": 2.5,
+           "replay_first_frame_s_max": 20.0}
 # a control that changes the figures (the aft mount's longitudinal stiffness); the stop
 # clearances never close on the MS9E, so a change of one would time a run whose answer is known
 LIVE_CONTROL = "transition_piece.aft_mount.kz_n_per_m"
@@ -239,7 +243,7 @@ def _browser_changes(session: str, tmp: Path, say, *, changes: int = 3) -> dict:
 
 def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None, repeats: int = 3,
                        cans: bool = True, live: bool = True, browser: bool = True,
-                       cold: bool = False, run: bool = True) -> dict:
+                       cold: bool = False, run: bool = True, replay: bool = True) -> dict:
     say = say or (lambda m: print(m, file=sys.stderr))
     t_start = datetime.now(UTC)
     load0 = os.getloadavg()
@@ -293,6 +297,21 @@ def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None, repeats: int
             except Exception as exc:  # noqa: BLE001 - the other figures are still measured
                 out["browser"] = {"failed": f"{type(exc).__name__}: {str(exc)[:300]}"}
                 say(f"browser: failed: {out['browser']['failed']}")
+        if replay:
+            why = browser_unavailable()
+            try:
+                if why:
+                    out["replay"] = {"skipped": why}
+                else:
+                    from combviz.record.browser import replay_first_frame_bench
+
+                    say("replay: the recording's first frame in the rerun web viewer")
+                    out["replay"] = replay_first_frame_bench(session)
+                    out["replay_first_frame_s"] = out["replay"].get("first_frame_s")
+                    say(f"replay first frame: {out['replay_first_frame_s']} s")
+            except Exception as exc:  # noqa: BLE001 - the other figures are still measured
+                out["replay"] = {"failed": f"{type(exc).__name__}: {str(exc)[:300]}"}
+                say(f"replay: failed: {out['replay']['failed']}")
     load1 = os.getloadavg()
     out["load_average"] = {"start": [round(x, 2) for x in load0],
                            "end": [round(x, 2) for x in load1]}

@@ -465,6 +465,7 @@ def cmd_bench_workflows(args) -> int:
         raise InputError("at least one repeat", key="--repeats", value=args.repeats)
     result = run_workflow_bench(args.session, repeats=args.repeats, cans=not args.no_cans,
                                 live=not args.no_live, browser=not args.no_browser,
+                                replay=not args.no_replay,
                                 cold=args.cold, run=not args.no_run)
     if args.json not in (None, "-"):
         print(f"wrote {write_json(result, Path(args.json))}", file=sys.stderr)
@@ -755,6 +756,8 @@ def build_parser() -> argparse.ArgumentParser:
     bw.add_argument("--no-cans", action="store_true", help="skip the can ring")
     bw.add_argument("--no-live", action="store_true", help="skip the server-side live change")
     bw.add_argument("--no-browser", action="store_true", help="skip the browser (Playwright)")
+    bw.add_argument("--no-replay", action="store_true",
+                    help="skip the replay's first frame in the rerun web viewer (Chromium)")
     bw.set_defaults(func=cmd_bench_workflows)
     from combviz.viewer.cli import register as register_viewer
 

@@ -29,6 +29,9 @@ FROM_BENCH = {
                                                        "running"),
     "browser_steady_s": ("browser.steady_s", "a field edit in the browser to the steady figures "
                                              "shown, animation running"),
+    "replay_first_frame_s": ("replay_first_frame_s", "the MS9E recording opened in the rerun web "
+                                                     "viewer (headless Chromium, WebGL on "
+                                                     "SwiftShader) to its first frame drawn"),
 }
 MARK = re.compile(r"(\d[\d.,]*(?: s| min))<!--t:(\w+)-->")
 DATE_MARK = re.compile(r"(\d{4}-\d{2}-\d{2})<!--t:date:(\w+)-->")

@@ -21,7 +21,7 @@ def test_bench_workflows_json_schema_on_a_tiny_run(tmp_path):
     out = tmp_path / "bench" / "bench.json"
     env = {**os.environ, "COMBVIZ_CACHE_DIR": str(tmp_path / "cache")}
     r = subprocess.run([sys.executable, "-m", "combviz.cli", "bench-workflows", str(sess),
-                        "--repeats", "1", "--no-cans", "--no-live", "--no-browser",
+                        "--repeats", "1", "--no-cans", "--no-live", "--no-browser", "--no-replay",
                         "--json", str(out)], cwd=REPO, env=env, capture_output=True,
                        text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -35,12 +35,14 @@ def test_bench_workflows_json_schema_on_a_tiny_run(tmp_path):
     assert res["run_cpu_s"] > 0
     # the oscillator has no aft mount: the changed-design run says why it was not timed
     assert "run_changed_s" not in res and "kz_n_per_m" in res["run_changed"]["skipped"]
-    for k in ("cans_s", "live_change_s", "browser", "cold_run_s"):
+    for k in ("cans_s", "live_change_s", "browser", "cold_run_s", "replay",
+              "replay_first_frame_s"):
         assert k not in res, k  # not asked for: not invented
     for when in ("start", "end"):
         assert len(res["load_average"][when]) == 3
     assert set(res["targets"]) == {"run_s_max", "cans_s_max", "live_change_s_max",
-                                   "browser_provisional_s_max", "browser_steady_s_max"}
+                                   "browser_provisional_s_max", "browser_steady_s_max",
+                                   "replay_first_frame_s_max"}
     assert res["meets_targets"] == {"run_s_max": res["run_s"] <= 3.0}
     # stdout: one aligned line per figure (the JSON went to the file)
     assert re.search(r"^\s+run_s: ", r.stdout, re.M)

@@ -38,6 +38,17 @@ def atomic_save_figure(fig, path: str | Path, *, dpi: int = 120) -> Path:
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi))
 
 
+def number(x) -> float | None:
+    """A finite float, or None for None / NaN / inf / anything that is not a number."""
+    if x is None or isinstance(x, bool):
+        return None
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
 def json_safe(x, *, inf_as_text: bool = False):
     """``x`` with numpy scalars as Python numbers and NaN as None; infinities as None, or as
     "inf" / "-inf" with ``inf_as_text`` (study tables, where 'never' is a result)."""

@@ -39,6 +39,8 @@ from __future__ import annotations
 
 import math
 
+from combviz.fileio import number as _num
+
 INVALID = ("interrupted", "not_steady", "coarse_dt", "not_settled")
 EXIT_INVALID = 4
 
@@ -49,16 +51,6 @@ BASIS_REASON = {
     "component": ("the component's worn volume over its whole footprint (the study's reading) "
                   "instead of the selected basis"),
 }
-
-
-def _num(x) -> float | None:
-    if x is None or isinstance(x, bool):
-        return None
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
 
 
 def _hours(x) -> str:

@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from combviz.fileio import number  # noqa: F401 - re-exported: the report modules use it
+
 DASH = "—"
 
 # exact definitions (NIST)
@@ -52,17 +54,6 @@ DRIVER_MEANING = {
                  "load; reduce the wear by changing the dynamics (mass, inertia, CG location, "
                  "spring constants)"),
 }
-
-
-def number(x) -> float | None:
-    """A finite float, or None for None / NaN / inf / anything that is not a number."""
-    if x is None or isinstance(x, bool):
-        return None
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
 
 
 def fmt(x, sig: int = 3, *, unit: str = "") -> str:

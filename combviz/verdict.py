@@ -70,8 +70,6 @@ def life(entry: dict) -> dict:
     than the part."""
     h_lim = _num(entry.get("hours_to_limit"))
     h_thr = _num(entry.get("hours_to_wear_through"))
-    if h_thr is None and entry.get("hours_to_wear_through") == math.inf:
-        h_thr = None
     hs = [h for h in (h_lim, h_thr) if h is not None]
     hours = min(hs) if hs else None
     by = None

@@ -15,7 +15,11 @@ each timed alone in a compiled loop over PyBullet's C API, the path a run takes 
 ``combviz.engine.capi``).  ``step_us`` is the whole loop (what a run pays per step, samples
 stored 20 times a 175 Hz cycle); ``python_step_us`` the same step through pybullet's Python
 API (the fallback path); ``bare_step_us`` a loop that only reads, applies zero forces and
-steps (the floor PyBullet and its API set).  Medians over 5 blocks."""
+steps (the floor PyBullet and its API set).  Each figure is the median over 5 blocks.
+
+The whole measurement is repeated ``repeat`` times (default 5, in one process, the model built
+once): every figure is the median of the repeats, ``repeats`` lists each repeat's figures and
+``spread`` their (min, max), so a figure taken on a loaded machine says how far it wandered."""
 
 from __future__ import annotations
 
@@ -26,6 +30,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
+import pybullet
 
 from combviz.engine import capi
 from combviz.engine import kernel as K
@@ -35,6 +40,10 @@ from combviz.laws._jit import KERNEL_JIT as JIT
 DT_S = 5e-5
 DEFAULT_DESIGN = "sessions/ms9e_baseline.toml"
 TARGET_STEP_US = 17.0  # 3x real time at dt = 5e-5 s
+DEFAULT_REPEAT = 5  # "a quiet median of 5" (issue 23)
+# the figures of one repeat that are medians over the repeats (the rest are facts of the model)
+TIMED = ("step_us", "python_step_us", "bare_python_step_us", "read_us", "kernel_us",
+         "joints_us", "apply_us", "pybullet_step_us", "parts_sum_us")
 
 
 def _load(design: str):
@@ -96,7 +105,18 @@ def _loop_step(n, fn, h):
         capi.step_world(fn, h)
 
 
-def run_bench(*, steps: int = 20000, design: str = DEFAULT_DESIGN) -> dict:
+def summarize(runs: list[dict]) -> dict:
+    """The figures of several repeats: each timed figure the median of the repeats, with
+    ``repeats`` (each repeat's value, in order) and ``spread`` ((min, max))."""
+    keys = [k for k in TIMED if all(k in r for r in runs)]
+    out = {k: round(statistics.median(r[k] for r in runs), 2) for k in keys}
+    out["repeats"] = {k: [r[k] for r in runs] for k in keys}
+    out["spread"] = {k: [min(r[k] for r in runs), max(r[k] for r in runs)] for k in keys}
+    return out
+
+
+def run_bench(*, steps: int = 20000, design: str = DEFAULT_DESIGN,
+              repeat: int = DEFAULT_REPEAT) -> dict:
     d, label, dfile = _load(design)
     run = d.run.model_copy(update={"dt_s": DT_S, "duration_s": 1e3, "ramp_s": 0.0,
                                    "stop_when_steady": False, "steady_window_s": None})
@@ -118,16 +138,59 @@ def run_bench(*, steps: int = 20000, design: str = DEFAULT_DESIGN) -> dict:
                 sim.sc[9] = i % every == 0
                 sim.step()
 
+        def run_compiled(n):
+            done, _ = capi.run_steps(*sim._c_args(0, n, every, 0, False, 0, buf))
+            sim.step_index += done
+            sim.t = sim.step_index * DT_S
+
         run_python(2000)  # past the first transient, everything loaded
+        if sim._c is not None:
+            run_compiled(200)
+        # every repeat starts from this state: the breakdown's last loops step without forces
+        # (the assembly falls apart), so PyBullet's state and the kernel's are put back
+        sid = pybullet.saveState(physicsClientId=sim._cid)
+        keep = [(a, a.copy()) for a in _kernel_state(sim)]
+        step0 = sim.step_index
+        runs = []
+        for r in range(repeat):
+            if r:
+                pybullet.restoreState(stateId=sid, physicsClientId=sim._cid)
+                for a, k in keep:
+                    a[:] = k
+                sim.step_index = step0
+                sim.t = step0 * DT_S
+            runs.append(_measure(sim, steps, run_python, run_compiled))
+    finally:
+        sim.close()
+
+    out.update(summarize(runs))
+    step_us = out["step_us"]
+    out.update({
+        "repeat": repeat,
+        "realtime_factor": round(DT_S * 1e6 / step_us, 3),
+        "targets": {"step_us_max": TARGET_STEP_US, "realtime_factor_min": 3.0},
+        "meets_target": bool(step_us <= TARGET_STEP_US),
+        "versions": {"python": platform.python_version(), "numpy": np.__version__,
+                     "numba": numba.__version__,
+                     "pybullet": getattr(pybullet, "__version__", "3.2.x")},
+    })
+    return out
+
+
+def _kernel_state(sim) -> tuple:
+    """The arrays a step updates in place (not the window sums: the bench never reaches its
+    window, and its per-cycle array is mostly untouched zero pages)."""
+    return (sim.bs, sim.rot, sim.cs, sim.co, sim.aprev, sim.aout, sim.wrench, sim.lv,
+            sim.status, sim.jd, sim.cw, sim.xw, sim.sc)
+
+
+def _measure(sim, steps: int, run_python, run_compiled) -> dict:
+    """One repeat: every figure of the bench (us per step), the model as it is now."""
+    out = {}
+    if True:
         python_s = _blocks(run_python, max(steps // 4, 1000))
         step_s = python_s
         if sim._c is not None:
-            def run_compiled(n):
-                done, _ = capi.run_steps(*sim._c_args(0, n, every, 0, False, 0, buf))
-                sim.step_index += done
-                sim.t = sim.step_index * DT_S
-
-            run_compiled(200)
             step_s = _blocks(run_compiled, steps)
             # each part alone (last: stepping without forces lets the assembly fall apart)
             c = sim._c
@@ -154,19 +217,6 @@ def run_bench(*, steps: int = 20000, design: str = DEFAULT_DESIGN) -> dict:
                 _step(cid)
 
         bare_s = _blocks(bare, max(steps // 4, 1000))
-    finally:
-        sim.close()
-    import pybullet
-
-    out.update({
-        "step_us": round(step_s * 1e6, 2),
-        "python_step_us": round(python_s * 1e6, 2),
-        "bare_python_step_us": round(bare_s * 1e6, 2),
-        "realtime_factor": round(DT_S / step_s, 3),
-        "targets": {"step_us_max": TARGET_STEP_US, "realtime_factor_min": 3.0},
-        "meets_target": bool(step_s * 1e6 <= TARGET_STEP_US),
-        "versions": {"python": platform.python_version(), "numpy": np.__version__,
-                     "numba": numba.__version__,
-                     "pybullet": getattr(pybullet, "__version__", "3.2.x")},
-    })
+    out.update({"step_us": round(step_s * 1e6, 2), "python_step_us": round(python_s * 1e6, 2),
+                "bare_python_step_us": round(bare_s * 1e6, 2)})
     return out

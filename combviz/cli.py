@@ -431,7 +431,8 @@ def cmd_designs(args) -> int:
 def cmd_bench(args) -> int:
     from combviz.bench import run_bench
 
-    return _print_result(run_bench(steps=args.steps, design=args.design), as_json=args.json)
+    return _print_result(run_bench(steps=args.steps, design=args.design, repeat=args.repeat),
+                         as_json=args.json)
 
 
 def _print_result(result: dict, *, as_json: bool) -> int:
@@ -717,6 +718,9 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="per-step cost of the MS9E (or a design) with its breakdown")
     b.add_argument("--json", action="store_true", help="print one JSON line")
     b.add_argument("--steps", type=positive_int, default=20000, help="timed steps per loop")
+    b.add_argument("--repeat", type=positive_int, default=5,
+                   help="repeats of the whole measurement: each figure is their median, with "
+                        "each repeat's value and the spread in the JSON (default 5)")
     b.add_argument("--design", default="sessions/ms9e_baseline.toml",
                    help="session, design file or built-in design (default: the MS9E baseline)")
     b.set_defaults(func=cmd_bench)

@@ -27,7 +27,7 @@ from combviz.laws.friction import (
     stick_theta,
     stick_theta2,
 )
-from combviz.laws.normal import hertz_scalar, hertz_series_scalar, linear_scalar
+from combviz.laws.normal import cbrt_pos, hertz_scalar, hertz_series_k23, linear_scalar
 
 # contact types
 SPHERE_SPHERE, SPHERE_PLANE, SPHERE_IN_BORE, SPHERE_CYLINDER = 0, 1, 2, 3
@@ -42,7 +42,9 @@ CP_KNS = 22
 # body a's frame) projected into the tangent plane, CP_KTP across it, each in series with
 # Mindlin (CP_KTM); CP_KTP = 0: isotropic (CP_KTS in every tangential direction)
 CP_KTP, CP_TAX = 23, 24
-NCP = 27
+# kh^(-2/3) of a Hertz-in-series contact (CP_KNS > 0), kept so that the step takes no power
+CP_K23 = 27
+NCP = 28
 # contact int params (ci)
 CI_TYPE, CI_A, CI_B, CI_NLAW, CI_FLAW = 0, 1, 2, 3, 4
 NCI = 5
@@ -82,15 +84,21 @@ FL_NONE, FL_BRISTLE_EXPLICIT, FL_COULOMB_EXPLICIT, FL_BRISTLE, FL_COULOMB, FL_ST
 # (t1, t2) at the start of the step, rubbing velocity as read, active flag, force in (t1, t2),
 # indentation, normal, velocity after the step, slip velocity, friction power, indentation rate,
 # whether it slid, the normal and point the geometry below was computed at, whether it is
-# valid (0: recompute), the warm-start force (t1, t2), whether it took the resolved-spring
-# fast path this step (``_resolved_bristle``), then the
-# velocity responses of a's and b's groups to the unit forces (4 x maxr)
-CW_T1, CW_T2, CW_P, CW_GA, CW_GB, CW_W, CW_F, CW_FN = 0, 3, 6, 9, 21, 33, 37, 40
-CW_KT, CW_Z = 41, 42
-CW_V, CW_ACT, CW_FB, CW_D, CW_N, CW_VP, CW_S, CW_PW, CW_DR = 44, 47, 48, 50, 51, 54, 57, 60, 61
-CW_SLID, CW_NC, CW_PC, CW_CACHED, CW_FW, CW_FAST = 62, 63, 66, 69, 70, 72
+# valid (0: recompute), the warm-start force (t1, t2), whether the contact loop settled it this
+# step (the resolved-spring fast path, ``_resolved_bristle``, or an open contact), then the
+# velocity responses of a's and b's groups to the unit forces (4 x maxr).
+# The columns the contact loop reads for the fast path come first (NC, PC, CACHED, FAST; T1, T2,
+# ACT; W, F: the first 3 cache lines of a row), so that a step touches 3 lines of a contact's
+# row instead of 6 (the row is 112 doubles wide on the MS9E; the layout changes no result).
+CW_NC, CW_PC, CW_CACHED, CW_FAST = 0, 3, 6, 7
+CW_T1, CW_T2, CW_ACT, CW_FN = 8, 11, 14, 15
+CW_W, CW_F, CW_KT = 16, 20, 23
+CW_P, CW_Z, CW_V = 24, 27, 29
+CW_FB, CW_D, CW_N, CW_DR, CW_SLID = 32, 34, 35, 38, 39
+CW_VP, CW_S, CW_PW, CW_FW = 40, 43, 46, 47
 # an anisotropic stick spring (CW_ANI = 1): K = [[CW_KT, CW_K12], [CW_K12, CW_K22]] in (t1, t2)
-CW_K12, CW_K22, CW_ANI, CW_YW = 73, 74, 75, 76
+CW_K12, CW_K22, CW_ANI = 49, 50, 51
+CW_GA, CW_GB, CW_YW = 52, 64, 76
 # the solve's geometry (unit wrenches g, their responses, W) is kept while the contact's normal
 # turns less than CACHE_TURN_RAD and its point moves less than CACHE_MOVE_M from where it was
 # computed: the bodies move microns, so it is recomputed rarely.  It only predicts velocities
@@ -278,7 +286,7 @@ def _stick_stiffness(cp, i, fn):
     in series with the structure behind the contact."""
     kt = cp[i, CP_KT]
     if cp[i, CP_KTM] > 0.0 and fn > 0.0:
-        kt = cp[i, CP_KTM] * fn ** (1.0 / 3.0)  # Mindlin: 8 G* a(N)
+        kt = cp[i, CP_KTM] * cbrt_pos(fn)  # Mindlin: 8 G* a(N), a ~ N^(1/3)
         if cp[i, CP_KTS] > 0.0:
             kt = kt * cp[i, CP_KTS] / (kt + cp[i, CP_KTS])
     return kt
@@ -290,7 +298,7 @@ def _stick_stiffness2(cp, i, fn):
     8 G* a(N) in series with CP_KTS along the axis and with CP_KTP across it."""
     km = cp[i, CP_KT]
     if cp[i, CP_KTM] > 0.0:
-        km = cp[i, CP_KTM] * fn ** (1.0 / 3.0) if fn > 0.0 else 0.0
+        km = cp[i, CP_KTM] * cbrt_pos(fn) if fn > 0.0 else 0.0
     ks, kp = cp[i, CP_KTS], cp[i, CP_KTP]
     return km * ks / (km + ks) if km > 0.0 else 0.0, km * kp / (km + kp) if km > 0.0 else 0.0
 
@@ -309,7 +317,7 @@ def _forces_vals(cp, ci, cs, i, dt, d, dr, nx, ny, nz, vx, vy, vz, ax, ay, az):
     if ci[i, CI_NLAW] == 0:
         fn = linear_scalar(d, dr, cp[i, CP_KN], cp[i, CP_CN])
     elif cp[i, CP_KNS] > 0.0:
-        fn = hertz_series_scalar(d, dr, cp[i, CP_KN], cp[i, CP_KNS], cp[i, CP_CN])
+        fn = hertz_series_k23(d, dr, cp[i, CP_K23], cp[i, CP_KNS], cp[i, CP_CN])
     else:
         fn = hertz_scalar(d, dr, cp[i, CP_KN], cp[i, CP_CN])
     fl = ci[i, CI_FLAW]
@@ -907,11 +915,12 @@ def friction_solve(bs, cp, ci, cs, cw, ymob, yrow, jd, xw, w, sc):
     nj = jd.shape[0]
     nc = cw.shape[0]
     maxr = ymob.shape[1]
-    active = False
+    rows = False  # any contact row (else only the joint rows: the contact loops are skipped)
     for i in range(nc):
         if cw[i, CW_ACT] > 0.5:
-            active = True
+            rows = True
             break
+    active = rows
     for k in range(nj):
         if jd[k, JD_BREAK] > 0.0:
             active = True
@@ -921,7 +930,7 @@ def friction_solve(bs, cp, ci, cs, cw, ymob, yrow, jd, xw, w, sc):
     x = xw[0]
     # warm start: the last step's friction forces, added to the wrenches now (only the change
     # the solve makes is added at the end)
-    for i in range(nc):
+    for i in range(nc if rows else 0):
         if cw[i, CW_ACT] > 0.5:
             f1, f2 = cw[i, CW_FB], cw[i, CW_FB + 1]
             cw[i, CW_FW], cw[i, CW_FW + 1] = f1, f2
@@ -962,7 +971,7 @@ def friction_solve(bs, cp, ci, cs, cw, ymob, yrow, jd, xw, w, sc):
     for sweep in range(nsw):
         used += 1
         err = 0.0
-        for i in range(nc):
+        for i in range(nc if rows else 0):
             if cw[i, CW_ACT] < 0.5:
                 continue
             # a stick spring taken at the start of the step without damping (a resolved stick
@@ -995,7 +1004,7 @@ def friction_solve(bs, cp, ci, cs, cw, ymob, yrow, jd, xw, w, sc):
             break
     sc[SC_USED] = used
     # results and states
-    for i in range(nc):
+    for i in range(nc if rows else 0):
         if cw[i, CW_ACT] < 0.5:
             continue
         v1, v2 = _contact_velocity(cw, ci, i, x, yrow)
@@ -1097,9 +1106,13 @@ def step_kernel(
         fn, fx, fy, fz, sx, sy, sz, pw = _forces_vals(cp, ci, cs, i, dt, d, dr, nx, ny, nz, vx, vy,
                                                       vz, ax, ay, az)
         if ci[i, CI_FLAW] >= FL_BRISTLE:
-            ok, fx, fy, fz, sx, sy, sz, pw = _resolved_bristle(cp, ci, cs, cw, i, dt, fn, nx, ny,
-                                                               nz, px, py, pz, vx, vy, vz, ax, ay,
-                                                               az)
+            if fn > 0.0:
+                ok, fx, fy, fz, sx, sy, sz, pw = _resolved_bristle(cp, ci, cs, cw, i, dt, fn, nx,
+                                                                   ny, nz, px, py, pz, vx, vy, vz,
+                                                                   ax, ay, az)
+            else:  # open: no friction, its state reset, as ``_solve_prep`` leaves an open row
+                ok = _open_implicit(cs, cw, i)
+                pw = 0.0
         if ci[i, CI_FLAW] >= FL_BRISTLE and not ok:  # solved below, with the effective masses
             _solve_prep(bs, cp, ci, cs, cw, ymob, yrow, i, dt, d, dr, nx, ny, nz, px, py, pz,
                         vx, vy, vz, fn, ax, ay, az)
@@ -1130,6 +1143,20 @@ def step_kernel(
     accelerometers(bs, rot, ap, ai, aprev, g, dt, sc[6] > 0.5, aout)
     sc[6] = 0.0  # no longer the first step
     check_state(bs, co, sc[3], sc[4], sc[5], status)
+
+
+@numba.njit(inline="always", **JIT)
+def _open_implicit(cs, cw, i):
+    """An open contact (N <= 0) with an implicit law, settled in the contact loop: no friction
+    (its slip is its rubbing velocity, as the explicit path computes it), no stick state, no
+    warm start for the next step, no row of the solve; what ``_solve_prep`` does for it, without
+    the solve's bookkeeping (its geometry and outputs kept for ``_finish_implicit``)."""
+    for k in range(4):
+        cs[i, k] = 0.0
+    cw[i, CW_F], cw[i, CW_F + 1], cw[i, CW_F + 2] = 0.0, 0.0, 0.0
+    cw[i, CW_ACT] = 0.0
+    cw[i, CW_FAST] = 1.0  # settled here: no _finish_implicit
+    return True
 
 
 @numba.njit(inline="always", **JIT)

@@ -430,6 +430,7 @@ def _pack(design: Design, infos: dict[str, BodyInfo], dt_s: float, dfile: str):
                                  key=f"{key}.normal.series_stiffness_n_per_m",
                                  expected="normal.law = 'hertz' (a linear law's stiffness is already the series value)")
             cp[i, K.CP_KNS] = ct.normal.series_stiffness_n_per_m
+            cp[i, K.CP_K23] = kn ** (-2.0 / 3.0) if kn > 0 else float("inf")  # as kh ** (-2/3)
         offset = 0.0
         if ct.preload_n:
             law_kind = "hertz" if nlaw == "hertz" else "linear"

@@ -9,10 +9,14 @@ from __future__ import annotations
 
 import functools
 import math
+import struct
 from dataclasses import dataclass
 
 import numba
 import numpy as np
+from llvmlite import ir as llvm_ir
+from numba import types
+from numba.extending import intrinsic, overload
 
 from combviz.laws._jit import JIT
 
@@ -37,16 +41,71 @@ def hertz_scalar(delta, delta_rate, kh, c):
 hertz_scalar = numba.njit(inline="always", **JIT)(hertz_scalar)
 
 
-def hertz_series_scalar(delta, delta_rate, kh, ks, c):
-    """Hertz contact in series with a linear spring ks (the structure behind it): the force F
-    with delta = (F/kh)^(2/3) + F/ks.  Solved for u = F^(1/3), where it is the cubic
-    g(u) = u^3/ks + kh^(-2/3) u^2 - delta = 0 (no fractional powers in the loop): g is convex
-    and increasing for u > 0, so Newton from above (the smaller of the two one-spring roots)
-    descends monotonically onto the root; 3-5 steps to 1e-12 of the approach."""
+def _f64_bits(x):
+    """The IEEE 754 bits of the double x as an int64 (compiled: one bit cast, ``_bits_ir``)."""
+    return struct.unpack("<q", struct.pack("<d", x))[0]
+
+
+def _bits_f64(i):
+    """The double whose IEEE 754 bits are the int64 i (compiled: one bit cast)."""
+    return struct.unpack("<d", struct.pack("<q", i))[0]
+
+
+@intrinsic
+def _f64_bits_ir(typingctx, x):
+    def codegen(context, builder, sig, args):
+        return builder.bitcast(args[0], llvm_ir.IntType(64))
+    return types.int64(types.float64), codegen
+
+
+@intrinsic
+def _bits_f64_ir(typingctx, i):
+    def codegen(context, builder, sig, args):
+        return builder.bitcast(args[0], llvm_ir.DoubleType())
+    return types.float64(types.int64), codegen
+
+
+@overload(_f64_bits, inline="always")
+def _f64_bits_compiled(x):
+    if isinstance(x, types.Float):
+        return lambda x: _f64_bits_ir(x)
+
+
+@overload(_bits_f64, inline="always")
+def _bits_f64_compiled(i):
+    if isinstance(i, types.Integer):
+        return lambda i: _bits_f64_ir(i)
+
+
+# the bits of 2^(2/3 (1023)) less a bias that halves the worst error of the first estimate
+_CBRT_MAGIC = 0x2A9F7893782DA1CE
+
+
+def cbrt_pos(x):
+    """x^(1/3) for a finite x > 0 without a libm call (the kernel takes about 85 a step: Mindlin
+    N^(1/3), the Hertz-in-series start): the exponent divided by 3 in the bits (3 % off at
+    worst), two Halley steps (cubic: 3e-2 -> 1e-5 -> 1e-15) and a Newton step at the rounding.
+    Within 4 ulp (1e-15 relative) of numpy's (libm's) cbrt for 1e-200 <= x <= 1e200
+    (tests/test_kernel_paths.py); on the MS9E's loads it and libm's ``pow(x, 1/3)`` differ by
+    at most 1 ulp.  Outside that range (where y x^(4/3), which fast math's reassociation may
+    form, would overflow or underflow) and for x <= 0 it takes x ** (1/3) (0 for x <= 0)."""
+    if not (1e-200 <= x <= 1e200):
+        return x ** (1.0 / 3.0) if x > 0.0 else 0.0
+    y = _bits_f64(_f64_bits(x) // 3 + _CBRT_MAGIC)
+    y3 = y * y * y
+    y = y * ((y3 + 2.0 * x) / (2.0 * y3 + x))  # Halley
+    y3 = y * y * y
+    y = y * ((y3 + 2.0 * x) / (2.0 * y3 + x))
+    return y - (y * y * y - x) / (3.0 * y * y)  # Newton
+cbrt_pos = numba.njit(inline="always", **JIT)(cbrt_pos)
+
+
+def hertz_series_k23(delta, delta_rate, k23, ks, c):
+    """``hertz_series_scalar`` with kh^(-2/3) given (a constant of the contact, kept in the
+    kernel's parameters: no fractional power per step)."""
     if delta <= 0.0:
         return 0.0
-    k23 = kh ** (-2.0 / 3.0)
-    u = min(math.sqrt(delta / k23), (ks * delta) ** (1.0 / 3.0))
+    u = min(math.sqrt(delta / k23), cbrt_pos(ks * delta))
     for _ in range(20):
         u2 = u * u
         g = u2 * u / ks + k23 * u2 - delta
@@ -55,7 +114,18 @@ def hertz_series_scalar(delta, delta_rate, kh, ks, c):
         u -= g / (3.0 * u2 / ks + 2.0 * k23 * u)
     f = u * u * u + c * delta_rate
     return f if f > 0.0 else 0.0
+hertz_series_k23 = numba.njit(inline="always", **JIT)(hertz_series_k23)
+
+
+def hertz_series_scalar(delta, delta_rate, kh, ks, c):
+    """Hertz contact in series with a linear spring ks (the structure behind it): the force F
+    with delta = (F/kh)^(2/3) + F/ks.  Solved for u = F^(1/3), where it is the cubic
+    g(u) = u^3/ks + kh^(-2/3) u^2 - delta = 0 (no fractional powers in the loop): g is convex
+    and increasing for u > 0, so Newton from above (the smaller of the two one-spring roots)
+    descends monotonically onto the root; 3-5 steps to 1e-12 of the approach."""
+    return hertz_series_k23(delta, delta_rate, kh ** (-2.0 / 3.0), ks, c)
 hertz_series_scalar = numba.njit(inline="always", **JIT)(hertz_series_scalar)
+
 
 
 def linear(delta_m, delta_rate_m_s, params):

@@ -1149,8 +1149,9 @@ def step_kernel(
 def _open_implicit(cs, cw, i):
     """An open contact (N <= 0) with an implicit law, settled in the contact loop: no friction
     (its slip is its rubbing velocity, as the explicit path computes it), no stick state, no
-    warm start for the next step, no row of the solve; what ``_solve_prep`` does for it, without
-    the solve's bookkeeping (its geometry and outputs kept for ``_finish_implicit``)."""
+    warm start for the next step, no row of the solve: what ``_solve_prep`` did for it.  Its
+    window sums and sampled outputs are then taken in the contact loop (the explicit path's
+    code, with f = 0 and slip = rubbing), not by ``_finish_implicit`` after the solve."""
     for k in range(4):
         cs[i, k] = 0.0
     cw[i, CW_F], cw[i, CW_F + 1], cw[i, CW_F + 2] = 0.0, 0.0, 0.0

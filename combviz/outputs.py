@@ -45,13 +45,14 @@ def has_wear(res: Results) -> bool:
     return any(c.wear is not None for c in res.design.contacts.values())
 
 
-def wear_result(res: Results):
-    """combviz.wear.analyse(res) when the design has wear specs, else None."""
+def wear_result(res: Results, *, maps: bool = True):
+    """combviz.wear.analyse(res) when the design has wear specs, else None (``maps=False``:
+    without the wear maps, for a study point)."""
     if not has_wear(res):
         return None
     from combviz.wear import analyse
 
-    return analyse(res)
+    return analyse(res, maps=maps)
 
 
 # per-contact wear columns of contacts.csv (blank for contacts without a wear spec)

@@ -16,6 +16,11 @@
   entry (unreadable, another key, a hash that does not match) is ignored, solved afresh and
   rewritten atomically (``combviz.fileio.atomic_write_text``).
 * The newest ``KEEP`` entries are kept.
+* **In memory** too, inside ``in_memory()`` (a study point, ``combviz.studies.evaluate``): a
+  worker that installs the same design again takes one of its last ``KEEP_MEMORY`` states from
+  memory, kept as the entry's JSON text (each hit is parsed afresh, so no caller shares or
+  alters another's dict), without reading or checking the disk entry.  Outside the block only
+  the disk is used.
 * Only a successful solve is stored: an interference raises as before, every time.
 * A hit returns the same values as the solve (tests/test_install_cache.py checks the state bit
   for bit and a run's summary.json against a cold run's); lists where the solve made tuples.
@@ -23,17 +28,34 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import json
 import os
 import sys
+import threading
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
 
 VERSION = 1  # of the entry format
 KEEP = 500  # entries (about 0.1 MB each for the MS9E): the oldest beyond are removed
+KEEP_MEMORY = 32  # states kept in this process's memory (the JSON text, about 0.1 MB each)
+_MEMORY: OrderedDict[str, str] = OrderedDict()  # key -> the state's JSON text, newest last
+_LOCAL = threading.local()  # .memory: inside in_memory()
+
+
+@contextlib.contextmanager
+def in_memory():
+    """Inside the block, ``cached_install`` keeps and takes states in this process's memory."""
+    before = getattr(_LOCAL, "memory", False)
+    _LOCAL.memory = True
+    try:
+        yield
+    finally:
+        _LOCAL.memory = before
 _PKG = Path(__file__).resolve().parents[1]
 _CODE_DIRS = ("engine", "combustor", "laws", "spec")
 
@@ -141,9 +163,23 @@ def cached_install(raw: dict, *, design_file: str = "<design>", solve=None) -> d
     if not enabled():
         return solve(raw, design_file=design_file)
     key = design_key(raw, design_file)
+    memory = getattr(_LOCAL, "memory", False)
+    text = _MEMORY.get(key) if memory else None
+    if text is not None:
+        _MEMORY.move_to_end(key)
+        return json.loads(text)
     hit = load(key)
-    if hit is not None:
-        return hit
-    state = solve(raw, design_file=design_file)
-    store(key, state)
-    return state
+    if hit is None:
+        hit = solve(raw, design_file=design_file)
+        store(key, hit)
+    if memory:
+        _remember(key, hit)
+    return hit
+
+
+def _remember(key: str, state: dict) -> None:
+    """Keep ``state`` (as JSON text, the form a disk hit returns) for this process."""
+    _MEMORY[key] = json.dumps(_plain(state), allow_nan=True)
+    _MEMORY.move_to_end(key)
+    while len(_MEMORY) > KEEP_MEMORY:
+        _MEMORY.popitem(last=False)

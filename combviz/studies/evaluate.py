@@ -190,7 +190,8 @@ def point_verdict(res, wear, steady: dict) -> dict:
 def evaluate_point(task: dict) -> dict:
     """Run one point.  ``task``: {"session": raw session dict (absolute paths), "label": str,
     "name": str, "overrides": {key path: value}, "run": {run settings}, optionally
-    "rubbing_motion": true, "motion_amplitudes": true}.  Returns the point's figures (see
+    "rubbing_motion": true, "motion_amplitudes": true, "maps": true (build the wear maps,
+    which no point figure reads)}.  Returns the point's figures (see
     ``point_figures``; with "rubbing_motion", also ``combviz.motion.group_rubbing_motion`` with
     each body's own parts; with "motion_amplitudes", the bodies' and accelerometers' amplitudes
     and the run's settings, ``combviz.studies.fsweep``)
@@ -202,11 +203,16 @@ def evaluate_point(task: dict) -> dict:
     t0, c0 = time.perf_counter(), time.process_time()
     info = {"worker_pid": os.getpid(), "host": os.uname().nodename}
     try:
+        from combviz.combustor.install_cache import in_memory
+
+        # a design installed before in this worker is taken from its memory (install_cache)
         with _SIM_LOCK:
-            sess = session_from_raw(task["session"], task.get("overrides"), task.get("run"),
-                                    name=task.get("name", ""), label=task.get("label", ""))
+            with in_memory():
+                sess = session_from_raw(task["session"], task.get("overrides"), task.get("run"),
+                                        name=task.get("name", ""), label=task.get("label", ""))
             res = simulate(sess.design, design_file=str(sess.design_path))
-        figs = point_figures(res, wear_result(res))
+        # a study keeps no wear map: none is built unless the task asks ("maps": true)
+        figs = point_figures(res, wear_result(res, maps=bool(task.get("maps"))))
         if task.get("rubbing_motion"):
             from combviz.motion import group_rubbing_motion
 

@@ -209,8 +209,10 @@ def _first_line(doc: str | None) -> str:
 # --------------------------------------------------------------------------- analysis
 
 
-def analyse(res: Results) -> WearResult:  # pragma: no mutate block
-    """Wear of every contact with a ``wear`` spec, its junctions, groups, components and maps."""
+def analyse(res: Results, *, maps: bool = True) -> WearResult:  # pragma: no mutate block
+    """Wear of every contact with a ``wear`` spec, its junctions, groups, components and maps.
+    ``maps=False`` (a study point, which keeps no map): the wear maps are not built
+    (``out.maps`` stays empty); every other figure is the same (tests/test_study_speed.py)."""
     design = res.design
     names = list(res.contact_names)
     wear_idx = [i for i, n in enumerate(names) if design.contacts[n].wear is not None]
@@ -655,14 +657,15 @@ def analyse(res: Results) -> WearResult:  # pragma: no mutate block
     out.interval_set_by = sel["set_by"]
 
     # ------------------------------------------------------------------ maps
-    out.maps = _build_maps(design, rows, samples, means, dt_sample, service_h, out.warnings)
-    for r in rows:
-        w = design.contacts[r["contact"]].wear
-        if w.map is not None:
-            key = w.map.surface or r["contact"]
-            r["map"] = key
-    # the maps of the parts the design describes (combustor template): shaped like the parts
-    build_part_maps(design, rows, jout, out.maps, samples, t, service_h, out.warnings)
+    if maps:
+        out.maps = _build_maps(design, rows, samples, means, dt_sample, service_h, out.warnings)
+        for r in rows:
+            w = design.contacts[r["contact"]].wear
+            if w.map is not None:
+                key = w.map.surface or r["contact"]
+                r["map"] = key
+        # the maps of the parts the design describes (combustor template): shaped like the parts
+        build_part_maps(design, rows, jout, out.maps, samples, t, service_h, out.warnings)
     for r in rows:  # the contact's junction and component readings beside its own depth
         c = cout.get(r["component"]) or {}
         r["junction_wear_depth_mm"] = jout[r["junction"]]["wear_depth_mm"]

@@ -116,7 +116,7 @@ def test_sweep_on_an_external_scheduler_gives_the_local_clusters_rows(tmp_path):
                  "--quiet"]) == 0
     ext, local = _rows(tmp_path / "ext"), _rows(tmp_path / "local")
     assert len(ext) == 3 and all(r["error"] == "" for r in ext)
-    assert len({r["liner_stops_load_n"] for r in ext}) == 3  # three designs, three loads
+    assert len({r["groups.liner_stops.load_n"] for r in ext}) == 3  # three designs, three loads
     assert ext == local
 
 

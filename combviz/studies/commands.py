@@ -228,8 +228,20 @@ def cmd_frequency_sweep(args) -> int:
 
 
 def cmd_bench_studies(args) -> int:
-    from combviz.studies.bench import bench_studies
+    from combviz.studies.bench import bench_lhs, bench_studies
 
+    if args.lhs is not None:
+        rep = bench_lhs(args.lhs or None, points=args.points, workers=max(args.workers_list),
+                        quiet=not args.progress)
+        if args.json:
+            print(json.dumps(rep))
+            return 0
+        b = ", ".join(f"{k} {v:.3f}" for k, v in rep["cpu_s_per_point_breakdown"].items())
+        print(f"Latin hypercube of {rep['points']} designs of {rep['study']} on "
+              f"{rep['workers']} worker(s): {rep['wall_s']:.1f} s, "
+              f"{rep['points_per_min']:.0f} points/min, {rep['cpu_s_per_point']:.3f} CPU s a "
+              f"point ({b}); {rep['failed']} failed")
+        return 0
     rep = bench_studies(points=args.points, duration_s=args.duration,
                         workers=tuple(args.workers_list), repeat=args.repeat,
                         quiet=not args.progress)
@@ -241,9 +253,11 @@ def cmd_bench_studies(args) -> int:
     for r in rep["runs"]:
         walls = ", ".join(f"{w:.1f}" for w in r["wall_s"])
         share = ", ".join(f"{x:.2f}" for x in r["core_share_per_worker"])
-        print(f"  {r['workers']} worker(s): {r['points_per_s']:.3f} points/s best, "
-              f"{r['points_per_s_median']:.3f} median (batches {walls} s; share of a core "
-              f"per worker {share})"
+        b = ", ".join(f"{k} {v:.3f}" for k, v in r["cpu_s_per_point_breakdown"].items())
+        print(f"  {r['workers']} worker(s): {r['points_per_s']:.3f} points/s best "
+              f"({r['points_per_min']:.0f}/min), {r['points_per_s_median']:.3f} median "
+              f"(batches {walls} s; share of a core per worker {share}); "
+              f"{r['cpu_s_per_point']:.3f} CPU s a point ({b})"
               + (f"  errors: {r['errors']}" if r["errors"] else ""))
     if "speedup_2_vs_1" in rep:
         print(f"  2 workers against 1: {rep['speedup_2_vs_1']:.2f}x (best), "
@@ -310,6 +324,10 @@ def register(sub) -> None:
                    help="cluster sizes to time (default 1 2)")
     b.add_argument("--repeat", type=positive_int, default=2,
                    help="timed batches per cluster size, alternating (default 2)")
+    b.add_argument("--lhs", nargs="?", const="", default=None, metavar="STUDY",
+                   help="time one Latin hypercube of --points designs over the study's "
+                        "parameters (default sessions/stops_sweep.toml) on the largest "
+                        "--workers-list size, e.g. --lhs --points 1000")
     b.add_argument("--json", action="store_true", help="print one JSON line")
     b.add_argument("--progress", action="store_true", help="show progress bars")
     b.set_defaults(func=cmd_bench_studies)

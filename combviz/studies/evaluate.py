@@ -191,7 +191,8 @@ def evaluate_point(task: dict) -> dict:
     """Run one point.  ``task``: {"session": raw session dict (absolute paths), "label": str,
     "name": str, "overrides": {key path: value}, "run": {run settings}, optionally
     "rubbing_motion": true, "motion_amplitudes": true, "maps": true (build the wear maps,
-    which no point figure reads)}.  Returns the point's figures (see
+    which no point figure reads), "phases": true (the CPU seconds of each part in
+    "phases_cpu_s": load and install, simulate, wear, figures)}.  Returns the point's figures (see
     ``point_figures``; with "rubbing_motion", also ``combviz.motion.group_rubbing_motion`` with
     each body's own parts; with "motion_amplitudes", the bodies' and accelerometers' amplitudes
     and the run's settings, ``combviz.studies.fsweep``)
@@ -206,13 +207,28 @@ def evaluate_point(task: dict) -> dict:
         from combviz.combustor.install_cache import in_memory
 
         # a design installed before in this worker is taken from its memory (install_cache)
+        phases: dict[str, float] = {}  # CPU seconds of each part (with "phases": true)
+        clock = [c0]
+
+        def lap(name: str) -> None:
+            now = time.process_time()
+            phases[name] = now - clock[0]
+            clock[0] = now
+
         with _SIM_LOCK:
             with in_memory():
                 sess = session_from_raw(task["session"], task.get("overrides"), task.get("run"),
                                         name=task.get("name", ""), label=task.get("label", ""))
+            lap("load_install_s")
             res = simulate(sess.design, design_file=str(sess.design_path))
+            lap("simulate_s")
         # a study keeps no wear map: none is built unless the task asks ("maps": true)
-        figs = point_figures(res, wear_result(res, maps=bool(task.get("maps"))))
+        wear = wear_result(res, maps=bool(task.get("maps")))
+        lap("wear_s")
+        figs = point_figures(res, wear)
+        lap("figures_s")
+        if task.get("phases"):
+            figs["phases_cpu_s"] = phases
         if task.get("rubbing_motion"):
             from combviz.motion import group_rubbing_motion
 

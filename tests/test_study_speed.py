@@ -141,3 +141,34 @@ def test_a_cans_row_from_the_ring_equals_that_can_run_alone(tmp_path, monkeypatc
         (row,) = can_rows([records[k]], service_h)
         assert json.dumps(row) == json.dumps(alone), f"can {k}"
     assert records[1]["result"]["gravity_m_s2"] != records[8]["result"]["gravity_m_s2"]
+
+
+def test_lhs_values_are_a_latin_hypercube_over_the_levels_span():
+    """``bench-studies --lhs`` draws over stops_sweep's levels' span: each parameter's values
+    fall one in each of the n equal strata between its lowest and highest level."""
+    from combviz.studies.bench import lhs_values
+    from combviz.studies.study import load_study
+
+    study = load_study(REPO / "sessions" / "stops_sweep.toml")
+    n = 8
+    vals = lhs_values(study, n)
+    assert len(vals) == n
+    for p in study.parameters:
+        lo, hi = min(p.levels), max(p.levels)
+        assert lo < hi
+        strata = sorted(int((v[p.name] - lo) / (hi - lo) * n) for v in vals)
+        assert strata == list(range(n)), p.name
+    assert lhs_values(study, n) == vals  # reproducible (the study's seed)
+
+
+def test_bench_lhs_times_every_design_with_its_breakdown():
+    """At a toy size: every design runs, points per minute is points over the batch's wall time,
+    and the breakdown names the parts of a point (each took CPU time)."""
+    from combviz.studies.bench import bench_lhs
+
+    rep = bench_lhs(points=2, workers=2)
+    assert rep["computed"] == 2 and rep["failed"] == 0 and rep["workers"] == 2
+    assert rep["points_per_min"] == pytest.approx(60 * 2 / rep["wall_s"])
+    parts = rep["cpu_s_per_point_breakdown"]
+    assert set(parts) == {"load_install_s", "simulate_s", "wear_s", "figures_s"}
+    assert all(v > 0 for v in parts.values())

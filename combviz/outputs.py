@@ -39,6 +39,7 @@ from combviz.fileio import atomic_write, atomic_write_text, json_safe
 from combviz.motion import group_rubbing_motion
 from combviz.outdir import check_dir, commit_dir, partial_dir
 from combviz.wear.fretting import contact_fretting, group_fretting
+from combviz.wear.fretting import reuse as reuse_fretting
 
 
 def has_wear(res: Results) -> bool:
@@ -315,36 +316,47 @@ def write_outputs(res: Results, out_dir: Path, *, session_name: str = "", design
     out_dir = check_dir(out_dir, "run", key=None)
     tmp = partial_dir(out_dir, "run")
     try:
-        window = has_window(res)
-        wear = wear_result(res) if window else None
-        summ = summary(res, session_name=session_name, design_file=design_file, wear=wear)
-        if extra:
-            summ.update(json_safe(extra))
-        rows = contact_rows(res, wear)
-        if not window:
-            _blank_means(summ, rows, no_window_note(res))
-        if extra or not window:  # the verdict reads the band and the steady check
-            with_verdict(summ)
-        if "contacts" in outputs:
-            atomic_write_text(tmp / "contacts.csv", contacts_csv(rows))
-        if "timeseries" in outputs:
-            atomic_write(tmp / "timeseries.npz", lambda p: save_timeseries(res, Path(p)))
-        if wear is not None and wear.maps:
-            from combviz.wear import write_maps
-
-            atomic_write(tmp / "wear_maps.npz", lambda p: write_maps(wear, Path(p)))
-        if window and "report" in outputs:  # every design (its own: the generic sections)
-            from combviz.run_report import write_run_report
-
-            write_run_report(tmp, res, wear, summ)
-        if add_files is not None:
-            add_files(tmp, wear, summ)
-        # summary last: its presence marks a complete folder
-        atomic_write_text(tmp / "summary.json", json.dumps(summ, indent=2) + "\n")
+        with reuse_fretting():  # the fretting figures computed once (res does not change here)
+            summ = _write_files(res, tmp, outputs, session_name=session_name,
+                                design_file=design_file, extra=extra, add_files=add_files)
         commit_dir(tmp, out_dir, "run")
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    return summ
+
+
+def _write_files(res: Results, tmp: Path, outputs: list[str], *, session_name: str,
+                 design_file: str, extra: dict | None,
+                 add_files: Callable[[Path, object, dict], None] | None) -> dict:
+    """The files of ``write_outputs`` written into the folder being assembled, summary.json
+    last; returns the summary."""
+    window = has_window(res)
+    wear = wear_result(res) if window else None
+    summ = summary(res, session_name=session_name, design_file=design_file, wear=wear)
+    if extra:
+        summ.update(json_safe(extra))
+    rows = contact_rows(res, wear)
+    if not window:
+        _blank_means(summ, rows, no_window_note(res))
+    if extra or not window:  # the verdict reads the band and the steady check
+        with_verdict(summ)
+    if "contacts" in outputs:
+        atomic_write_text(tmp / "contacts.csv", contacts_csv(rows))
+    if "timeseries" in outputs:
+        atomic_write(tmp / "timeseries.npz", lambda p: save_timeseries(res, Path(p)))
+    if wear is not None and wear.maps:
+        from combviz.wear import write_maps
+
+        atomic_write(tmp / "wear_maps.npz", lambda p: write_maps(wear, Path(p)))
+    if window and "report" in outputs:  # every design (its own: the generic sections)
+        from combviz.run_report import write_run_report
+
+        write_run_report(tmp, res, wear, summ)
+    if add_files is not None:
+        add_files(tmp, wear, summ)
+    # summary last: its presence marks a complete folder
+    atomic_write_text(tmp / "summary.json", json.dumps(summ, indent=2) + "\n")
     return summ
 
 

@@ -90,12 +90,23 @@ def _worker(i: int) -> tuple[int, bool, bool]:
         return i, False, True
 
 
+def _matplotlib_version() -> str:
+    """matplotlib's version without importing it (a run whose figures all come from the
+    cache never imports matplotlib): the installed distribution's, else the module's."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("matplotlib")
+    except metadata.PackageNotFoundError:
+        import matplotlib
+
+        return matplotlib.__version__
+
+
 @functools.cache
 def _code_key() -> str:
     """combviz's sources and matplotlib's version: what draws a figure besides its data."""
-    import matplotlib
-
-    h = hashlib.sha256(f"matplotlib {matplotlib.__version__}".encode())
+    h = hashlib.sha256(f"matplotlib {_matplotlib_version()}".encode())
     for f in sorted(_PKG.rglob("*.py")):
         h.update(str(f.relative_to(_PKG)).encode())
         h.update(f.read_bytes())

@@ -10,10 +10,6 @@ from __future__ import annotations
 import re
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import Patch
-from matplotlib.ticker import MaxNLocator
 
 from combviz import colormap as cmap
 
@@ -29,7 +25,19 @@ _CYCLE = ["#55A868", "#8172B3", "#937860", "#DA8BC3", "#8C8C8C", "#CCB974", "#64
 _NO_GROUP = "#7F7F7F"
 
 
+def _mpl() -> None:
+    """Import the matplotlib names this module draws with, on its first figure: a run
+    whose figures all come from the figure cache (combviz.report._render) never imports
+    matplotlib (about 1 s of a warm ``combviz run``)."""
+    global FigureCanvasAgg, Figure, Patch, MaxNLocator
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+    from matplotlib.ticker import MaxNLocator
+
+
 def _figure(w: float, h: float) -> Figure:
+    _mpl()
     fig = Figure(figsize=(w, h), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -49,6 +57,7 @@ def finger_order(names) -> list[tuple[int, str]]:
 def finger_bars(volumes_mm3: dict[str, float], groups: dict[str, str | None],
                 *, worst: str | None = None, title: str = "") -> Figure:
     """Bar chart of each finger's worn volume, bars coloured by hula group."""
+    _mpl()
     order = finger_order(volumes_mm3)
     nums = [n for n, _ in order]
     vals = np.array([np.nan if volumes_mm3[k] is None else float(volumes_mm3[k])
@@ -107,6 +116,7 @@ def _map_arrays(worst_map: dict):
 
 def _levels(d, n: int = 16) -> np.ndarray:
     """About ``n`` round contour levels covering the data (a flat map gets one band)."""
+    _mpl()
     lo = float(d.min()) if d.count() else 0.0
     hi = float(d.max()) if d.count() else 1.0
     if not hi > lo:  # flat map (e.g. unworn): one band around the value
@@ -120,6 +130,7 @@ def wear_map_contour(worst_map: dict, *, name: str, limit_mm: float | None = Non
     """A wear map: a map of a part (``part``, combviz.wear.partmaps) drawn on the part
     (combviz.report.wearmaps); any other map as a filled contour (u, v in mm, depth in µm) on
     the wear colour scale (unworn neutral)."""
+    _mpl()
     if worst_map.get("part") is not None:
         from .wearmaps import finger_map
 
@@ -162,6 +173,7 @@ def wear_map_surface(worst_map: dict, *, name: str, title: str = "") -> Figure:
     """3D surface of a wear map: a crowned part's map as the part after wear (the crown with
     the flat land cut into it, combviz.report.wearmaps); any other map as its depth drawn
     downwards."""
+    _mpl()
     from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3d projection)
 
     if (worst_map.get("part") or {}).get("kind") == "crown":
@@ -217,6 +229,7 @@ def contact_series(t_s, load_n, rubbing_velocity_m_s, *, name: str,
 
     A (n, 3) rubbing velocity is drawn as its magnitude; the steady window is shaded;
     ``t_range_s`` limits the plot to a time span (a zoom on a few cycles)."""
+    _mpl()
     t = np.asarray(t_s, dtype=float)
     load = np.asarray(load_n, dtype=float)
     vel = np.asarray(rubbing_velocity_m_s, dtype=float)

@@ -15,8 +15,6 @@ import json
 from contextlib import contextmanager
 from pathlib import Path
 
-from matplotlib.text import Text
-
 # texts closer than this (pixels at the saved size) do not count as touching: anti-aliasing and
 # the renderer's rounding, not an overlap an engineer sees
 TOLERANCE_PX = 1.0
@@ -24,6 +22,8 @@ TOLERANCE_PX = 1.0
 
 @contextmanager
 def _recording():
+    from matplotlib.text import Text  # here: importing this module costs no matplotlib
+
     drawn: list = []
     orig = Text.draw
 

@@ -13,11 +13,6 @@ import math
 import textwrap
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.cm import ScalarMappable
-from matplotlib.colors import Normalize
-from matplotlib.figure import Figure
-from matplotlib.patches import Circle, FancyArrowPatch, Rectangle
 
 from combviz import colormap as cmap
 from combviz.wear.partmaps import crown_surface
@@ -27,7 +22,20 @@ from ._util import MM_PER_IN, fmt
 SLOT_FACE = "#d9d9d9"
 
 
+def _mpl() -> None:
+    """Import the matplotlib names this module draws with, on its first figure: a run
+    whose figures all come from the figure cache (combviz.report._render) never imports
+    matplotlib (about 1 s of a warm ``combviz run``)."""
+    global FigureCanvasAgg, ScalarMappable, Normalize, Figure, Circle, FancyArrowPatch, Rectangle
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle, FancyArrowPatch, Rectangle
+
+
 def _figure(w: float, h: float) -> Figure:
+    _mpl()
     fig = Figure(figsize=(w, h), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -53,11 +61,13 @@ def _grid_image(ax, x_edges, y_edges, values_xy, **kw):
 
 
 def _norm(limit_mm: float | None, peak_mm: float) -> Normalize:
+    _mpl()
     top = limit_mm if limit_mm else (peak_mm if peak_mm > 0 else 1.0)
     return Normalize(0.0, top)
 
 
 def _depth_bar(fig, mappable, ax, *, limit_mm, **kw):
+    _mpl()
     cb = fig.colorbar(mappable, ax=ax, extend="max" if limit_mm else "neither", **kw)
     cb.set_label("wear depth (mm)" + (f"; blue: past the {fmt(limit_mm)} mm limit"
                                       if limit_mm else "")
@@ -66,6 +76,7 @@ def _depth_bar(fig, mappable, ax, *, limit_mm, **kw):
 
 
 def _arrow(ax, xy, d, length, text, color="black"):
+    _mpl()
     x0, y0 = xy
     ax.add_patch(FancyArrowPatch((x0 - 0.5 * length * d[0], y0 - 0.5 * length * d[1]),
                                  (x0 + 0.5 * length * d[0], y0 + 0.5 * length * d[1]),
@@ -104,6 +115,7 @@ def finger_map(m: dict, *, title: str = "") -> Figure:
     """A hula finger's wear map on the finger: outline (width, length, the slots to its
     neighbours), the unworn crown's height contours, the flat land worn into it (colour: depth),
     the limit as it reads (the scar reaching the finger's edges), the rubbing direction."""
+    _mpl()
     p = m["part"]
     u = np.asarray(m["u_m"], float) * 1e3
     v = np.asarray(m["v_m"], float) * 1e3
@@ -185,6 +197,7 @@ def finger_surface(m: dict, *, title: str = "") -> Figure:
     """The finger's crown after wear, in 3D to scale: the arch of radius R over the finger
     (width x length) with the flat land the bore cut into it, coloured by depth (unworn
     neutral); the unworn crown's centre lines dashed."""
+    _mpl()
     from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3d projection)
 
     p = m["part"]
@@ -268,6 +281,7 @@ def ring_map(maps: dict, *, groups: dict[str, str] | None = None, title: str = "
     as its rms slip speed (black), or, for a finger that never slid, its elastic rubbing (grey,
     no Archard wear); the fingers whose scar reaches their edges (past the limit) outlined in
     blue.  One line below says how the fingers differ."""
+    _mpl()
     fingers = sorted(((k, m) for k, m in maps.items()
                       if (m.get("part") or {}).get("kind") == "crown"
                       and m["part"].get("angle_deg") is not None),
@@ -397,6 +411,7 @@ def footprint_maps(maps: dict, *, title: str = "") -> Figure | None:
     with the reference's worn land dashed, coloured on one scale as a fraction of its own limit
     (the map's peak is a local depth; the table's is V / A over the footprint).  Faces with no
     wear and faces known only by a volume are listed in words, not drawn."""
+    _mpl()
     items = [(k, m) for k, m in maps.items() if (m.get("part") or {}).get("kind") == "footprint"]
     if not items:
         return None

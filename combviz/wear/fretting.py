@@ -23,6 +23,8 @@ taken by its largest loop per cycle (its range), not by a rainflow count of smal
 from __future__ import annotations
 
 import math
+import threading
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -30,7 +32,38 @@ from combviz.engine import kernel as K
 from combviz.laws import fretting as fl
 
 
+_MEMO = threading.local()  # .runs: {id(res): (res, rows)} while ``reuse()`` is active
+
+
+@contextmanager
+def reuse():
+    """While active (in this thread), ``contact_fretting`` of the same Results object is
+    computed once and copied after: writing a run's outputs asked for it five times (the
+    contact rows twice, the group figures twice, the wear analysis), about 0.4 s of a warm
+    ``combviz run``.  The caller promises not to change the Results while it is active."""
+    outer = getattr(_MEMO, "runs", None)
+    if outer is None:
+        _MEMO.runs = {}
+    try:
+        yield
+    finally:
+        if outer is None:
+            _MEMO.runs = None
+
+
 def contact_fretting(res) -> list[dict]:
+    """The per-contact figures of ``_contact_fretting`` (see there), computed once per Results
+    while ``reuse()`` is active."""
+    runs = getattr(_MEMO, "runs", None)
+    if runs is None:
+        return _contact_fretting(res)
+    hit = runs.get(id(res))
+    if hit is None or hit[0] is not res:
+        hit = runs[id(res)] = (res, _contact_fretting(res))
+    return [dict(r) for r in hit[1]]
+
+
+def _contact_fretting(res) -> list[dict]:
     """Per contact (in ``res.contact_names`` order): ``slip_share`` (-), ``stuck_cycles``,
     ``window_cycles``, ``fretting_energy_per_cycle_j`` (J per cycle, window mean; None without
     a Mindlin contact), ``fretting_power_w`` (W = J per cycle / cycle_s),

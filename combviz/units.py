@@ -11,8 +11,6 @@ import os
 import re
 from pathlib import Path
 
-import pint
-
 _ANGLE_RATE = re.compile(r"rad|rpm|rev|turn|deg|cycle", re.IGNORECASE)
 # "mil" is a thousandth of an inch to anyone who measures clearances; pint reads it as an angle
 # (the artillery mil) and then as dimensionless. Read as pint's "thou".
@@ -32,7 +30,10 @@ def _cache_folder() -> Path | None:
 
 
 @functools.cache
-def registry() -> pint.UnitRegistry:
+def registry():
+    """combviz's pint UnitRegistry (pint is imported here, on first use: about 0.6 s)."""
+    import pint
+
     folder = _cache_folder()
     try:
         ureg = pint.UnitRegistry(cache_folder=folder) if folder else pint.UnitRegistry()
@@ -70,8 +71,126 @@ def to_si(value: object, unit: str) -> float:
     raise ValueError(f"expected a number or a quantity string in {unit or 'no unit'}")
 
 
+# --------------------------------------------------------------- the conversions kept on disk
+# A quantity string's value in a unit is a pure function of the two strings, of this module and
+# of pint's version: the finite values pint gave are kept in COMBVIZ_CACHE_DIR (or
+# $XDG_CACHE_HOME/combviz)/units.json, so a warm run that reads only strings converted before
+# never imports pint (about 0.6 s).  An entry is the float pint returned (JSON keeps a float
+# exactly); a file of another code key, or torn, is ignored and rewritten atomically; strings
+# pint refuses are never kept (they raise again, with pint's message).  COMBVIZ_NO_CACHE=1: off.
+_MEMO: dict | None = None  # {"key": code key, "values": {unit + "\0" + value: float}}
+_MEMO_DIRTY = False
+MEMO_KEEP = 5000  # entries (a design reads about 50 strings)
+
+
+def _memo_path() -> Path | None:
+    if os.environ.get("COMBVIZ_NO_CACHE", "").strip() in ("1", "true", "yes"):
+        return None
+    root = os.environ.get("COMBVIZ_CACHE_DIR")
+    base = Path(root) if root else (Path(os.environ.get("XDG_CACHE_HOME") or
+                                         Path.home() / ".cache") / "combviz")
+    return base / "units.json"
+
+
+@functools.cache
+def _memo_key() -> str:
+    import hashlib
+    from importlib import metadata
+
+    try:
+        ver = metadata.version("pint")
+    except metadata.PackageNotFoundError:
+        ver = "-"
+    return hashlib.sha256(f"pint {ver}".encode() + Path(__file__).read_bytes()).hexdigest()[:32]
+
+
+def _memo() -> dict:
+    global _MEMO
+    if _MEMO is None:
+        _MEMO = {"key": _memo_key(), "values": {}}
+        path = _memo_path()
+        if path is not None:
+            import json
+
+            try:
+                d = json.loads(path.read_text())
+                if (d.get("key") == _MEMO["key"] and isinstance(d.get("values"), dict)
+                        and all(isinstance(v, float) for v in d["values"].values())):
+                    _MEMO = d
+            except (OSError, ValueError, AttributeError):
+                pass  # absent, torn or foreign: converted again and rewritten
+    return _MEMO
+
+
+def _save_memo() -> None:
+    """Write the conversions (atomically) when this process added any."""
+    global _MEMO_DIRTY
+    path = _memo_path()
+    if not _MEMO_DIRTY or _MEMO is None or path is None:
+        return
+    import json
+
+    from combviz.fileio import atomic_write_text
+
+    vals = _MEMO["values"]
+    if len(vals) > MEMO_KEEP:  # the newest (insertion order: the last added)
+        _MEMO["values"] = vals = dict(list(vals.items())[-MEMO_KEEP:])
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps(_MEMO))
+        _MEMO_DIRTY = False
+    except OSError:
+        pass  # a cache that cannot be written is skipped
+
+
 def _str_to_si(value: str, unit: str) -> float:
-    """A quantity string's magnitude in ``unit`` (may be non-finite: to_si checks)."""
+    """A quantity string's magnitude in ``unit`` (may be non-finite: to_si checks); from the
+    conversions kept on disk when this string was converted before."""
+    global _MEMO_DIRTY
+    if _memo_path() is None:
+        return _pint_str_to_si(value, unit)
+    k = unit + "\0" + value
+    vals = _memo()["values"]
+    x = vals.get(k)
+    if x is None:
+        x = _pint_str_to_si(value, unit)
+        if math.isfinite(x):
+            vals[k] = x
+            if not _MEMO_DIRTY:  # written when the process exits (combviz.cli.entry runs the
+                import atexit    # exit handlers before its fast exit)
+
+                atexit.register(_save_memo)
+            _MEMO_DIRTY = True
+    return x
+
+
+def convert(x: float, unit: str, target: str) -> float:
+    """``x`` in ``unit`` expressed in ``target`` (pint's Quantity(x, unit).to(target), offset
+    units such as degC included); from the conversions kept on disk when done before."""
+    global _MEMO_DIRTY
+
+    def by_pint() -> float:
+        return float(registry().Quantity(float(x), unit).to(target).magnitude)
+
+    if _memo_path() is None:
+        return by_pint()
+    k = f"{unit}\0>{target}\0{float(x)!r}"
+    vals = _memo()["values"]
+    y = vals.get(k)
+    if y is None:
+        y = by_pint()
+        if math.isfinite(y):
+            vals[k] = y
+            if not _MEMO_DIRTY:
+                import atexit
+
+                atexit.register(_save_memo)
+            _MEMO_DIRTY = True
+    return y
+
+
+def _pint_str_to_si(value: str, unit: str) -> float:
+    """A quantity string's magnitude in ``unit``, by pint."""
     ureg = registry()
     value = _MIL.sub("thou", value)
     try:
@@ -90,10 +209,16 @@ def _str_to_si(value: str, unit: str) -> float:
             # pint treats the radian as 1: "15 rad/s" or "1 rpm" would come out 2 pi off in Hz
             return float(q.to("radian / second").magnitude) / (2.0 * math.pi)
         return float(q.to(target).magnitude)
-    except pint.DimensionalityError:
+    except _pint().DimensionalityError:
         raise ValueError(
             f"'{value}' has units of {q.dimensionality}, expected a quantity in {unit or 'no unit'}"
         ) from None
+
+
+def _pint():
+    import pint
+
+    return pint
 
 
 def format_dual(value_si: float, unit_si: str, unit_imperial: str, *, digits: int = 4) -> str:

@@ -528,14 +528,14 @@ def _temperature_k(v):
     if isinstance(v, str):
         import re
 
-        from combviz.units import registry
+        from combviz.units import convert
 
         m = re.fullmatch(r"\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(\S.*)?", v)
         if m is None:
             raise ValueError(f"cannot read '{v}' as a temperature")
         unit = (m.group(2) or "K").strip()
         try:
-            return float(registry().Quantity(float(m.group(1)), unit).to("K").magnitude)
+            return convert(float(m.group(1)), unit, "K")
         except Exception:  # pint raises many kinds
             raise ValueError(f"'{v}' is not a temperature (expected e.g. '800 degC' or 1073 K)") from None
     return to_si(v, "K")

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from combviz.units import registry, to_si
+from combviz.units import convert, to_si
 
 DEFAULT_HARDNESS_PA = 0.78e9
 DEFAULT_HARDNESS_SOURCE = (
@@ -101,7 +101,7 @@ def _temperature_to_k(x, unit: str) -> float:
         from combviz.spec.model import _temperature_k
 
         return _temperature_k(x)
-    return float(registry().Quantity(float(x), unit).to("K").magnitude)
+    return convert(float(x), unit, "K")
 
 
 def _hardness_to_pa(x, unit: str) -> float:

@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from combviz.wear.geometry import Surface
 
@@ -62,6 +61,8 @@ def _data(name: str, body: str, mesh: trimesh.Trimesh, color) -> MeshData:
 
 def _frame(z_axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
     """4x4 transform taking +z to ``z_axis`` and the origin to ``origin``."""
+    import trimesh  # here: a recording whose meshes are cached never imports it
+
     z = np.asarray(z_axis, float)
     z = z / np.linalg.norm(z)
     t = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], z)
@@ -73,6 +74,8 @@ def shell_of_revolution(profile_rz: list[tuple[float, float]], *, axis_origin, a
                         sections: int = 64) -> trimesh.Trimesh:
     """An open surface of revolution: ``profile_rz`` (radius, distance along ``axis`` from
     ``axis_origin``) revolved about the axis."""
+    import trimesh  # here: a recording whose meshes are cached never imports it
+
     m = trimesh.creation.revolve(np.asarray(profile_rz, float), sections=sections)
     m.apply_transform(_frame(np.asarray(axis, float), np.asarray(axis_origin, float)))
     return m
@@ -118,12 +121,16 @@ def combustor_shells(raw_design: dict | None) -> list[tuple[str, str, trimesh.Tr
 
 
 def _sphere(center, radius) -> trimesh.Trimesh:
+    import trimesh  # here: a recording whose meshes are cached never imports it
+
     m = trimesh.creation.icosphere(subdivisions=1 if radius < 0.01 else 2, radius=radius)
     m.apply_translation(center)
     return m
 
 
 def _plate(point, normal) -> trimesh.Trimesh:
+    import trimesh  # here: a recording whose meshes are cached never imports it
+
     m = trimesh.creation.box(extents=PLATE_M)
     m.apply_transform(_frame(normal, point))
     return m
@@ -153,6 +160,8 @@ def feature_meshes(design, *, skip_bores_on: set[str] = frozenset()) -> dict[str
     """One merged mesh per body of simple shapes around its contact features (deduplicated:
     44 fingers sharing one bore draw it once).  Bores on bodies in ``skip_bores_on`` (drawn by
     their shell) are left out."""
+    import trimesh  # here: a recording whose meshes are cached never imports it
+
     parts: dict[str, list[trimesh.Trimesh]] = {}
     seen: set[tuple] = set()
 
@@ -186,7 +195,7 @@ def feature_meshes(design, *, skip_bores_on: set[str] = frozenset()) -> dict[str
     return {body: trimesh.util.concatenate(ms) for body, ms in parts.items()}
 
 
-def body_meshes(design, raw_design: dict | None = None) -> list[MeshData]:
+def _body_meshes(design, raw_design: dict | None = None) -> list[MeshData]:
     """Every mesh of the assembly: combustor shells (when the design is a combustor template)
     and each body's contact features."""
     bodies = ["ground", *design.bodies]
@@ -222,11 +231,13 @@ def surface_points(surface: Surface, u: np.ndarray, v: np.ndarray) -> np.ndarray
     return o - r * surface.e1 + r * radial + vv[..., None] * surface.v
 
 
-def wear_surface_mesh(surface: Surface, *, stride: int = 1
-                      ) -> tuple[MeshData, np.ndarray, np.ndarray]:
+def _wear_surface_mesh(surface: Surface, *, stride: int = 1
+                       ) -> tuple[MeshData, np.ndarray, np.ndarray]:
     """The mesh of a wear map's surface: one vertex per selected cell centre (every
     ``stride``-th cell along u and v), two triangles per quad.  Returns (mesh, iu, iv): the map
     cells the vertices sample, so depth[iu][:, iv].ravel() colours the vertices."""
+    import trimesh  # here: a recording whose meshes are cached never imports it
+
     nu, nv = surface.cells
     su, sv = surface.size
     iu, iv = grid_indices(nu, stride), grid_indices(nv, stride)
@@ -262,11 +273,13 @@ def cell_point(surface: Surface, i: int, j: int) -> np.ndarray:
     return surface_points(surface, np.array([u]), np.array([v]))[0, 0]
 
 
-def colour_bar(surface: Surface, *, n: int = 32, gap: float = 0.12, width: float = 0.08
-               ) -> MeshData:
+def _colour_bar(surface: Surface, *, n: int = 32, gap: float = 0.12, width: float = 0.08
+                ) -> MeshData:
     """A strip beside a wear map's surface (past its low-v edge, along u, the map's full
     length) for its colour legend: vertices (n + 1, 2) in u-major order, so vertex 2 k + j sits
     at fraction k / n of the scale; ``gap`` and ``width`` are fractions of the map's v size."""
+    import trimesh  # here: a recording whose meshes are cached never imports it
+
     su, sv = surface.size
     u = np.linspace(-0.5 * su, 0.5 * su, n + 1)
     v = -0.5 * sv - np.array([gap, gap + width]) * sv
@@ -276,3 +289,132 @@ def colour_bar(surface: Surface, *, n: int = 32, gap: float = 0.12, width: float
     faces = np.concatenate([np.stack([q0, q1, q2], 1), np.stack([q0, q2, q3], 1)])
     m = trimesh.Trimesh(vertices=pts, faces=faces, process=False)
     return _data("wear_legend", "", m, (255, 255, 255, 255))
+
+
+# --------------------------------------------------------------------------- the mesh cache
+# A mesh is a pure function of its inputs (the design, a wear surface) and of the code that
+# builds it (this module, combviz.wear.geometry, trimesh's version): a recording of a design
+# meshed before reads its meshes from COMBVIZ_CACHE_DIR (or $XDG_CACHE_HOME/combviz)/meshes/
+# instead of building them, and never imports trimesh (about 0.5-0.9 s of a warm `combviz run`).
+# An entry carries the hash of its bytes: a damaged one is ignored, built again and rewritten
+# atomically; inputs that cannot be pickled are built every time; the newest MESH_CACHE_KEEP
+# entries are kept.  COMBVIZ_NO_CACHE=1: off.
+MESH_CACHE_KEEP = 200
+
+
+def _mesh_cache_dir():
+    from combviz.combustor import install_cache
+
+    return install_cache.cache_dir().parent / "meshes" if install_cache.enabled() else None
+
+
+def _mesh_code_key() -> str:
+    global _MESH_CODE_KEY
+    if _MESH_CODE_KEY is None:
+        import hashlib
+        from importlib import metadata
+        from pathlib import Path
+
+        try:
+            ver = metadata.version("trimesh")
+        except metadata.PackageNotFoundError:
+            ver = "-"
+        h = hashlib.sha256(f"trimesh {ver} numpy {np.__version__}".encode())
+        here = Path(__file__).resolve()
+        for f in (here, here.parents[1] / "wear" / "geometry.py"):
+            h.update(f.read_bytes())
+        _MESH_CODE_KEY = h.hexdigest()
+    return _MESH_CODE_KEY
+
+
+_MESH_CODE_KEY: str | None = None
+
+
+def _canon(x):
+    """A process-independent picture of a mesh's inputs for its key (a pickle is not: a pydantic
+    model pickles the set of its fields set, in hash order): models and dataclasses by class
+    and fields, arrays by dtype, shape and bytes, sets sorted, floats exactly."""
+    import dataclasses
+
+    if x is None or isinstance(x, bool | int | str | bytes):
+        return x
+    if isinstance(x, float):
+        return ("f", float(x).hex())
+    if isinstance(x, np.ndarray):
+        return ("a", x.dtype.str, x.shape, np.ascontiguousarray(x).tobytes())
+    if isinstance(x, np.generic):
+        return _canon(x.item())
+    if isinstance(x, dict):
+        return ("d", sorted(((repr(_canon(k)), _canon(v)) for k, v in x.items())))
+    if isinstance(x, list | tuple):
+        return (type(x).__name__, [_canon(v) for v in x])
+    if isinstance(x, set | frozenset):
+        return ("s", sorted(repr(_canon(v)) for v in x))
+    if isinstance(x, Surface):  # derived from its wear map alone (combviz.wear.geometry)
+        return ("Surface", _canon(x.map))
+    if hasattr(x, "__pydantic_fields__"):  # a pydantic model: every field, and its extras
+        fields = {k: getattr(x, k) for k in type(x).__pydantic_fields__}
+        fields["__extra__"] = getattr(x, "__pydantic_extra__", None)
+        fields["__private__"] = getattr(x, "__pydantic_private__", None)
+        return ("m", type(x).__module__, type(x).__qualname__, _canon(fields))
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return ("c", type(x).__module__, type(x).__qualname__,
+                _canon({f.name: getattr(x, f.name) for f in dataclasses.fields(x)}))
+    raise TypeError(f"no mesh-cache key for {type(x).__name__}")
+
+
+def _cached_build(kind: str, build, *args, **kwargs):
+    """``build(*args, **kwargs)``, from the mesh cache when built before under the same key."""
+    import hashlib
+    import pickle
+    from pathlib import Path
+
+    root = _mesh_cache_dir()
+    if root is None:
+        return build(*args, **kwargs)
+    try:
+        blob = repr(_canon((kind, args, sorted(kwargs.items())))).encode()
+    except TypeError:  # an input of a kind _canon does not know: built every time
+        return build(*args, **kwargs)
+    key = hashlib.sha256(_mesh_code_key().encode() + blob).hexdigest()[:40]
+    path = root / f"{key}.pkl"
+    try:
+        data = path.read_bytes()
+        if len(data) > 32 and hashlib.sha256(data[32:]).digest() == data[:32]:
+            return pickle.loads(data[32:])
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError):
+        pass  # absent or damaged: built again and rewritten
+    out = build(*args, **kwargs)
+    try:
+        from combviz.fileio import atomic_write
+
+        payload = pickle.dumps(out, protocol=5)
+        root.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, lambda tmp: Path(tmp).write_bytes(
+            hashlib.sha256(payload).digest() + payload))
+        entries = sorted(root.glob("*.pkl"), key=lambda p: p.stat().st_mtime)
+        for old in entries[:-MESH_CACHE_KEEP]:
+            old.unlink(missing_ok=True)
+    except OSError:
+        pass  # a cache that cannot be written is skipped
+    return out
+
+
+def body_meshes(design, raw_design: dict | None = None) -> list[MeshData]:
+    """Every mesh of the assembly: combustor shells (when the design is a combustor template)
+    and each body's contact features (built by ``_body_meshes``, or from the mesh cache)."""
+    return _cached_build("body_meshes", _body_meshes, design, raw_design)
+
+
+def wear_surface_mesh(surface: Surface, *, stride: int = 1
+                      ) -> tuple[MeshData, np.ndarray, np.ndarray]:
+    """The mesh of a wear map's surface and the map cells its vertices sample
+    (``_wear_surface_mesh``, or from the mesh cache)."""
+    return _cached_build("wear_surface_mesh", _wear_surface_mesh, surface, stride=stride)
+
+
+def colour_bar(surface: Surface, *, n: int = 32, gap: float = 0.12, width: float = 0.08
+               ) -> MeshData:
+    """The colour-legend strip beside a wear map's surface (``_colour_bar``, or from the mesh
+    cache)."""
+    return _cached_build("colour_bar", _colour_bar, surface, n=n, gap=gap, width=width)

@@ -63,7 +63,10 @@ def test_a_warm_run_imports_no_matplotlib_pint_or_trimesh_and_writes_the_slow_pa
     slow = _run(tmp_path / "slow", {**env, "COMBVIZ_NO_CACHE": "1"})
     assert slow["rc"] == 0
     assert set(HEAVY) <= set(slow["modules"])  # the slow path does use them
-    _run(tmp_path / "fill", env)  # fills the caches
+    # fills the caches; twice: the ring and part maps' jobs differ (not their pictures) between
+    # a run that solved the installed state and one that read it from the cache
+    for fill in ("fill1", "fill2"):
+        _run(tmp_path / fill, env)
     warm = _run(tmp_path / "warm", env)
     assert warm["rc"] == 0
     assert [m for m in HEAVY if m in warm["modules"]] == []

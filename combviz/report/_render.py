@@ -186,6 +186,9 @@ def render(jobs: list[tuple[Path, Callable, tuple, dict, Callable | None]]) -> l
 def _render(jobs: list[tuple[Path, Callable, tuple, dict, Callable | None]]) -> list[bool]:
     """Draw and save the jobs: in forked workers where that is safe, else here."""
     global _JOBS
+    if jobs:  # matplotlib is imported on the first figure drawn: here, once, before any fork
+        import matplotlib.backends.backend_agg  # noqa: F401  (so forked workers inherit it)
+        import matplotlib.figure  # noqa: F401
     n = workers(len(jobs))
     if n <= 1:
         return [_draw(j) for j in jobs]

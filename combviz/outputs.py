@@ -39,6 +39,7 @@ from combviz.fileio import atomic_write, atomic_write_text, json_safe
 from combviz.motion import group_rubbing_motion
 from combviz.outdir import check_dir, commit_dir, partial_dir
 from combviz.wear.fretting import contact_fretting, group_fretting
+from combviz.wear.fretting import reuse as reuse_fretting
 
 
 def has_wear(res: Results) -> bool:
@@ -264,9 +265,26 @@ def contacts_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
+# zlib level of timeseries.npz: level 1 compresses the MS9E's 13.5 MB of samples to 8.0 MB in
+# about 60 % of the CPU time of savez_compressed's level 6 (7.96 MB); the arrays are the same
+NPZ_COMPRESSLEVEL = 1
+
+
+def savez_fast(fh, **arrays) -> None:
+    """``numpy.savez_compressed`` at zlib level ``NPZ_COMPRESSLEVEL``: the same .npz (one
+    NAME.npy member per array, read by ``numpy.load``), written faster."""
+    import zipfile
+
+    with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED,
+                         compresslevel=NPZ_COMPRESSLEVEL, allowZip64=True) as zf:
+        for name, value in arrays.items():
+            with zf.open(name + ".npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+
+
 def save_timeseries(res: Results, path: Path) -> None:
     with open(path, "wb") as fh:
-        np.savez_compressed(
+        savez_fast(
             fh,
             t_s=res.t_s,
             body_names=np.array(res.body_names),
@@ -316,36 +334,47 @@ def write_outputs(res: Results, out_dir: Path, *, session_name: str = "", design
     out_dir = check_dir(out_dir, "run", key=None)
     tmp = partial_dir(out_dir, "run")
     try:
-        window = has_window(res)
-        wear = wear_result(res) if window else None
-        summ = summary(res, session_name=session_name, design_file=design_file, wear=wear)
-        if extra:
-            summ.update(json_safe(extra))
-        rows = contact_rows(res, wear)
-        if not window:
-            _blank_means(summ, rows, no_window_note(res))
-        if extra or not window:  # the verdict reads the band and the steady check
-            with_verdict(summ)
-        if "contacts" in outputs:
-            atomic_write_text(tmp / "contacts.csv", contacts_csv(rows))
-        if "timeseries" in outputs:
-            atomic_write(tmp / "timeseries.npz", lambda p: save_timeseries(res, Path(p)))
-        if wear is not None and wear.maps:
-            from combviz.wear import write_maps
-
-            atomic_write(tmp / "wear_maps.npz", lambda p: write_maps(wear, Path(p)))
-        if window and "report" in outputs:  # every design (its own: the generic sections)
-            from combviz.run_report import write_run_report
-
-            write_run_report(tmp, res, wear, summ)
-        if add_files is not None:
-            add_files(tmp, wear, summ)
-        # summary last: its presence marks a complete folder
-        atomic_write_text(tmp / "summary.json", json.dumps(summ, indent=2) + "\n")
+        with reuse_fretting():  # the fretting figures computed once (res does not change here)
+            summ = _write_files(res, tmp, outputs, session_name=session_name,
+                                design_file=design_file, extra=extra, add_files=add_files)
         commit_dir(tmp, out_dir, "run")
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    return summ
+
+
+def _write_files(res: Results, tmp: Path, outputs: list[str], *, session_name: str,
+                 design_file: str, extra: dict | None,
+                 add_files: Callable[[Path, object, dict], None] | None) -> dict:
+    """The files of ``write_outputs`` written into the folder being assembled, summary.json
+    last; returns the summary."""
+    window = has_window(res)
+    wear = wear_result(res) if window else None
+    summ = summary(res, session_name=session_name, design_file=design_file, wear=wear)
+    if extra:
+        summ.update(json_safe(extra))
+    rows = contact_rows(res, wear)
+    if not window:
+        _blank_means(summ, rows, no_window_note(res))
+    if extra or not window:  # the verdict reads the band and the steady check
+        with_verdict(summ)
+    if "contacts" in outputs:
+        atomic_write_text(tmp / "contacts.csv", contacts_csv(rows))
+    if "timeseries" in outputs:
+        atomic_write(tmp / "timeseries.npz", lambda p: save_timeseries(res, Path(p)))
+    if wear is not None and wear.maps:
+        from combviz.wear import write_maps
+
+        atomic_write(tmp / "wear_maps.npz", lambda p: write_maps(wear, Path(p)))
+    if window and "report" in outputs:  # every design (its own: the generic sections)
+        from combviz.run_report import write_run_report
+
+        write_run_report(tmp, res, wear, summ)
+    if add_files is not None:
+        add_files(tmp, wear, summ)
+    # summary last: its presence marks a complete folder
+    atomic_write_text(tmp / "summary.json", json.dumps(summ, indent=2) + "\n")
     return summ
 
 

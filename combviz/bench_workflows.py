@@ -134,7 +134,8 @@ def _live_change(session: str, tmp: Path, say) -> list[float]:
 
 # the page's status line: which figures it shows, and how long after which change
 _WATCH = """() => {
-  window.__cv = {arm: null, prov: null, steady: null, before: null};
+  window.__cv = {arm: null, prov: null, steady: null, before: null,
+                 armEpoch: null, provEpoch: null, steadyEpoch: null};
   const read = () => {
     const k = document.querySelector('#combviz-kind');
     const l = document.querySelector('#combviz-latency');
@@ -147,13 +148,69 @@ _WATCH = """() => {
     const [kind, lat] = read();
     if (lat === w.before) return;  // still the figures from before the edit
     const now = performance.now();
-    if (kind === 'provisional' && w.prov === null) w.prov = now - w.arm;
-    if (kind === 'steady' && w.steady === null) w.steady = now - w.arm;
+    if (kind === 'provisional' && w.prov === null) {
+      w.prov = now - w.arm; w.provEpoch = Date.now() / 1e3; }
+    if (kind === 'steady' && w.steady === null) {
+      w.steady = now - w.arm; w.steadyEpoch = Date.now() / 1e3; }
   }).observe(document.body, {subtree: true, childList: true, characterData: true,
                               attributes: true});
 }"""
 _ARM = """() => { const w = window.__cv; w.prov = null; w.steady = null;
-  w.before = window.__cvRead()[1]; w.arm = performance.now(); }"""
+  w.provEpoch = null; w.steadyEpoch = null;
+  w.before = window.__cvRead()[1]; w.arm = performance.now(); w.armEpoch = Date.now() / 1e3; }"""
+
+
+def breakdown(events: list[dict], page: dict) -> dict:
+    """Where one browser change's seconds went: the page's times (``armEpoch``: the edit
+    begins, ``provEpoch``/``steadyEpoch``: the figures seen) against the server's trace
+    (``combviz.viewer.trace``) between them.  Each phase is the wall seconds from the previous
+    mark; ``server_cpu_s`` is the serve process's CPU time over the change."""
+    t0 = page.get("armEpoch")
+    t_end = page.get("steadyEpoch")
+    if t0 is None or t_end is None:
+        return {}
+    ev = [e for e in events if t0 - 0.05 <= e["t"] <= t_end + 0.05]
+
+    def first(what, after=t0, **kw):
+        for e in ev:
+            if e["what"] == what and e["t"] >= after and all(e.get(k) == v for k, v in kw.items()):
+                return e
+        return None
+
+    keys = [e for e in ev if e["what"] == "key"]
+    marks = [("first_keystroke", keys[0] if keys else None),
+             ("last_keystroke", keys[-1] if keys else None)]
+    q = first("queued", keys[-1]["t"] if keys else t0)
+    marks.append(("queued", q))
+    r = first("restart", q["t"] if q else t0, kind="change")
+    marks.append(("restart", r))
+    after = r["t"] if r else t0
+    for what in ("installed", "sim_built"):
+        e = first(what, after)
+        marks.append((what, e))
+        after = e["t"] if e else after
+    for kind in ("provisional", "steady"):
+        p = first("published", after, kind=kind)
+        s_ = first("figures_sent", p["t"] if p else after, kind=kind)
+        marks += [(f"{kind}_published", p), (f"{kind}_sent", s_)]
+        seen = page.get("provEpoch" if kind == "provisional" else "steadyEpoch")
+        marks.append((f"{kind}_shown", {"t": seen} if seen else None))
+        after = seen or (s_ or p or {"t": after})["t"]
+    out, last = {}, t0
+    for name, e in marks:
+        if e is None:
+            out[name] = None
+            continue
+        out[name] = round(e["t"] - last, 3)
+        last = e["t"]
+    cpu = [e["process_cpu_s"] for e in ev if "process_cpu_s" in e]
+    out["server_cpu_s"] = round(cpu[-1] - cpu[0], 3) if len(cpu) > 1 else None
+    sim = [e for e in ev if e.get("thread") == "combviz-sim"]
+    out["sim_thread_cpu_s"] = (round(sim[-1]["thread_cpu_s"] - sim[0]["thread_cpu_s"], 3)
+                               if len(sim) > 1 else None)
+    gui = [e.get("gui_cpu_s", 0.0) for e in ev if e["what"] == "figures_sent"]
+    out["gui_figures_cpu_s"] = round(sum(gui), 3)
+    return out
 
 
 def browser_unavailable() -> str | None:
@@ -170,7 +227,9 @@ def _serve(session: str, tmp: Path) -> tuple[subprocess.Popen, str, list[str]]:
     proc = subprocess.Popen(
         [sys.executable, "-m", "combviz.cli", "serve", str(Path(session).resolve()), "--port",
          "0", "--sessions", str(tmp / "sessions")], cwd=tmp, stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        stderr=subprocess.STDOUT, text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1",
+             "COMBVIZ_VIEWER_TRACE": str(tmp / "viewer-trace.jsonl")})
     out: list[str] = []
     found = threading.Event()
     url: list[str] = []
@@ -196,8 +255,10 @@ def _browser_changes(session: str, tmp: Path, say, *, changes: int = 3) -> dict:
     the steady figures shown."""
     from playwright.sync_api import sync_playwright
 
+    from combviz.viewer import trace
+
     proc, url, _ = _serve(session, tmp)
-    prov, steady = [], []
+    prov, steady, phases = [], [], []
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=shutil.which("chromium"),
@@ -222,6 +283,7 @@ def _browser_changes(session: str, tmp: Path, say, *, changes: int = 3) -> dict:
                     w = page.evaluate("() => window.__cv")
                     prov.append(None if w["prov"] is None else w["prov"] / 1e3)
                     steady.append(w["steady"] / 1e3)
+                    phases.append(breakdown(trace.read(tmp / "viewer-trace.jsonl"), w))
                     say(f"browser change {i + 1}/{changes}: provisional "
                         f"{'-' if prov[-1] is None else f'{prov[-1]:.2f} s'}, steady "
                         f"{steady[-1]:.2f} s")
@@ -238,7 +300,10 @@ def _browser_changes(session: str, tmp: Path, say, *, changes: int = 3) -> dict:
             "steady_s": round(statistics.median(steady), 2),
             "provisional_changes_s": [None if x is None else round(x, 2) for x in prov],
             "steady_changes_s": [round(x, 2) for x in steady],
-            "animation": "running (the session's default speed)"}
+            "animation": "running (the session's default speed)",
+            # per change: wall seconds of each phase (the page's edit to the server's events to
+            # the page's figures) and the server's CPU seconds (combviz.viewer.trace)
+            "phases": phases}
 
 
 def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None, repeats: int = 3,

@@ -28,6 +28,7 @@ from combviz.viewer import picking as pk
 from combviz.viewer import results as rs
 from combviz.viewer import scene as sc
 from combviz.viewer import sessions as ss
+from combviz.viewer import trace
 from combviz.viewer import unitsys as us
 from combviz.viewer.commands import Command
 from combviz.viewer.simthread import DEFAULT_SPEED, SPEEDS, SimThread
@@ -318,6 +319,7 @@ class ViewerApp:
                 return
             with self._typed_lock:  # read when the field rests (_commit_typed)
                 self._typed[control.key] = (ev.client, handle.value, time.monotonic(), False)
+            trace.event("key", key=control.key, text=str(handle.value))
         return cb
 
     def _command(self, control: ctl.Control, value):
@@ -341,6 +343,7 @@ class ViewerApp:
 
     def _queue(self, control: ctl.Control, cmd: Command) -> None:
         self.queue.put(cmd)
+        trace.event("queued", key=control.key)
         self._accepted[control.key] = cmd.value[1]
 
     def _take(self, control: ctl.Control, handle, client, value) -> None:
@@ -507,6 +510,8 @@ class ViewerApp:
             }
         view_dirty = self.view.dirty
         self.view.dirty = False
+        sent_figures = False
+        t_frame = time.thread_time()
         with self.server.atomic():
             keys = tuple(c.key for c in snap["controls"])
             units_changed, self._units_changed = self._units_changed, False
@@ -548,6 +553,7 @@ class ViewerApp:
             if (fig_changed or base_changed or view_dirty) and snap["figures"] is not None:
                 self._show_figures(snap["figures"], snap["baseline"], snap["layout"],
                                    fig_changed or view_dirty)
+                sent_figures = fig_changed
             if snap["figures"] is not None and (fig_changed or self._changed(
                     "notes", id(self._control_notes))):
                 self._show_control_notes(snap["figures"])
@@ -578,6 +584,9 @@ class ViewerApp:
             rec = snap["recording"]
             if self._changed("recording", hash(rec)) and self.h_record.value != bool(rec):
                 self.h_record.value = bool(rec)  # a recording started, stopped or failed
+        if sent_figures:
+            trace.event("figures_sent", kind=snap["figures"].kind,
+                        version=snap["figures"].version, gui_cpu_s=time.thread_time() - t_frame)
 
     # ------------------------------------------------------------------ scene
     def _build_scene(self, layout: sc.Layout, parts: list[sc.Part]) -> None:

@@ -46,6 +46,7 @@ from combviz.viewer import picking as pk
 from combviz.viewer import results as rs
 from combviz.viewer import scene as sc
 from combviz.viewer import sessions as ss
+from combviz.viewer import trace
 from combviz.viewer.commands import RESTART_KINDS, Command, CommandQueue
 
 SPEEDS = {
@@ -565,11 +566,13 @@ class SimThread:
         kind, self._restart = self._restart, None
         t_change = self._t_change or time.perf_counter()
         self._cpu0 = time.thread_time()
+        trace.event("restart", kind=kind)
         try:
             design, spec = self._design_for(self.values)
         except (CombvizError, ValueError) as exc:
             self._reject(exc)
             return
+        trace.event("installed")
         if (kind == "change" and self._last_res is not None and self.design is not None
                 and _physics_key(design) == _physics_key(self.design)):
             # wear data only: analyse the last run again
@@ -590,6 +593,7 @@ class SimThread:
         except (CombvizError, ValueError) as exc:
             self._reject(exc)
             return
+        trace.event("sim_built")
         self.design = design
         self.values_ok = dict(self.values)
         self._last_res = None  # until this run completes
@@ -639,6 +643,7 @@ class SimThread:
                 self.shared.timings.append((self._cause, kind, after, fig.work_s))
                 del self.shared.timings[:-200]
             self.shared.version += 1
+        trace.event("published", kind=kind, version=fig.version)
 
     def _on_sample(self, sim, k: int) -> None:
         """Called by Simulation.run at every sample: record, publish, check the queue."""

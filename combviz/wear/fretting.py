@@ -30,11 +30,34 @@ from combviz.engine import kernel as K
 from combviz.laws import fretting as fl
 
 
+_MEMO_INPUTS = ("acc", "cycles", "t_s", "contacts", "contact_params", "dt_s", "cycle_s",
+                "window_start_s")
+
+
 def contact_fretting(res) -> list[dict]:
     """Per contact (in ``res.contact_names`` order): ``slip_share`` (-), ``stuck_cycles``,
     ``window_cycles``, ``fretting_energy_per_cycle_j`` (J per cycle, window mean; None without
     a Mindlin contact), ``fretting_power_w`` (W = J per cycle / cycle_s),
-    ``fretting_q_amplitude_n`` (mean Q* over the stuck cycles, N)."""
+    ``fretting_q_amplitude_n`` (mean Q* over the stuck cycles, N).
+
+    A run's wear analysis and its summary each ask for these (four times for one run's
+    figures); they are computed once per Results and remembered on it, as long as every input
+    is the same object (a copy of each row is returned, so a caller may change its own)."""
+    key = tuple(id(getattr(res, a, None)) for a in _MEMO_INPUTS)
+    memo = getattr(res, "__dict__", {}).get("_contact_fretting_memo")
+    if memo is not None and memo[0] == key:
+        return [dict(r) for r in memo[1]]
+    rows = _contact_fretting(res)
+    try:
+        # the inputs are held beside the key: an id is only unique while its object lives
+        res.__dict__["_contact_fretting_memo"] = (
+            key, [dict(r) for r in rows], tuple(getattr(res, a, None) for a in _MEMO_INPUTS))
+    except AttributeError:  # no instance dict (slots): computed every time
+        pass
+    return rows
+
+
+def _contact_fretting(res) -> list[dict]:
     acc = res.acc
     nc = acc.shape[0]
     n = np.maximum(acc[:, K.AC_N], 1.0)

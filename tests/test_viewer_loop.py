@@ -1,0 +1,150 @@
+"""The browser loop's speed levers hold the figures (issue 22 item 5b): behaviour, never timing.
+
+* A run's per-contact fretting figures are computed once per Results and remembered on it
+  (``combviz.wear.fretting.contact_fretting``): the remembered rows equal a fresh computation,
+  a changed input is computed again, and a caller changing its rows changes nothing.
+* The trace ``combviz bench-workflows`` reads (``combviz.viewer.trace``) and its breakdown of a
+  change's seconds.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from combviz.wear import fretting as fr
+
+
+@pytest.fixture(scope="module")
+def ms9e_results():
+    from combviz.engine.sim import Simulation
+    from combviz.spec.load import load_session
+
+    ls = load_session("sessions/ms9e_baseline.toml")
+    d = ls.design
+    sim = Simulation(d, dt_s=d.run.dt_s, design_file=str(ls.design_path))
+    try:
+        return sim.run(d.run)
+    finally:
+        sim.close()
+
+
+def _same_rows(a: list[dict], b: list[dict]) -> None:
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.keys() == rb.keys()
+        for k in ra:  # bit for bit: the same numbers, None where None
+            x, y = ra[k], rb[k]
+            assert (x is None and y is None) or x == y or (
+                isinstance(x, float) and math.isnan(x) and math.isnan(y)), (k, x, y)
+
+
+def test_fretting_rows_are_computed_once_and_equal_a_fresh_computation(ms9e_results, monkeypatch):
+    res = replace(ms9e_results)  # a new Results: nothing remembered yet
+    fresh = fr._contact_fretting(copy.copy(res))
+    calls = []
+    real = fr._contact_fretting
+    monkeypatch.setattr(fr, "_contact_fretting", lambda r: calls.append(1) or real(r))
+    first = fr.contact_fretting(res)
+    again = fr.contact_fretting(res)
+    assert len(calls) == 1  # the second ask is answered from the memo
+    _same_rows(first, fresh)
+    _same_rows(again, fresh)
+    # some contacts carry a fretting energy on the MS9E: the rows are not trivially empty
+    assert any(r["fretting_energy_per_cycle_j"] for r in fresh)
+    # a caller that changes its rows does not change the next caller's
+    again[0]["slip_share"] = -1.0
+    _same_rows(fr.contact_fretting(res), fresh)
+    assert len(calls) == 1
+
+
+def test_fretting_rows_follow_a_changed_input(ms9e_results):
+    res = replace(ms9e_results)
+    before = fr.contact_fretting(res)
+    # another friction force series (the cycle amplitudes change): computed again
+    co = res.contacts.copy()
+    from combviz.engine import kernel as K
+
+    co[..., K.CO_FT:K.CO_FT + 3] *= 0.5  # another friction force (the Q* amplitudes)
+    res.contacts = co
+    after = fr.contact_fretting(res)
+    _same_rows(after, fr._contact_fretting(res))
+    e0 = [r["fretting_energy_per_cycle_j"] for r in before]
+    e1 = [r["fretting_energy_per_cycle_j"] for r in after]
+    assert e0 != e1
+    # the window's sums replaced: the slip shares follow
+    acc = res.acc.copy()
+    acc[:, K.AC_SLIP] = acc[:, K.AC_N]  # every step sliding
+    res.acc = acc
+    assert all(r["slip_share"] == 1.0 for r in fr.contact_fretting(res)
+               if not math.isnan(r["slip_share"]))
+
+
+def test_the_wear_figures_and_summary_with_the_memo_equal_those_without(ms9e_results,
+                                                                         monkeypatch):
+    """summary.json's figures from a run analysed with the memo equal those computed with the
+    memo turned off (every call computing afresh): the memo changes no figure."""
+    from combviz import outputs
+
+    def figures(res):
+        w = outputs.wear_result(res)
+        s = outputs.summary(res, session_name="t", design_file="d", wear=w)
+        s.pop("timing", None)
+        return json.dumps(s, sort_keys=True, default=str)
+
+    with_memo = figures(replace(ms9e_results))
+    monkeypatch.setattr(fr, "contact_fretting", lambda r: fr._contact_fretting(r))
+    without = figures(replace(ms9e_results))
+    assert with_memo == without
+
+
+def test_trace_breakdown_names_each_phase_of_a_change(tmp_path, monkeypatch):
+    from combviz import bench_workflows as bw
+    from combviz.viewer import trace
+
+    path = tmp_path / "t.jsonl"
+    monkeypatch.setattr(trace, "_PATH", str(path))
+    t = [100.0]
+
+    def at(s, what, **kw):
+        t[0] = 100.0 + s
+        monkeypatch.setattr(trace.time, "time", lambda: t[0])
+        trace.event(what, **kw)
+
+    at(0.5, "key", key="k")
+    at(0.6, "key", key="k")
+    at(1.0, "queued", key="k")
+    at(1.1, "restart", kind="change")
+    at(1.6, "installed")
+    at(1.7, "sim_built")
+    at(2.2, "published", kind="provisional", version=3)
+    at(2.3, "figures_sent", kind="provisional", version=3)
+    at(3.0, "published", kind="steady", version=4)
+    at(3.05, "figures_sent", kind="steady", version=4)
+    ev = trace.read(path)
+    assert [e["what"] for e in ev][:3] == ["key", "key", "queued"]
+    page = {"armEpoch": 100.0, "provEpoch": 102.5, "steadyEpoch": 103.25}
+    b = bw.breakdown(ev, page)
+    assert b["first_keystroke"] == pytest.approx(0.5)
+    assert b["last_keystroke"] == pytest.approx(0.1)
+    assert b["queued"] == pytest.approx(0.4)
+    assert b["restart"] == pytest.approx(0.1)
+    assert b["installed"] == pytest.approx(0.5)
+    assert b["sim_built"] == pytest.approx(0.1)
+    assert b["provisional_published"] == pytest.approx(0.5)
+    assert b["provisional_sent"] == pytest.approx(0.1)
+    assert b["provisional_shown"] == pytest.approx(0.2)
+    assert b["steady_published"] == pytest.approx(0.5)
+    assert b["steady_sent"] == pytest.approx(0.05)
+    assert b["steady_shown"] == pytest.approx(0.2)
+    # the phases add up to the page's time to the steady figures
+    total = sum(v for k, v in b.items() if k.endswith(("keystroke", "queued", "restart",
+                                                          "installed", "built", "published",
+                                                          "sent", "shown")))
+    assert total == pytest.approx(3.25)
+    assert np.isfinite(b["server_cpu_s"])

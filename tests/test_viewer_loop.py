@@ -148,3 +148,88 @@ def test_trace_breakdown_names_each_phase_of_a_change(tmp_path, monkeypatch):
                                                           "sent", "shown")))
     assert total == pytest.approx(3.25)
     assert np.isfinite(b["server_cpu_s"])
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 50.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def test_the_scene_is_sent_at_its_own_capped_rate_fewer_while_a_change_computes():
+    """The GUI loop ticks at its own rate (panels, figures); the 3D scene, whose every message
+    makes a software-WebGL browser draw its canvas again, goes out at most SCENE_HZ a second and
+    SCENE_BUSY_HZ while a changed design computes; a forced frame (a view change, paused
+    stepping) always goes."""
+    from combviz.viewer import app
+    from combviz.viewer import pacing as pc
+
+    clock = FakeClock()
+    gate = pc.SceneGate(4.0, busy_hz=1.0, clock=clock)
+
+    def frames(seconds, busy=False, tick_s=0.0625):  # 16 GUI ticks a second (exact in binary)
+        n, end = 0, clock.t + seconds
+        while clock.t < end - 1e-9:
+            n += gate.due(busy=busy)
+            clock.t += tick_s
+        return n
+
+    assert frames(10.0) == 40  # 4 scene frames a second
+    assert frames(10.0, busy=True) == 10
+    assert frames(10.0, tick_s=0.5) == 20  # a slower loop is not held back further
+    assert gate.due(force=True) and gate.due(force=True)
+    assert not gate.due()  # a forced frame counts as sent
+    with pytest.raises(ValueError):
+        pc.SceneGate(0.0)
+    assert app.SCENE_BUSY_HZ < app.SCENE_HZ < app.GUI_HZ
+
+
+def test_published_figures_wake_the_gui_loop(ms9e_results, tmp_path):
+    """A figure is never held back by the GUI's frame cap: publishing sets Shared.wake."""
+    from types import SimpleNamespace
+
+    from combviz.spec.load import load_session
+    from combviz.viewer.simthread import SimThread
+
+    ls = load_session("sessions/ms9e_baseline.toml")
+    st = SimThread(ls, sessions_dir=tmp_path / "s", record_dir=tmp_path / "r")
+    st.base = SimpleNamespace(session=ls)
+    assert not st.shared.wake.is_set()
+    st._publish_figures(replace(ms9e_results), "steady", None)
+    assert st.shared.wake.is_set()
+    assert st.shared.figures.kind == "steady"
+
+
+def test_provisional_figures_say_so_on_the_table_and_interval(ms9e_results, tmp_path):
+    """Until the steady figures come, the table and the interval carry the provisional mark
+    (and no wear heat map is drawn from them); the steady figures carry none."""
+    from types import SimpleNamespace
+
+    from combviz.outputs import summary, wear_result
+    from combviz.viewer import app as A
+    from combviz.viewer import results as rs
+    from combviz.viewer.simthread import Figures
+
+    res = replace(ms9e_results)
+    wear = wear_result(res)
+    summ = summary(res, session_name="t", design_file="d", wear=wear)
+    sim = SimpleNamespace(queue=None, shared=None, presets={}, base=None)
+    viewer = A.ViewerApp.__new__(A.ViewerApp)  # only the panels _show_figures writes
+    for h in ("h_table", "h_interval", "h_legend", "h_arrow_note"):
+        setattr(viewer, h, SimpleNamespace(content=""))
+    viewer.b_unpin = SimpleNamespace(visible=False)
+    viewer.view = A.ViewState()
+    viewer._extent = (np.zeros(3), np.ones(3))
+    viewer._arrow_m_per_n = 1.0
+    viewer._scale_bar = (0.0, "hidden")
+    del sim
+    for kind in ("provisional", "steady"):
+        fig = Figures(kind, summ, rs.group_rows(summ), wear, 0.3, 1.0)
+        viewer._show_figures(fig, None, None, False)
+        marked = "data-kind='provisional'" in viewer.h_table.content
+        assert marked == (kind == "provisional")
+        assert ("data-kind='provisional'" in viewer.h_interval.content) == marked
+        assert rs.table_html(fig.rows, service_hours=summ["settings"].get("service_hours"),
+                             system=viewer.view.units) in viewer.h_table.content

@@ -38,6 +38,11 @@ GUI_HZ = 10.0  # scene poses and panels (software WebGL in a busy browser falls 
 # fewer frames, and a sleep after every frame however long it took (combviz.viewer.pacing)
 GUI_BUSY_HZ = 4.0
 GUI_MIN_SLEEP_S = 0.02
+# the 3D scene's frames (poses, arrows): each makes the browser draw its canvas again, which in
+# software WebGL is the page's largest cost (combviz.viewer.pacing.SceneGate); fewer while a
+# changed design computes, so that the browser's and the solver's share of the 2 cores go to it
+SCENE_HZ = 4.0
+SCENE_BUSY_HZ = 1.0
 # a number field is read once it has rested this long: the browser sends every keystroke, and
 # "0.25 m" on the way to "0.25 mm" (or "1e" on the way to "1e2") is not a value to refuse
 TYPING_PAUSE_S = 0.8
@@ -111,6 +116,7 @@ class ViewerApp:
         self._arrow_pts: np.ndarray | None = None  # the arrows last sent
         self._pose_diff = pacing.PoseDiff()  # body transforms last sent: only changes go out
         self._pacer = pacing.FramePacer(GUI_HZ, busy_hz=GUI_BUSY_HZ, min_sleep_s=GUI_MIN_SLEEP_S)
+        self._scene_gate = pacing.SceneGate(SCENE_HZ, busy_hz=SCENE_BUSY_HZ)
         self._arrow_m_per_n = sc.arrow_scale_m_per_n(0.0, 1.0)
         self._guide_handles: list = []
         self._points = np.zeros((1, 3))  # the assembly's vertices at t = 0 (fit view)
@@ -479,13 +485,20 @@ class ViewerApp:
     def _loop(self) -> None:
         while not self._stop.is_set():
             t0 = self._pacer.clock()
+            self.shared.wake.clear()  # figures published from here on wake the next wait
             try:
                 self._commit_typed()
                 self._update()
             except Exception:
                 traceback.print_exc()
             busy = (self.shared.status or {}).get("mode") in ("settling", "analysing")
-            self._stop.wait(self._pacer.wait_s(t0, busy=busy))
+            # new figures wake the loop at once (after the pacer's minimum sleep): a figure is
+            # never held back by the frame cap
+            wait = self._pacer.wait_s(t0, busy=busy)
+            self._stop.wait(min(wait, self._pacer.min_sleep_s))
+            if self._stop.is_set():
+                break
+            self.shared.wake.wait(max(0.0, wait - self._pacer.min_sleep_s))
 
     def _changed(self, what: str, version: int) -> bool:
         if self._seen.get(what) != version:
@@ -558,9 +571,12 @@ class ViewerApp:
                     "notes", id(self._control_notes))):
                 self._show_control_notes(snap["figures"])
             frame = self.modes.frame(snap["frame"])  # a mode shape while it is animated
+            busy = snap["status"].get("mode") in ("settling", "analysing")
             if snap["layout"] is not None and frame is not None and (
-                    self._changed("frame", snap["frame_v"]) or view_dirty
-                    or self.modes.animating):
+                    self._seen.get("frame") != snap["frame_v"] or view_dirty
+                    or self.modes.animating) and self._scene_gate.due(
+                        busy=busy, force=view_dirty or snap["paused"] or self.modes.animating):
+                self._seen["frame"] = snap["frame_v"]
                 self._show_frame(snap["layout"], frame)
             self._show_status(snap)
             if self._pick_dirty or ((fig_changed or units_changed) and self._pick is not None):
@@ -749,9 +765,14 @@ class ViewerApp:
         sh = summ.get("settings", {}).get("service_hours")
         base_rows = baseline.rows if baseline is not None else None
         system = self.view.units
-        self.h_table.content = rs.table_html(fig.rows, baseline=base_rows, service_hours=sh,
-                                             system=system)
-        self.h_interval.content = rs.interval_html(
+        # provisional figures say so on the table and the interval themselves (not only in
+        # the status line), until the steady ones replace them
+        kind = ("<div class='combviz-figures-kind' data-kind='provisional' style='font-size:11px;"
+                "color:#b9770e'>⏳ <b>provisional</b> figures (the run is settling): the steady "
+                "figures replace them</div>") if fig.kind == "provisional" else ""
+        self.h_table.content = kind + rs.table_html(fig.rows, baseline=base_rows,
+                                                    service_hours=sh, system=system)
+        self.h_interval.content = kind + rs.interval_html(
             summ, baseline=baseline.summary if baseline else None, system=system)
         self.b_unpin.visible = baseline is not None
         self._set_arrow_scale(summ)
@@ -761,7 +782,13 @@ class ViewerApp:
         for h in [*self._heat_handles, *self._marker_handles]:
             h.remove()
         self._heat_handles, self._marker_handles = [], []
-        if fig.wear is not None and fig.wear.maps and self.view.heatmap:
+        if fig.kind == "provisional" and self.view.heatmap:
+            # a provisional map is not drawn: the point clouds are the largest scene messages
+            # of a change, and the steady figures' map follows within the run
+            self.h_legend.content = ("<div id='combviz-legend' data-kind='provisional' "
+                                     "style='font-size:11px;color:#777'>wear heat map: with the "
+                                     "steady figures</div>")
+        elif fig.wear is not None and fig.wear.maps and self.view.heatmap:
             per_body, vmax = sc.heatmap(fig.wear.maps)
             for body, (pts, cols) in per_body.items():
                 if body not in self._body_frames:

@@ -5,6 +5,14 @@
   ``min_sleep_s`` even when the frame took longer than its period (a frame's Python work holds
   the GIL; without the floor a slow frame was followed by the next one at once, and the
   simulation thread waited for the GIL between its samples).
+* ``SceneGate``: the 3D scene (body poses, force arrows) is sent at most ``hz`` times a second,
+  ``busy_hz`` while a changed design computes, however often the GUI loop runs.  Every scene
+  message makes the browser draw the canvas again, and in a browser without a GPU (software
+  WebGL) that draw is the page's largest cost: at 10 scene frames a second on the loaded 2-core
+  machine the page's main thread was busy 99 % of the time, drew 0.3 frames a second, and a
+  typed value reached the server 15-18 s after it was typed.  The panels (status, figures,
+  charts) do not wait for the gate: figures are shown at the next GUI frame after they are
+  published (the simulation thread wakes the GUI loop).
 * ``PoseDiff``: a node's transform is sent to the browser only when it changed (beyond
   ``tol``): a body at rest, the ground and every body while paused cost no message, and a
   frame sends only the bodies that moved.
@@ -32,6 +40,25 @@ class FramePacer:
         """How long to sleep after a frame that began at ``frame_start`` (clock seconds)."""
         period = 1.0 / (self.busy_hz if busy else self.hz)
         return max(self.min_sleep_s, period - (self.clock() - frame_start))
+
+
+class SceneGate:
+    def __init__(self, hz: float, *, busy_hz: float | None = None,
+                 clock: Callable[[], float] = time.perf_counter):
+        if not hz > 0 or (busy_hz is not None and not busy_hz > 0):
+            raise ValueError("a frame rate must be positive")
+        self.hz = float(hz)
+        self.busy_hz = float(busy_hz) if busy_hz else self.hz
+        self.clock = clock
+        self._last = -float("inf")
+
+    def due(self, *, busy: bool = False, force: bool = False) -> bool:
+        """Whether a scene frame may be sent now (and, if so, it counts as sent)."""
+        now = self.clock()
+        if force or now - self._last >= 1.0 / (self.busy_hz if busy else self.hz):
+            self._last = now
+            return True
+        return False
 
 
 class PoseDiff:

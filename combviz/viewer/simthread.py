@@ -127,6 +127,9 @@ class Shared:
     sessions: list = field(default_factory=list)
     sessions_version: int = 0
     paused: bool = False
+    # set when new figures are published: the GUI loop shows them without waiting out its
+    # frame period (combviz.viewer.app.ViewerApp._loop)
+    wake: threading.Event = field(default_factory=threading.Event)
 
 
 def _physics_key(design) -> dict:
@@ -643,6 +646,7 @@ class SimThread:
                 self.shared.timings.append((self._cause, kind, after, fig.work_s))
                 del self.shared.timings[:-200]
             self.shared.version += 1
+        self.shared.wake.set()
         trace.event("published", kind=kind, version=fig.version)
 
     def _on_sample(self, sim, k: int) -> None:

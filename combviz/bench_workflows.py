@@ -15,8 +15,11 @@ compiled kernels already in the cache: one untimed warm-up first):
 - ``browser``: ``combviz serve`` as a command driven by a headless Chromium (Playwright), the
   animation running: from typing a new Kz into its field (and Tab) to the page showing the
   provisional figures (``provisional_s``) and the steady figures (``steady_s``) of the changed
-  design; median of 3 changes.  Left out (with the reason) where Playwright or Chromium is
-  missing.
+  design; median of 3 changes.  ``phases``: per change, the wall seconds from the page's edit
+  through the server's events (``combviz.viewer.trace``: keystroke received, value queued,
+  restart, installed, simulation built, provisional/steady figures published and sent) to the
+  page showing them, with the server's CPU seconds.  Left out (with the reason) where
+  Playwright or Chromium is missing.
 - ``replay_first_frame_s``: the run's recording opened in the rerun web viewer in a headless
   Chromium (WebGL on SwiftShader, no GPU), from loading the page to the first screenshot with
   the assembly drawn (``combviz.record.browser.first_frame``); ``--no-replay`` leaves it out.

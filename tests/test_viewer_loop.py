@@ -13,11 +13,14 @@ import copy
 import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from combviz.wear import fretting as fr
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +28,7 @@ def ms9e_results():
     from combviz.engine.sim import Simulation
     from combviz.spec.load import load_session
 
-    ls = load_session("sessions/ms9e_baseline.toml")
+    ls = load_session(REPO / "sessions" / "ms9e_baseline.toml")
     d = ls.design
     sim = Simulation(d, dt_s=d.run.dt_s, design_file=str(ls.design_path))
     try:
@@ -193,7 +196,7 @@ def test_published_figures_wake_the_gui_loop(ms9e_results, tmp_path):
     from combviz.spec.load import load_session
     from combviz.viewer.simthread import SimThread
 
-    ls = load_session("sessions/ms9e_baseline.toml")
+    ls = load_session(REPO / "sessions" / "ms9e_baseline.toml")
     st = SimThread(ls, sessions_dir=tmp_path / "s", record_dir=tmp_path / "r")
     st.base = SimpleNamespace(session=ls)
     assert not st.shared.wake.is_set()
@@ -233,3 +236,65 @@ def test_provisional_figures_say_so_on_the_table_and_interval(ms9e_results, tmp_
         assert ("data-kind='provisional'" in viewer.h_interval.content) == marked
         assert rs.table_html(fig.rows, service_hours=summ["settings"].get("service_hours"),
                              system=viewer.view.units) in viewer.h_table.content
+
+
+def test_a_change_while_a_change_computes_supersedes_it(tmp_path):
+    """A second change queued while the first one's run goes aborts that run: the first value's
+    run publishes no steady figures, and the steady figures that come are the second value's
+    (its design, and its figures differ from the first change's provisional ones)."""
+    import time
+    import tomllib
+
+    import tomli_w
+
+    from combviz.spec.load import load_session
+    from combviz.viewer import controls as ctl
+    from combviz.viewer.simthread import SimThread
+
+    data = tomllib.loads((REPO / "sessions" / "ms9e_baseline.toml").read_text(encoding="utf-8"))
+    data.pop("calibration", None)
+    data["name"] = "short"  # the built-in ms9e design with the session's overrides
+    data["run"] = {"duration_s": 0.3, "ramp_s": 0.02, "steady_window_s": 0.05}
+    p = tmp_path / "short.toml"
+    p.write_text(tomli_w.dumps(data))
+    st = SimThread(load_session(p), sessions_dir=tmp_path / "s", record_dir=tmp_path / "r")
+    designs = []
+    orig = st._new_sim
+    st._new_sim = lambda d, s: (designs.append(d), orig(d, s))[1]
+    st.start()
+    try:
+        f0 = st.wait_figures(timeout_s=300)
+        assert f0 is not None, st.error
+        key = "transition_piece.aft_mount.kz_n_per_m"
+        c = next(c for c in st.base.controls if c.key == key)
+        v0 = st.values[key]
+        st.queue.put(ctl.command_for(c, 0.5 * v0))
+        t_end = time.time() + 300
+        while time.time() < t_end and not (len(designs) == 2 and st.shared.status.get("mode")
+                                           == "settling" and st.shared.status.get("t_s", 0) > 0):
+            time.sleep(0.005)
+        assert len(designs) == 2  # the first change's run is going
+        seen = []
+        st.queue.put(ctl.command_for(c, 0.8 * v0))
+        t_end = time.time() + 300
+        f = None
+        while time.time() < t_end:
+            with st.shared.lock:
+                g = st.shared.figures
+            if g is not None and g.version > f0.version and (not seen or seen[-1] is not g):
+                seen.append(g)
+                if g.kind == "steady":
+                    f = g
+                    break
+            time.sleep(0.005)
+        assert f is not None, st.error
+        assert len(designs) == 3  # one run per change: the second started afresh
+        kz = [d.model_dump()["contacts"] for d in designs]
+        assert kz[1] != kz[2]
+        # every steady figure since the first change is the second value's: its run's
+        assert [g.kind for g in seen].count("steady") == 1
+        assert st.values[key] == pytest.approx(0.8 * v0)
+        assert st.design is designs[2]
+        assert st.error is None
+    finally:
+        st.stop()

@@ -218,7 +218,6 @@ def test_provisional_figures_say_so_on_the_table_and_interval(ms9e_results, tmp_
     res = replace(ms9e_results)
     wear = wear_result(res)
     summ = summary(res, session_name="t", design_file="d", wear=wear)
-    sim = SimpleNamespace(queue=None, shared=None, presets={}, base=None)
     viewer = A.ViewerApp.__new__(A.ViewerApp)  # only the panels _show_figures writes
     for h in ("h_table", "h_interval", "h_legend", "h_arrow_note"):
         setattr(viewer, h, SimpleNamespace(content=""))
@@ -227,7 +226,6 @@ def test_provisional_figures_say_so_on_the_table_and_interval(ms9e_results, tmp_
     viewer._extent = (np.zeros(3), np.ones(3))
     viewer._arrow_m_per_n = 1.0
     viewer._scale_bar = (0.0, "hidden")
-    del sim
     for kind in ("provisional", "steady"):
         fig = Figures(kind, summ, rs.group_rows(summ), wear, 0.3, 1.0)
         viewer._show_figures(fig, None, None, False)

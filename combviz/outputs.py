@@ -39,7 +39,6 @@ from combviz.fileio import atomic_write, atomic_write_text, json_safe
 from combviz.motion import group_rubbing_motion
 from combviz.outdir import check_dir, commit_dir, partial_dir
 from combviz.wear.fretting import contact_fretting, group_fretting
-from combviz.wear.fretting import reuse as reuse_fretting
 
 
 def has_wear(res: Results) -> bool:
@@ -334,9 +333,10 @@ def write_outputs(res: Results, out_dir: Path, *, session_name: str = "", design
     out_dir = check_dir(out_dir, "run", key=None)
     tmp = partial_dir(out_dir, "run")
     try:
-        with reuse_fretting():  # the fretting figures computed once (res does not change here)
-            summ = _write_files(res, tmp, outputs, session_name=session_name,
-                                design_file=design_file, extra=extra, add_files=add_files)
+        # the fretting figures are computed once per Results (remembered on it:
+        # combviz.wear.fretting.contact_fretting)
+        summ = _write_files(res, tmp, outputs, session_name=session_name,
+                            design_file=design_file, extra=extra, add_files=add_files)
         commit_dir(tmp, out_dir, "run")
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -9,7 +9,7 @@ computes again, and that it writes what the slow path writes.
   the unit; a damaged file is ignored and rewritten; a string pint refuses still raises;
 * the mesh cache (combviz.record.meshes) returns the built meshes bit for bit, follows the
   inputs and rebuilds a damaged entry;
-* the fretting figures computed once per write_outputs (combviz.wear.fretting.reuse) are the
+* the fretting figures computed once per write_outputs (remembered on the Results: combviz.wear.fretting.contact_fretting) are the
   figures computed each time, per Results object;
 * timeseries.npz at zlib level 1 holds the arrays savez_compressed wrote.
 """
@@ -254,15 +254,12 @@ def test_fretting_reused_within_a_write_is_the_computed_figures_per_results(shor
     other.contacts[:, :, fr.K.CO_FT:fr.K.CO_FT + 3] *= 0.5
     other_truth = fr._contact_fretting(other)
     assert other_truth != truth
-    with fr.reuse():
-        first = fr.contact_fretting(res)
-        first[0]["slip_share"] = -1.0  # a caller changing its copy changes nothing kept
-        assert fr.contact_fretting(res) == truth
-        assert fr.contact_fretting(other) == other_truth
-        with fr.reuse():  # nested: the outer memo stays
-            assert fr.contact_fretting(res) == truth
-        assert fr.group_fretting(res) == fr.group_fretting(res, truth)
-    assert fr._MEMO.runs is None  # nothing kept after the write
+    first = fr.contact_fretting(res)
+    first[0]["slip_share"] = -1.0  # a caller changing its copy changes nothing kept
+    assert fr.contact_fretting(res) == truth
+    assert fr.contact_fretting(other) == other_truth  # another Results: its own figures
+    assert fr.contact_fretting(res) == truth
+    assert fr.group_fretting(res) == fr.group_fretting(res, truth)
     assert fr.contact_fretting(res) == truth
 
 

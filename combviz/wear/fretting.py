@@ -23,8 +23,6 @@ taken by its largest loop per cycle (its range), not by a rainflow count of smal
 from __future__ import annotations
 
 import math
-import threading
-from contextlib import contextmanager
 
 import numpy as np
 
@@ -32,42 +30,34 @@ from combviz.engine import kernel as K
 from combviz.laws import fretting as fl
 
 
-_MEMO = threading.local()  # .runs: {id(res): (res, rows)} while ``reuse()`` is active
-
-
-@contextmanager
-def reuse():
-    """While active (in this thread), ``contact_fretting`` of the same Results object is
-    computed once and copied after: writing a run's outputs asked for it five times (the
-    contact rows twice, the group figures twice, the wear analysis), about 0.4 s of a warm
-    ``combviz run``.  The caller promises not to change the Results while it is active."""
-    outer = getattr(_MEMO, "runs", None)
-    if outer is None:
-        _MEMO.runs = {}
-    try:
-        yield
-    finally:
-        if outer is None:
-            _MEMO.runs = None
+_MEMO_INPUTS = ("acc", "cycles", "t_s", "contacts", "contact_params", "dt_s", "cycle_s",
+                "window_start_s")
 
 
 def contact_fretting(res) -> list[dict]:
-    """The per-contact figures of ``_contact_fretting`` (see there), computed once per Results
-    while ``reuse()`` is active."""
-    runs = getattr(_MEMO, "runs", None)
-    if runs is None:
-        return _contact_fretting(res)
-    hit = runs.get(id(res))
-    if hit is None or hit[0] is not res:
-        hit = runs[id(res)] = (res, _contact_fretting(res))
-    return [dict(r) for r in hit[1]]
-
-
-def _contact_fretting(res) -> list[dict]:
     """Per contact (in ``res.contact_names`` order): ``slip_share`` (-), ``stuck_cycles``,
     ``window_cycles``, ``fretting_energy_per_cycle_j`` (J per cycle, window mean; None without
     a Mindlin contact), ``fretting_power_w`` (W = J per cycle / cycle_s),
-    ``fretting_q_amplitude_n`` (mean Q* over the stuck cycles, N)."""
+    ``fretting_q_amplitude_n`` (mean Q* over the stuck cycles, N).
+
+    A run's wear analysis and its summary each ask for these (four times for one run's
+    figures); they are computed once per Results and remembered on it, as long as every input
+    is the same object (a copy of each row is returned, so a caller may change its own)."""
+    key = tuple(id(getattr(res, a, None)) for a in _MEMO_INPUTS)
+    memo = getattr(res, "__dict__", {}).get("_contact_fretting_memo")
+    if memo is not None and memo[0] == key:
+        return [dict(r) for r in memo[1]]
+    rows = _contact_fretting(res)
+    try:
+        # the inputs are held beside the key: an id is only unique while its object lives
+        res.__dict__["_contact_fretting_memo"] = (
+            key, [dict(r) for r in rows], tuple(getattr(res, a, None) for a in _MEMO_INPUTS))
+    except AttributeError:  # no instance dict (slots): computed every time
+        pass
+    return rows
+
+
+def _contact_fretting(res) -> list[dict]:
     acc = res.acc
     nc = acc.shape[0]
     n = np.maximum(acc[:, K.AC_N], 1.0)

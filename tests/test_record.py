@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -592,10 +593,9 @@ def test_poses_magnify_the_motion_from_the_installed_state_not_the_sag():
 # --------------------------------------------------------------------------- the blueprint
 
 
-def read_blueprint(path, *, final: bool = True) -> dict:
+def read_blueprint(path) -> dict:
     """{blueprint entity: {component: last value}} of a recording's default blueprint: the one
-    sent at close (its time panel selects the steady window), or with ``final=False`` the
-    provisional one sent first."""
+    blueprint in the file (written at close: its time panel selects the steady window)."""
     from rerun.chunk import RrdReader
 
     r = RrdReader(path)
@@ -609,10 +609,55 @@ def read_blueprint(path, *, final: bool = True) -> dict:
                 if n not in ("rerun.controls.RowId", "blueprint", "log_time"):
                     e[n] = rb.column(n).to_pylist()[-1]
         stores.append(out)
-    assert len(stores) == 2  # the layout first, the final one at close
-    done = [("TimePanelBlueprint:time_selection" in bp.get("/time_panel", {})) for bp in stores]
-    assert sorted(done) == [False, True]
-    return stores[done.index(final)]
+    assert len(stores) == 1  # one blueprint (issue 22: not a provisional one and a final one)
+    assert "TimePanelBlueprint:time_selection" in stores[0].get("/time_panel", {})
+    return stores[0]
+
+
+BLUEPRINT_ENTITIES = ("/container/", "/view/", "/viewport", "/time_panel", "/blueprint_panel",
+                      "/selection_panel", "/top_panel")
+
+
+def chunk_order(path) -> list[str]:
+    """The entity of every chunk in the file, in the file's order (`rerun rrd print`)."""
+    cli = _rerun_cli()
+    if cli is None:
+        pytest.skip("the rerun CLI (shipped with rerun-sdk: python -m rerun) is not available")
+    r = subprocess.run([*cli, "rrd", "print", str(path)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return [ln.split(" - ")[1].strip() for ln in r.stdout.splitlines()
+            if ln.startswith("Chunk(") and " - " in ln]
+
+
+def tabs_of(bp: dict) -> list[dict]:
+    """The blueprint's tabs, in order: {"entity", "kind" (a view's class or a container's kind:
+    rerun's ContainerKind 1 tabs, 2 horizontal, 3 vertical), "name", "views": the view entities
+    inside it}; asserts that the root is a Tabs container that opens on its first tab."""
+    def ent(ref):  # a container's contents name entities without the leading slash
+        return "/" + str(ref).lstrip("/")
+
+    root = "/container/" + str(uuid.UUID(bytes=bytes(bp["/viewport"][
+        "ViewportBlueprint:root_container"][0])))
+    assert bp[root]["ContainerBlueprint:container_kind"] == [1]  # Tabs
+    contents = [ent(c) for c in bp[root]["ContainerBlueprint:contents"]]
+    assert ent((bp[root].get("ContainerBlueprint:active_tab") or ["?"])[0]) == contents[0]
+
+    def views_in(e):
+        if e.startswith("/view/"):
+            return [e]
+        return [v for sub in bp[e].get("ContainerBlueprint:contents") or []
+                for v in views_in(ent(sub))]
+
+    out = []
+    for e in contents:
+        c = bp[e]
+        kind = (c.get("ViewBlueprint:class_identifier")
+                or c.get("ContainerBlueprint:container_kind"))[0]
+        name = (c.get("ViewBlueprint:display_name")
+                or c.get("ContainerBlueprint:display_name") or [None])[0]
+        out.append({"entity": e, "kind": kind, "name": name, "views": views_in(e)})
+    return out
 
 
 def _spatial_views(bp: dict) -> dict[str, dict]:
@@ -669,10 +714,45 @@ def test_blueprint_frames_the_assembly_and_looks_at_the_wear_map_face_on(recorde
                           fov_rad=bpm.EYE_FOV_RAD, aspect=bpm.WEAR_ASPECT)
     assert (mz > 0).all() and mx.max() <= 1.0 and my.max() <= 1.0
     assert max(mx.max(), my.max()) > 0.6
-    # the layout sent first has the same views, without the window
-    first = read_blueprint(out / "recording.rrd", final=False)
-    assert "/time_panel" in first and len(_views(first)) == len(_views(
-        read_blueprint(out / "recording.rrd")))
+    # the one blueprint comes first in the file, ahead of every chunk of data (a viewer lays
+    # it out before the data streams in, instead of building views of its own)
+    order = chunk_order(out / "recording.rrd")
+    is_bp = [e.startswith(BLUEPRINT_ENTITIES) for e in order]
+    assert any(is_bp) and not any(is_bp[is_bp.index(False):]), order[:40]
+
+
+def test_the_first_tab_holds_the_assembly_and_the_wear_map_the_series_behind_it(recorded):
+    """What opens is one tab with two 3D views (the assembly, the wear map in focus); behind
+    it a tab per contact group (its four quantities, every contact of the group in each), then
+    the wear depth, the accelerometers and the body displacements."""
+    from combviz.record import blueprint as bpm
+
+    out, summ, rrd = recorded
+    bp = read_blueprint(out / "recording.rrd")
+    tabs = tabs_of(bp)
+    first = tabs[0]
+    assert first["name"] == bpm.FIRST_TAB and first["kind"] == 2  # Horizontal
+    kinds = [bp[v]["ViewBlueprint:class_identifier"][0] for v in first["views"]]
+    names = [bp[v]["ViewBlueprint:display_name"][0] for v in first["views"]]
+    assert kinds == ["3D", "3D"], names
+    assert names[0].startswith("assembly") and names[1].startswith("wear map: "), names
+    groups = {row["group"] for row in summ["contacts"].values()}
+    behind = tabs[1:]
+    assert {t["name"] for t in behind[:len(groups)]} == groups
+    assert [t["name"] for t in behind[len(groups):]] == [
+        "wear depth mm (at the service hours)", "accelerometers m/s²",
+        "body displacement µm (true)"]
+    contacts = {p for p in rrd if p.startswith("/contacts/")}
+    assert len(contacts) == 70
+    for t in behind[:len(groups)]:
+        assert t["kind"] == 3 and len(t["views"]) == len(cv.QUANTITIES), t  # Vertical, 4 plots
+        shown = [set(bp[f"{v}/ViewContents"]["ViewContents:query"]) for v in t["views"]]
+        assert all(x == shown[0] for x in shown), t["name"]  # each quantity: the same contacts
+    # every contact logged is in its group's plots, and no plot lies in the first tab
+    shown_all = {q.removeprefix("+ ") for t in behind[:len(groups)] for v in t["views"]
+                 for q in bp[f"{v}/ViewContents"]["ViewContents:query"]}
+    assert shown_all == contacts
+    assert len(_views(bp)) == len(groups) * len(cv.QUANTITIES) + 3
 
 
 def test_wear_has_a_snapshot_per_steady_block(recorded):

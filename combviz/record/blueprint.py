@@ -1,11 +1,15 @@
-"""The default blueprint of a recording: the 3D view, the wear map and the time series side by
-side (rerun.blueprint; imported only by the recorder).
+"""The default blueprint of a recording (rerun.blueprint; imported only by the recorder).
 
-:func:`plan` lays the blueprint out as plain data (tested without rerun's viewer): a tab per
-contact group (hula_top, hula_side ... each with its own fingers, every series named after its
-contact), each quantity's plot showing the steady window (time axis) with the y-range of the
-steady window's samples (the start-up spike left out); the time panel selects the steady
-window and loops over it.  :func:`default_blueprint` builds the rerun blueprint from it.
+What opens is one tab: the assembly in 3D and the wear map in focus face-on with its colour
+bar.  A software-rendered viewer (no GPU) pays for every view it lays out and draws, so the
+time series (a tab per contact group: hula_top, hula_side ... each with its load, rubbing
+velocity, slip velocity and L·V, every series named after its contact; then wear depth,
+accelerometers, body displacements) sit in the tabs behind it, laid out only when shown.
+
+:func:`plan` lays the time series out as plain data (tested without rerun's viewer): each
+quantity's plot showing the steady window (time axis) with the y-range of the steady window's
+samples (the start-up spike left out); the time panel selects the steady window and loops
+over it.  :func:`default_blueprint` builds the rerun blueprint from it.
 """
 
 from __future__ import annotations
@@ -22,11 +26,14 @@ LEGEND_MAX = 12  # a plot with more series than this hides its legend (hover nam
 Y_PAD = 0.08  # of the steady range, above and below
 EYE_DIRECTION = np.array([0.3, -1.1, 0.55])  # from the assembly's middle: front, above
 EYE_FOV_RAD = np.radians(60.0)  # rerun's 3D view's vertical field of view (a close bound)
-# width / height of the views in the default layout (side panels collapsed, columns 3 : 2 : 3,
-# the time panel below): the assembly's view about 0.85 on a 1280 x 800 window, the wear map's
-# about 0.57; a little narrower, so that a smaller window still frames them
-ASSEMBLY_ASPECT = 0.75
-WEAR_ASPECT = 0.5
+# the first tab's two views side by side, columns 3 : 2 (FIRST_TAB_SHARES)
+FIRST_TAB_SHARES = (3, 2)
+FIRST_TAB = "assembly and wear map"
+# width / height of the first tab's views (side panels collapsed, the tab bar above and the time
+# panel below): the assembly's view about 1.1 on a 1280 x 800 window, the wear map's about 0.75;
+# a little narrower, so that a smaller window still frames them
+ASSEMBLY_ASPECT = 0.95
+WEAR_ASPECT = 0.62
 LEGEND_V = (0.12 + 0.08)  # the colour bar's strip past the map's low-v edge (meshes.colour_bar)
 
 
@@ -100,11 +107,12 @@ def time_selection(window) -> rrb.components.AbsoluteTimeRange | None:
 
 
 def default_blueprint(recorder, *, wear_focus: str | None = None) -> rrb.Blueprint:
-    """Left: the assembly (motion magnified, contact forces, wear colours).  Middle: the wear
-    map of ``wear_focus`` (the surface closest to its limit, with its colour bar) or every wear
-    surface.  Right: a tab per contact group with its load, rubbing velocity, slip velocity and
-    L·V (its contacts' series named after them), then wear depth, accelerometers and body
-    displacements.  The time panel opens on the steady window and loops over it."""
+    """First tab (what opens): the assembly (motion magnified, contact forces, wear colours)
+    and the wear map of ``wear_focus`` (the surface closest to its limit, with its colour bar)
+    or every wear surface.  Behind it, a tab per contact group with its load, rubbing velocity,
+    slip velocity and L·V (its contacts' series named after them), then wear depth,
+    accelerometers and body displacements.  The time panel opens on the steady window and
+    loops over it."""
     p = plan(recorder)
     axis_x = _time_axis(p.window_s)
     tabs = []
@@ -142,15 +150,16 @@ def default_blueprint(recorder, *, wear_focus: str | None = None) -> rrb.Bluepri
         wear_view = rrb.Spatial3DView(name="wear maps", origin="world",
                                       contents=[f"+ /world/{b}/wear/**" for b in bodies]
                                       or ["+ /world/**"], defaults=[labels_on])
+    first = rrb.Horizontal(
+        rrb.Spatial3DView(name=f"assembly (motion x{mag}, forces)", origin="world",
+                          defaults=[rr.Points3D.from_fields(show_labels=False)],
+                          eye_controls=_eye(recorder.bounds_m, aspect=ASSEMBLY_ASPECT)),
+        wear_view,
+        column_shares=list(FIRST_TAB_SHARES),
+        name=FIRST_TAB,
+    )
     return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(name=f"assembly (motion x{mag}, forces)", origin="world",
-                              defaults=[rr.Points3D.from_fields(show_labels=False)],
-                              eye_controls=_eye(recorder.bounds_m, aspect=ASSEMBLY_ASPECT)),
-            wear_view,
-            rrb.Tabs(*tabs, active_tab=0),
-            column_shares=[3, 2, 3],
-        ),
+        rrb.Tabs(first, *tabs, active_tab=0),
         # 1 % of real time: the 175 Hz motion plays at 1.75 Hz, looping over the steady window
         rrb.TimePanel(timeline="sim_time", playback_speed=0.01,
                       time_selection=time_selection(p.window_s),

@@ -9,8 +9,9 @@ The page is polled for the viewer's own state (``WebHandle.viewer_state()``, the
 
 * ``wasm_s``: the viewer app started;
 * ``recording_s``: the recording is open;
-* ``views_s``: the views of the recording's final blueprint (the one sent at close) are laid
-  out.  The viewer takes in a file's blueprint ahead of its data: the views are there, empty;
+* ``views_s``: the views of the recording's blueprint are known to the viewer (those of its
+  first tab laid out; the tabs behind it are laid out when shown).  The blueprint comes first
+  in the file, ahead of the data: the views are there, empty;
 * ``first_frame_s``: the first frame seen with the assembly drawn in its 3D view (page
   screenshots of that view, polled, until the liner's colour covers part of it): the data has
   arrived and is drawn.  An upper bound by up to one screenshot's time (``shot_s``, slow on a
@@ -128,6 +129,7 @@ def first_frame(path: str | Path, *, timeout_s: float = 900.0, width: int = 1280
     frame is painted.  Raises CombvizError when the views do not come within ``timeout_s``."""
     from playwright.sync_api import sync_playwright
 
+    from combviz.record.blueprint import FIRST_TAB_SHARES
     from combviz.record.replay import (
         _stop_group,
         _wait_listening,
@@ -160,9 +162,10 @@ def first_frame(path: str | Path, *, timeout_s: float = 900.0, width: int = 1280
                 t_end = time.monotonic() + timeout_s
                 cv: dict = {}
                 drawn_s = shot_s = None
-                # the assembly's view: the left 3/8 of the window below the top bar
-                clip = {"x": 8, "y": 60, "width": int(0.375 * width) - 16,
-                        "height": int(0.7 * height)}
+                # the assembly's view: the first tab's left column, below the top and tab bars
+                share = FIRST_TAB_SHARES[0] / sum(FIRST_TAB_SHARES)
+                clip = {"x": 8, "y": 80, "width": int(share * width) - 16,
+                        "height": int(0.65 * height)}
                 while time.monotonic() < t_end:
                     # the page's main thread is busy drawing: an evaluation may wait for it
                     cv = page.evaluate("() => window.__cv")
@@ -192,7 +195,7 @@ def first_frame(path: str | Path, *, timeout_s: float = 900.0, width: int = 1280
         "first_frame_s": round(float(drawn_s), 3),
         "shot_s": round(float(shot_s), 3),
         "viewer_start_s": round(serve_s, 3),
-        "views": len(want),
+        "views": len(want),  # in the blueprint (what opens: its first tab's two)
         "size_mb": round(path.stat().st_size / 1e6, 3),
         "target_first_frame_s": TARGET_FIRST_FRAME_S,
         "browser": f"chromium {version}, headless, WebGL on SwiftShader (no GPU), "

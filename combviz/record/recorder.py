@@ -1,5 +1,9 @@
-"""Record a run to a rerun .rrd file: one explicit ``rerun.RecordingStream`` per recording,
-saved to a file sink; samples are buffered in blocks and sent as columns.
+"""Record a run to a rerun .rrd file: one explicit ``rerun.RecordingStream`` per recording;
+samples are buffered in blocks and sent as columns, streamed to the file.  At close the file
+is rewritten with the default blueprint first (one blueprint, ahead of the data, so that a
+viewer lays out only its views and never builds views of its own for the entities as they
+stream in) and the data behind it, its chunks compacted (fewer, larger chunks: a viewer
+ingests them one at a time).
 
 What a recording holds (timeline ``sim_time``, a duration in seconds):
 
@@ -164,8 +168,9 @@ class Recorder:
             self._arrow_groups.setdefault((slot, fam), []).append(i)
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.application_id = application_id
         self.rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
-        self.rec.save(self.path)
+        self.rec.save(self.path)  # streamed (a run killed mid-way leaves what was sent)
         if recording_name:
             self.rec.send_recording_name(recording_name)
         self._static(raw_design, properties or {})
@@ -261,12 +266,6 @@ class Recorder:
         }
         self._property("combviz", props)
         self._property("contacts", {"table_json": table})
-        # the layout first: a viewer opening the file lays it out as the run's blueprint (sent
-        # again at close with the steady window, the y-ranges and the wear map in focus)
-        # instead of building and drawing a view per entity while the data streams in
-        from combviz.record.blueprint import default_blueprint
-
-        self.rec.send_blueprint(default_blueprint(self), make_active=True, make_default=True)
 
     def _property(self, name: str, values: dict) -> None:
         clean = {}
@@ -490,11 +489,7 @@ class Recorder:
             worst = self._send_wear(results, wear, summary)
             if summary is not None:
                 self._send_summary(summary)
-            from combviz.record.blueprint import default_blueprint
-
-            self.rec.send_blueprint(default_blueprint(self, wear_focus=worst))
-            self.rec.flush()
-            self.rec.disconnect()
+            self._save(wear_focus=worst)
             self.closed = True
         self.close_s = time.perf_counter() - t0
         self.record_s += self.close_s
@@ -525,7 +520,39 @@ class Recorder:
             self.rec.flush()
             self.rec.disconnect()
             self.closed = True
+            with contextlib.suppress(Exception):  # else the file as streamed (no blueprint)
+                self._rewrite()
         return self.path
+
+    def _save(self, *, wear_focus: str | None = None) -> None:
+        """Close the stream and rewrite the file with the blueprint first (:meth:`_rewrite`)."""
+        self.rec.flush()
+        self.rec.disconnect()
+        self._rewrite(wear_focus=wear_focus)
+
+    def _rewrite(self, *, wear_focus: str | None = None) -> None:
+        """Rewrite the streamed file (atomically): the default blueprint (the steady window,
+        the y-ranges, the wear map ``wear_focus`` in focus) first, then the recording's chunks,
+        compacted as rerun's chunk store compacts them on insert (per entity, the chunks of
+        the run's blocks joined)."""
+        from rerun.chunk import RrdReader
+
+        from combviz.fileio import atomic_write
+        from combviz.record.blueprint import default_blueprint
+
+        rr = self._rr
+        bp = default_blueprint(self, wear_focus=wear_focus)
+        store = RrdReader(str(self.path)).stream().collect()
+
+        def write(tmp: str) -> None:
+            out = rr.RecordingStream(self.application_id,
+                                     recording_id=self.rec.get_recording_id())
+            out.save(tmp, default_blueprint=bp)
+            out.send_chunks(store)
+            out.flush()
+            out.disconnect()
+
+        atomic_write(self.path, write)
 
     def info(self) -> dict:
         size = self.path.stat().st_size if self.closed and self.path.exists() else None

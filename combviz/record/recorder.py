@@ -532,7 +532,7 @@ class Recorder:
 
     def _rewrite(self, *, wear_focus: str | None = None) -> None:
         """Rewrite the streamed file (atomically): the default blueprint (the steady window,
-        the y-ranges, the wear map ``wear_focus`` in focus) first, then the recording's chunks,
+        the y-ranges, the wear map ``wear_focus`` in focus) ahead of the recording's chunks,
         compacted as rerun's chunk store compacts them on insert (per entity, the chunks of
         the run's blocks joined)."""
         from rerun.chunk import RrdReader
@@ -545,9 +545,15 @@ class Recorder:
         store = RrdReader(str(self.path)).stream().collect()
 
         def write(tmp: str) -> None:
+            # the recording's store first (a file that opens with a blueprint store is not
+            # opened by the web viewer served as `replay --web` serves it), then the blueprint,
+            # then the data; the properties are the recording's own (in the chunks)
             out = rr.RecordingStream(self.application_id,
-                                     recording_id=self.rec.get_recording_id())
-            out.save(tmp, default_blueprint=bp)
+                                     recording_id=self.rec.get_recording_id(),
+                                     send_properties=False)
+            out.save(tmp)
+            out.send_blueprint(bp, make_active=True, make_default=True)
+            out.flush()  # written before the data (send_chunks queues behind it)
             out.send_chunks(store)
             out.flush()
             out.disconnect()

@@ -197,20 +197,14 @@ def cmd_run(args) -> int:
     from combviz import verdict as vd
 
     lines[:0] = vd.report_lines(summ)  # the verdict first, its sensitivity, flags, calibration
-    if wear:
-        from combviz.run_report import interval_text
-
-        ih = summ.get("inspection_interval_h")
-        basis = summ.get("depth_basis") or "component"
+    if wear:  # the interval is the verdict's line above: no second headline here
         sh = (summ.get("settings") or {}).get("service_hours")
         if sh is not None:
             lines.append(f"  service hours (the assumed period the wear is extrapolated to): "
                          f"{sh:,.0f} h")
-        lines.append(f"  inspection interval, computed ({basis} depth): {ih:,.0f} h, set by "
-                     f"{interval_text(summ.get('interval_set_by'))}"
-                     if ih is not None else "  inspection interval: no component reaches a wear limit")
-        lines += [f"  warning: {c['status']}" for c in (summ.get("components") or {}).values()
-                  if c.get("status")]
+        flagged = {f.get("where") for f in vd.flags(summ)}  # said once, by its flag
+        lines += [f"  warning: {c['status']}" for n, c in (summ.get("components") or {}).items()
+                  if c.get("status") and n not in flagged]
     if groups:
         # V is the slip (sliding) velocity, Archard's; V_rub the contact points' relative
         # velocity (elastic stick deflection included); slip % the share of the window slipping;

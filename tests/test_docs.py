@@ -172,8 +172,10 @@ def _figures(out: str, groups) -> dict:
         parts = line.split()
         if parts and parts[0] in groups:
             rows[parts[0]] = [float(x.replace(",", "")) for x in parts[1:] if NUMBER.match(x)]
-    m = re.search(r"inspection interval[^:\n]*: ([\d,]+(?:\.\d+)?) h, set by (\w+)", out)
+    # the verdict line says the interval, once: "verdict: inspect at N h — set by C/J …"
+    m = re.search(r"^verdict: inspect at ([\d,]+(?:\.\d+)?) h — set by (\w+)", out, re.M)
     assert m, out
+    assert out.count("inspect at ") == 1 and "inspection interval, computed" not in out, out
     rows["interval"] = float(m.group(1).replace(",", ""))
     rows["set_by"] = m.group(2)
     return rows

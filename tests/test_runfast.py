@@ -9,8 +9,8 @@ computes again, and that it writes what the slow path writes.
   the unit; a damaged file is ignored and rewritten; a string pint refuses still raises;
 * the mesh cache (combviz.record.meshes) returns the built meshes bit for bit, follows the
   inputs and rebuilds a damaged entry;
-* the fretting figures computed once per write_outputs (remembered on the Results: combviz.wear.fretting.contact_fretting) are the
-  figures computed each time, per Results object;
+* the fretting figures computed once per Results (remembered on it:
+  combviz.wear.fretting.contact_fretting) are the figures computed each time, per Results;
 * timeseries.npz at zlib level 1 holds the arrays savez_compressed wrote.
 """
 

@@ -5,8 +5,12 @@ override cycles, misspelt keys, device files — must answer with exit status 2 
 naming the file (and line), the key and the value, print no traceback and write nothing (the
 working folder, its planted ``runs/`` and user files byte for byte as before).
 
-Each case runs ``python -m combviz.cli`` in a fresh folder (this checkout's code); validation
-fails before anything is simulated, so the whole table runs in a couple of minutes.
+Each case runs the command in a fresh folder (this checkout's code): most in this process,
+``combviz.cli.main(argv)`` with the folder as the working directory and the process's file
+descriptors 1 and 2 captured (what a subprocess's pipes would hold, C-level output included);
+the cases marked ``subprocess`` as a real ``python -m combviz.cli`` child, the command's own
+entry point and exit status (a server that could block, a device file, a TOML error, a run).
+Validation fails before anything is simulated, so the whole table runs in well under a minute.
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ import os
 import subprocess
 import sys
 import textwrap
+import traceback
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -106,6 +112,7 @@ class Case:
     line: tuple[str, int] | None = None  # (file, line) the message must point at
     slow: bool = False  # settles a combustor (several seconds)
     extra_files: dict[str, bytes] = field(default_factory=dict)
+    subprocess: bool = False  # run as a real child process (else main() in this process)
 
 
 GOOD = ms9e_session('"hula.lost_preload_n" = 20.0')
@@ -169,7 +176,7 @@ CASES = [
          ("s.toml", 'overrides."stops.fore_aft_clearance_m"', "nan")),
     Case("run-stiffness-inf", ["run", "{s.toml}", "--no-record"],
          {"s.toml": osc_session('"joints.rail.stiffness" = inf')},
-         ("s.toml", 'overrides."joints.rail.stiffness"', "inf")),
+         ("s.toml", 'overrides."joints.rail.stiffness"', "inf"), subprocess=True),
     Case("run-offset-nan", ["run", "{s.toml}", "--no-record", "--quiet"],
          {"s.toml": ms9e_session('"misalignment.tp_bore_offset_m" = [nan, 0.0]')},
          ("s.toml", "misalignment.tp_bore_offset_m", "nan")),
@@ -341,17 +348,18 @@ CASES = [
          {"s.toml": ms9e_session('"hula.friction.mu" = nan')},
          ("s.toml", 'overrides."hula.friction.mu"', "nan")),
     # ------------------------------------------------------------ files that are no input
-    Case("device-file", ["check", "/dev/zero"], {}, ("/dev/zero", "not a regular file")),
+    Case("device-file", ["check", "/dev/zero"], {}, ("/dev/zero", "not a regular file"),
+         subprocess=True),
     Case("huge-file", ["check", "{big.toml}"], {},
          ("big.toml", "too large"), extra_files={"big.toml": b"# x\n" * 4_500_000}),
     Case("folder", ["check", "{dir}"], {"dir/x.toml": ""}, ("dir", "folder")),
     Case("not-utf8", ["check", "{s.toml}"], {},
          ("s.toml", "cannot read"), extra_files={"s.toml": b'design = "\xff\xfe"\n'}),
     Case("bad-toml", ["check", "{s.toml}"], {"s.toml": 'design = "ms9e"\n[run\n'},
-         ("s.toml", "not valid TOML"), ("s.toml", 2)),
+         ("s.toml", "not valid TOML"), ("s.toml", 2), subprocess=True),
     Case("serve-bad-session", ["serve", "{s.toml}", "--port", "0"],
          {"s.toml": ms9e_session('"hula.preload_n" = nan')},
-         ("s.toml", 'overrides."hula.preload_n"', "nan")),
+         ("s.toml", 'overrides."hula.preload_n"', "nan"), subprocess=True),
 ]
 
 
@@ -366,7 +374,7 @@ def _tree(root: Path) -> dict[str, str]:
     return out
 
 
-def _run(case: Case, tmp: Path) -> tuple[subprocess.CompletedProcess, dict, dict]:
+def _run(case: Case, tmp: Path, capfd) -> tuple[subprocess.CompletedProcess, dict, dict]:
     for name, text in case.files.items():
         (tmp / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp / name).write_text(textwrap.dedent(text))
@@ -378,16 +386,48 @@ def _run(case: Case, tmp: Path) -> tuple[subprocess.CompletedProcess, dict, dict
     (tmp / "thesis.txt").write_text("four years of work\n")
     before = _tree(tmp)
     args = [str(tmp / a[1:-1]) if a.startswith("{") else a for a in case.args]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO),
-                                                       os.environ.get("PYTHONPATH", "")])}
-    r = subprocess.run([sys.executable, "-m", "combviz.cli", *args], cwd=tmp, env=env,
-                       capture_output=True, text=True, timeout=240)
+    if case.subprocess:
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO),
+                                                           os.environ.get("PYTHONPATH", "")])}
+        r = subprocess.run([sys.executable, "-m", "combviz.cli", *args], cwd=tmp, env=env,
+                           capture_output=True, text=True, timeout=240)
+    else:
+        r = _main_in_process(args, tmp, capfd)
     return r, before, _tree(tmp)
 
 
+def _main_in_process(args: list[str], cwd: Path, capfd) -> subprocess.CompletedProcess:
+    """``combviz.cli.main(args)`` run in ``cwd`` in this process, as the command line would:
+    its exit status (argparse's SystemExit included), and everything written to file
+    descriptors 1 and 2 meanwhile (``capfd``: Python's and C's output). An exception escaping
+    main() is written out as the interpreter would (a "Traceback"), so the test sees it.
+    Warnings are shown, not raised (the suite's filterwarnings=error is not the command's)."""
+    from combviz.cli import main
+
+    capfd.readouterr()  # what came before is not the command's
+    old = Path.cwd()
+    os.chdir(cwd)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("default")
+            try:
+                rc = main(args)
+            except SystemExit as exc:
+                rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+            except Exception:  # noqa: BLE001 - a bare traceback is what the test refuses
+                traceback.print_exc()
+                rc = 1
+    finally:
+        os.chdir(old)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    out, err = capfd.readouterr()
+    return subprocess.CompletedProcess(["combviz", *args], rc, out, err)
+
+
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
-def test_hostile_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path):
-    r, before, after = _run(case, tmp_path)
+def test_hostile_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path, capfd):
+    r, before, after = _run(case, tmp_path, capfd)
     err = r.stderr
     assert "Traceback" not in err and "Traceback" not in r.stdout, err
     assert r.returncode == 2, (r.returncode, err, r.stdout)
@@ -414,6 +454,9 @@ def test_the_campaign_covers_every_command_that_reads_files():
     assert reads <= commands
     assert reads <= {c.args[0] for c in CASES}
     assert len(CASES) >= 50
+    # a handful run as real child processes (the entry point, its exit status), the rest in
+    # this process
+    assert 3 <= sum(c.subprocess for c in CASES) <= 8
 
 
 # ---------------------------------------------------------------- what the fixes give (not errors)

@@ -6,8 +6,8 @@ naming the file (and line), the key and the value, print no traceback and write 
 working folder, its planted ``runs/`` and user files byte for byte as before).
 
 Each case runs the command in a fresh folder (this checkout's code): most in this process,
-``combviz.cli.main(argv)`` with the folder as the working directory and the process's file
-descriptors 1 and 2 captured (what a subprocess's pipes would hold, C-level output included);
+``combviz.cli.main(argv)`` with the folder as the working directory and file descriptors 1
+and 2 captured (conftest's ``run_main``: what a child's pipes would hold, C output included);
 the cases marked ``subprocess`` as a real ``python -m combviz.cli`` child, the command's own
 entry point and exit status (a server that could block, a device file, a TOML error, a run).
 Validation fails before anything is simulated, so the whole table runs in well under a minute.
@@ -20,8 +20,6 @@ import os
 import subprocess
 import sys
 import textwrap
-import traceback
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -374,7 +372,7 @@ def _tree(root: Path) -> dict[str, str]:
     return out
 
 
-def _run(case: Case, tmp: Path, capfd) -> tuple[subprocess.CompletedProcess, dict, dict]:
+def _run(case: Case, tmp: Path, run_main) -> tuple[subprocess.CompletedProcess, dict, dict]:
     for name, text in case.files.items():
         (tmp / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp / name).write_text(textwrap.dedent(text))
@@ -392,42 +390,14 @@ def _run(case: Case, tmp: Path, capfd) -> tuple[subprocess.CompletedProcess, dic
         r = subprocess.run([sys.executable, "-m", "combviz.cli", *args], cwd=tmp, env=env,
                            capture_output=True, text=True, timeout=240)
     else:
-        r = _main_in_process(args, tmp, capfd)
+        r = run_main(args, tmp)
     return r, before, _tree(tmp)
 
 
-def _main_in_process(args: list[str], cwd: Path, capfd) -> subprocess.CompletedProcess:
-    """``combviz.cli.main(args)`` run in ``cwd`` in this process, as the command line would:
-    its exit status (argparse's SystemExit included), and everything written to file
-    descriptors 1 and 2 meanwhile (``capfd``: Python's and C's output). An exception escaping
-    main() is written out as the interpreter would (a "Traceback"), so the test sees it.
-    Warnings are shown, not raised (the suite's filterwarnings=error is not the command's)."""
-    from combviz.cli import main
-
-    capfd.readouterr()  # what came before is not the command's
-    old = Path.cwd()
-    os.chdir(cwd)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("default")
-            try:
-                rc = main(args)
-            except SystemExit as exc:
-                rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-            except Exception:  # noqa: BLE001 - a bare traceback is what the test refuses
-                traceback.print_exc()
-                rc = 1
-    finally:
-        os.chdir(old)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    out, err = capfd.readouterr()
-    return subprocess.CompletedProcess(["combviz", *args], rc, out, err)
-
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
-def test_hostile_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path, capfd):
-    r, before, after = _run(case, tmp_path, capfd)
+def test_hostile_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path, run_main):
+    r, before, after = _run(case, tmp_path, run_main)
     err = r.stderr
     assert "Traceback" not in err and "Traceback" not in r.stdout, err
     assert r.returncode == 2, (r.returncode, err, r.stdout)

@@ -2,12 +2,15 @@
 the input half): output paths, names from files that point elsewhere, folders combviz did not
 write, bind failures, worker counts, interrupts, kills and a full disk, across every command.
 
-Each table case runs ``combviz`` as a subprocess in a fresh workspace holding a user's
+Each table case runs ``combviz`` in a fresh workspace holding a user's
 ``precious/thesis.txt`` and a plain file ``afile``, and asserts the exit status, one line on
 stderr naming the key and the value, no traceback, and (for a refusal) that nothing at all was
 written or changed anywhere in the workspace or beside it; a case that succeeds may write only
 inside its output folder.  Every run is a 1 kg oscillator for 0.1 s (no contacts, no
-recording) or is refused before it starts.
+recording) or is refused before it starts.  The table's cases run ``combviz.cli.main(argv)`` in
+this process (conftest's ``run_main``: the workspace as working directory, file descriptors 1
+and 2 captured), except those of SUBPROCESS, which run ``python -m combviz.cli`` as a child: a
+server that binds (and could block) and a Dask client; the faults (signals, kills) are children.
 """
 
 from __future__ import annotations
@@ -285,6 +288,11 @@ CASES = [
 ]
 
 
+# the table's cases run as a child process (the rest in this process): a server binding its
+# address (one that could block would hang the test process), a client of a Dask scheduler
+SUBPROCESS = ("serve-", "sweep-bad-scheduler")
+
+
 def _one_line_of(err: str, *, argparse_style: bool) -> str:
     lines = [ln for ln in err.splitlines() if ln.strip()]
     if argparse_style:
@@ -294,7 +302,7 @@ def _one_line_of(err: str, *, argparse_style: bool) -> str:
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
-def test_campaign_case(case, tmp_path):
+def test_campaign_case(case, tmp_path, run_main):
     cid, argv, status, words, *rest = case
     allowed = rest[0] if rest else None
     ws = make_workspace(tmp_path)
@@ -302,7 +310,7 @@ def test_campaign_case(case, tmp_path):
     try:
         args = [a.format(ws=ws, repo=REPO, port=busy.getsockname()[1]) for a in argv]
         before = snapshot(tmp_path)
-        r = combviz(ws, *args)
+        r = combviz(ws, *args) if cid.startswith(SUBPROCESS) else run_main(args, ws)
     finally:
         busy.close()
     assert "Traceback" not in r.stderr + r.stdout, r.stderr[-3000:]

@@ -49,6 +49,23 @@ def number(x) -> float | None:
     return v if math.isfinite(v) else None
 
 
+def plain(x):
+    """``x`` in JSON's types, non-finite floats kept: dict keys as text, tuples as lists,
+    numpy arrays and scalars as lists and Python numbers, paths as text (for hashing and
+    storing; :func:`json_safe` then makes it strict JSON)."""
+    if isinstance(x, dict):
+        return {str(k): plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return plain(x.tolist())
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
 def json_safe(x, *, inf_as_text: bool = False):
     """``x`` with numpy scalars as Python numbers and NaN as None; infinities as None, or as
     "inf" / "-inf" with ``inf_as_text`` (study tables, where 'never' is a result)."""

@@ -40,6 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
+from combviz.fileio import plain
+
 VERSION = 1  # of the entry format
 KEEP = 500  # entries (about 0.1 MB each for the MS9E): the oldest beyond are removed
 KEEP_MEMORY = 32  # states kept in this process's memory (the JSON text, about 0.1 MB each)
@@ -93,24 +95,8 @@ def code_key() -> str:
     return h.hexdigest()
 
 
-def _plain(x):
-    """JSON's types for hashing and storing: numpy arrays and scalars as lists and numbers,
-    tuples as lists."""
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, Path):
-        return str(x)
-    return x
-
-
 def _dumps(x) -> str:
-    return json.dumps(_plain(x), sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return json.dumps(plain(x), sort_keys=True, separators=(",", ":"), allow_nan=True)
 
 
 def design_key(raw: dict, design_file: str) -> str:
@@ -142,10 +128,10 @@ def store(key: str, state: dict) -> None:
     """Write the entry atomically; a cache that cannot be written is skipped."""
     from combviz.fileio import atomic_write_text
 
-    plain = _plain(state)
+    state_plain = plain(state)
     text = json.dumps({"version": VERSION, "key": key,
-                       "state_sha256": hashlib.sha256(_dumps(plain).encode()).hexdigest(),
-                       "state": plain}, allow_nan=True)
+                       "state_sha256": hashlib.sha256(_dumps(state_plain).encode()).hexdigest(),
+                       "state": state_plain}, allow_nan=True)
     try:
         atomic_write_text(_path(key), text)
         entries = sorted(cache_dir().glob("*.json"), key=lambda p: p.stat().st_mtime)
@@ -179,7 +165,7 @@ def cached_install(raw: dict, *, design_file: str = "<design>", solve=None) -> d
 
 def _remember(key: str, state: dict) -> None:
     """Keep ``state`` (as JSON text, the form a disk hit returns) for this process."""
-    _MEMORY[key] = json.dumps(_plain(state), allow_nan=True)
+    _MEMORY[key] = json.dumps(plain(state), allow_nan=True)
     _MEMORY.move_to_end(key)
     while len(_MEMORY) > KEEP_MEMORY:
         _MEMORY.popitem(last=False)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from combviz.fileio import json_safe, plain
 from combviz.wear.geometry import Surface
 
 
@@ -112,7 +113,7 @@ def write_maps(result, path) -> Path:
             **{kk: vv for kk, vv in m.items() if kk not in ("u_m", "v_m", "depth_m")},
         }
     arrays["names"] = np.array(list(maps), dtype=str)
-    arrays["meta"] = np.array(json.dumps(_jsonable(meta)))
+    arrays["meta"] = np.array(json.dumps(json_safe(plain(meta))))
     with open(path, "wb") as fh:
         np.savez_compressed(fh, **arrays)
     return path
@@ -133,17 +134,3 @@ def read_maps(path) -> dict[str, dict]:
                 **info,
             }
     return out
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x

@@ -359,11 +359,9 @@ def cmd_compare(args) -> int:
 
     for name, s in ((sa.design.name, a), (sb.design.name, b)):
         # each side's own verdict and flags first (the MS9E-U's worn-through parts...)
+        # (the verdict line is the interval: no second headline, as in `run`)
         print("\n".join(f"  {name}: {ln}" if i == 0 else f"  {ln}"
                         for i, ln in enumerate(vd.report_lines(s))))
-        ih = s.get("inspection_interval_h")
-        print(f"  {name}: inspection interval (computed) "
-              f"{'-' if ih is None else f'{ih:,.0f} h'}, set by {s.get('interval_set_by')}")
     if block is not None:
         from combviz.studies.ensemble import compare_lines
 

@@ -267,6 +267,9 @@ def test_the_ms9eu_outputs_show_no_depth_beyond_a_part(tmp_path, capsys):
                                                                             ".csv")}
     texts["stdout"] = capsys.readouterr().out
     assert any("worn through at" in t for t in texts.values()), list(texts)
+    # stdout: each side's interval once, in its verdict line (no second headline)
+    assert texts["stdout"].count(": verdict: inspect at ") == 2, texts["stdout"]
+    assert "inspection interval (computed)" not in texts["stdout"], texts["stdout"]
     # the comparison's report carries the MS9E-U's own warning, named as B's (issue 22)
     validity = texts["report.md"].split("## Validity", 1)[1].split("\n## ", 1)[0]
     assert any("(B)**:" in ln and "worn through at" in ln for ln in validity.splitlines())

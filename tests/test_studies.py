@@ -296,6 +296,10 @@ def test_cans_cover_the_ring_with_gravity_turning(tmp_path, cluster, capsys):
     assert "Which cans wear most, and why" in (out / "cans.md").read_text()
     printed = capsys.readouterr().out
     assert "most hula wear at cans" in printed
+    # the cans whose figures do not stand are named beside the rankings (their verdict says so)
+    invalid = [int(r["position"]) for r in rows if "NOT VALID" in r["verdict"]]
+    assert rep["not_valid"] == invalid
+    assert (f"NOT VALID at cans {invalid}" in printed) == bool(invalid), printed
     assert "stops mm" in printed  # every component that can set the interval is printed
     # report.md / report.html (issue 22): every can's row is that can's (cans.csv), the
     # verdict line the can with the shortest interval, the ring figure embedded

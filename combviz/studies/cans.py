@@ -299,6 +299,8 @@ def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | 
         "by_floating_seal_hours": worst("floating_seal_life_h"),
         "by_liner_stop_hours": worst("liner_stop_life_h"),
         "by_interval": worst("inspection_interval_h"),
+        # the rankings hold every computed can; these cans' figures do not stand (their flags)
+        "not_valid": [r["position"] for r in ok if r.get("valid") is False],
         "cans_table": rows,
     }
     write_json(report, out / "cans.json")

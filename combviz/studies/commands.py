@@ -114,6 +114,10 @@ def cmd_cans(args) -> int:
           f"{rep['by_floating_seal_hours'][:3]}, most nozzle wear at cans "
           f"{rep['by_nozzle_hours'][:3]}, shortest computed interval at cans "
           f"{rep['by_interval'][:3]}")
+    if rep.get("not_valid"):  # ranked above with the rest: say which figures do not stand
+        print(f"  NOT VALID at cans {rep['not_valid']} ({len(rep['not_valid'])} of "
+              f"{rep['computed']}): their figures do not stand, see each can's verdict; a ranking "
+              "among them is not a finding")
     print(f"  wrote {out}/cans.csv, cans.parquet, cans.json, cans.md (why), can_ring.png, "
           "report.md, report.html")
     return _interrupted(rep)

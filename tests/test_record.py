@@ -377,13 +377,19 @@ def _rerun_cli():
     return [sys.executable, "-m", "rerun"]
 
 
-def _verify(path):
+def _rrd(command: str, path) -> str:
+    """`rerun rrd COMMAND PATH`'s stdout (skipped without the rerun CLI; a non-zero exit fails)."""
     cli = _rerun_cli()
     if cli is None:
         pytest.skip("the rerun CLI (shipped with rerun-sdk: python -m rerun) is not available")
-    r = subprocess.run([*cli, "rrd", "verify", str(path)], capture_output=True, text=True,
+    r = subprocess.run([*cli, "rrd", command, str(path)], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 0, r.stderr[-2000:]
+    return r.stdout
+
+
+def _verify(path):
+    _rrd("verify", path)
 
 
 def test_interrupted_run_leaves_a_valid_recording(tmp_path):
@@ -620,13 +626,7 @@ BLUEPRINT_ENTITIES = ("/container/", "/view/", "/viewport", "/time_panel", "/blu
 
 def chunk_order(path) -> list[str]:
     """The entity of every chunk in the file, in the file's order (`rerun rrd print`)."""
-    cli = _rerun_cli()
-    if cli is None:
-        pytest.skip("the rerun CLI (shipped with rerun-sdk: python -m rerun) is not available")
-    r = subprocess.run([*cli, "rrd", "print", str(path)], capture_output=True, text=True,
-                       timeout=60)
-    assert r.returncode == 0, r.stderr[-2000:]
-    return [ln.split(" - ")[1].strip() for ln in r.stdout.splitlines()
+    return [ln.split(" - ")[1].strip() for ln in _rrd("print", path).splitlines()
             if ln.startswith("Chunk(") and " - " in ln]
 
 

@@ -221,8 +221,13 @@ def test_service_hours_and_the_computed_inspection_interval_are_named_apart(run)
     from combviz.viewer import results as rs
 
     report = (run.out / "report.md").read_text()
-    assert "**Inspection interval (computed): 6," in report or \
-        "**Inspection interval (computed):" in report
+    assert "Inspection interval (computed): 6," in report
+    # said once as a headline: the verdict line, not a second bold interval paragraph
+    assert report.count("**Verdict: inspect at 6,") == 1
+    assert "**Inspection interval" not in report
+    said = re.findall(r"\*\*Verdict: inspect at ([\d,]+) h", report)
+    plain = re.findall(r"Inspection interval \(computed\): ([\d,]+) h", report)
+    assert said == plain and len(said) == 1
     assert "service hours" in report and "service period" not in report
     sh = run.summary["settings"]["service_hours"]
     assert f"**service hours** ({ut.fmt_hours(sh)}" in report

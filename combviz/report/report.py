@@ -84,11 +84,12 @@ def _headline(summary: dict) -> list[str]:
     set_by = summary.get("interval_set_by")
     service = number((summary.get("settings") or {}).get("service_hours"))
     if interval is None:
-        line = ("**Inspection interval (computed): not determined** — no component with a wear "
+        line = ("Inspection interval (computed): not determined — no component with a wear "
                 "limit reaches it in the results.")
     else:
-        line = (f"**Inspection interval (computed): {fmt_hours(interval)}**, set by "
-                f"**{set_by or DASH}**.")
+        # plain text: the verdict line above is the one headline that says the interval
+        line = (f"Inspection interval (computed): {fmt_hours(interval)}, set by "
+                f"{set_by or DASH}.")
         if service is not None:
             if interval < service:
                 line += (f" That is less than the **service hours** ({fmt_hours(service)}, the "

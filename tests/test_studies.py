@@ -5,7 +5,6 @@ study files.  Every run is the calibrated MS9E shortened to 0.12 s."""
 import json
 import math
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -36,8 +35,9 @@ def _free_port() -> int:
 
 
 def _dask_cmd() -> list[str]:
-    exe = shutil.which("dask") or str(Path(sys.executable).parent / "dask")
-    return [exe] if Path(exe).exists() else [sys.executable, "-m", "dask"]
+    # the tests' own interpreter: a `dask` found on PATH may belong to another Python, whose
+    # workers import another combviz (or none) and compute nothing
+    return [sys.executable, "-m", "dask"]
 
 
 class Cluster:

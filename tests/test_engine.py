@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from combviz.engine import kernel as K
 from combviz.engine.sim import Simulation, simulate
 from combviz.errors import InputError, SimulationError
 from combviz.laws import friction, normal, registry
@@ -230,3 +231,32 @@ def test_a_window_of_one_cycle_cannot_say_it_is_steady(design_raw):
     st = simulate(_short(raw, duration_s=3 * period_s, steady_window_s=1.5 * period_s)).steady()
     assert st["steady"] is False and st["cycles_in_window"] == 1
     assert "fewer than 2 complete cycles" in st["note"]
+
+
+def test_the_lean_broadphase_steps_as_pybullets_default_world(monkeypatch):
+    """engine.world builds PyBullet's world with the simple broadphase and no collision pairs
+    (its bodies' collision objects are empty: combviz computes every contact).  The MS9E's
+    installed state and 0.03 s of its run are the same, bit for bit, as in PyBullet's default
+    world (the tree broadphase, pairs allowed: the world every run used before)."""
+    from combviz.engine import world as W
+    from combviz.spec.load import load_session
+
+    assert W.RESET_FLAGS and W.NO_COLLISION_PAIRS
+    d = load_session("sessions/ms9e_baseline.toml").design
+    run = d.run.model_copy(update={"duration_s": 0.03, "ramp_s": 0.01, "steady_window_s": 0.01,
+                                   "stop_when_steady": False})
+    monkeypatch.setenv("COMBVIZ_NO_CACHE", "1")  # the installed state solved in each world
+    got = []
+    for flags, no_pairs in ((0, False), (W.RESET_FLAGS, True)):
+        monkeypatch.setattr(W, "RESET_FLAGS", flags)
+        monkeypatch.setattr(W, "NO_COLLISION_PAIRS", no_pairs)
+        sim = Simulation(d)
+        try:
+            start = sim.bs.copy()
+            r = sim.run(run)
+        finally:
+            sim.close()
+        got.append((start, r.bodies, r.contacts, r.accel_m_s2, r.acc, r.cycles))
+    assert np.abs(got[0][2][:, :, K.CO_FN]).max() > 100  # a loaded assembly
+    for a, b in zip(*got):
+        assert np.array_equal(a, b)

@@ -208,9 +208,23 @@ def build_world(design: Design, *, dt_s: float, design_file: str | Path = "<desi
         raise
 
 
+# PyBullet's world, read when a world is built (module constants, so a measurement can build
+# PyBullet's defaults: RESET_FLAGS = 0, NO_COLLISION_PAIRS = False; tests/test_engine.py holds
+# the two to the same states, bit for bit).  combviz computes every contact itself, yet each
+# body carries an empty collision object that PyBullet moves in its broadphase every step:
+# the simple broadphase (a list, no tree to re-insert into) and no collision pairs took
+# PyBullet's step of the MS9E from 9.4 to 7.5 us of CPU (docs/speed.md).
+RESET_FLAGS = pb.RESET_USE_SIMPLE_BROADPHASE
+NO_COLLISION_PAIRS = True
+ENGINE_PARAMETERS: dict = {}  # extra setPhysicsEngineParameter settings (measurements only)
+
+
 def _build(design: Design, dt_s: float, c: bullet_client.BulletClient, dfile: str) -> World:
+    if RESET_FLAGS:
+        c.resetSimulation(flags=RESET_FLAGS)
     c.setGravity(*design.gravity.vector_m_s2)
-    c.setPhysicsEngineParameter(fixedTimeStep=dt_s, numSubSteps=0, deterministicOverlappingPairs=1)
+    c.setPhysicsEngineParameter(fixedTimeStep=dt_s, numSubSteps=0, deterministicOverlappingPairs=1,
+                                **ENGINE_PARAMETERS)
 
     names = list(design.bodies)
     infos: dict[str, BodyInfo] = {}
@@ -322,6 +336,11 @@ def _build(design: Design, dt_s: float, c: bullet_client.BulletClient, dfile: st
             # PyBullet's default motor off: break-away friction is combviz's (engine.kernel
             # friction_solve, a stick solve with a position anchor), applied as a joint torque
             c.setJointMotorControl2(mb, li, pb.VELOCITY_CONTROL, targetVelocity=0, force=0.0)
+    # the bodies' empty collision objects (no shape was given) pair with nothing
+    if NO_COLLISION_PAIRS:
+        for mb in dict.fromkeys(i.mb for i in infos.values()):
+            for li in range(-1, c.getNumJoints(mb)):
+                c.setCollisionFilterGroupMask(mb, li, 0, 0)
     # switch off PyBullet's own damping and limits on everything that moves
     for info in infos.values():
         c.changeDynamics(info.mb, info.link, linearDamping=0.0, angularDamping=0.0,

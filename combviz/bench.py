@@ -12,7 +12,9 @@ design name), one core, at dt = 5e-5 s, as a run steps it, with the breakdown:
 - ``pybullet_step_us``: PyBullet's own step (integration of the bodies and joints);
 
 each timed alone in a compiled loop over PyBullet's C API, the path a run takes (see
-``combviz.engine.capi``).  ``step_us`` is the whole loop (what a run pays per step, samples
+``combviz.engine.capi``), every step inside the steady window (``steady_window``: the kernel
+adds each step to the window's sums, as a run that stops when steady does from its ramp's
+end).  ``step_us`` is the whole loop (what a run pays per step, samples
 stored 20 times a 175 Hz cycle); ``python_step_us`` the same step through pybullet's Python
 API (the fallback path); ``bare_step_us`` a loop that only reads, applies zero forces and
 steps (the floor PyBullet and its API set).  Each figure is the median over 5 blocks.
@@ -41,6 +43,7 @@ DT_S = 5e-5
 DEFAULT_DESIGN = "sessions/ms9e_baseline.toml"
 TARGET_STEP_US = 17.0  # 3x real time at dt = 5e-5 s
 DEFAULT_REPEAT = 5  # "a quiet median of 5" (issue 23)
+SPAN_S = 4.0  # the steady window's length: longer than the bench's simulated time (about 1.5 s)
 # the figures of one repeat that are medians over the repeats (the rest are facts of the model)
 TIMED = ("step_us", "python_step_us", "bare_python_step_us", "read_us", "kernel_us",
          "joints_us", "apply_us", "pybullet_step_us", "parts_sum_us")
@@ -118,14 +121,17 @@ def summarize(runs: list[dict]) -> dict:
 def run_bench(*, steps: int = 20000, design: str = DEFAULT_DESIGN,
               repeat: int = DEFAULT_REPEAT) -> dict:
     d, label, dfile = _load(design)
-    run = d.run.model_copy(update={"dt_s": DT_S, "duration_s": 1e3, "ramp_s": 0.0,
-                                   "stop_when_steady": False, "steady_window_s": None})
+    # every step inside the steady window, as in a run that stops when steady (the MS9E's: its
+    # window starts at the ramp's end), so the kernel adds to the window's sums as a run does
+    run = d.run.model_copy(update={"dt_s": DT_S, "duration_s": SPAN_S, "ramp_s": 0.0,
+                                   "stop_when_steady": False, "steady_window_s": SPAN_S})
     every = max(1, int(round(1.0 / (3500.0 * DT_S))))  # 20 samples per 175 Hz cycle
     sim = Simulation(d, dt_s=DT_S, design_file=dfile)
     out: dict = {"design": label, "contacts": int(sim.co.shape[0]), "bodies": sim.nb - 1,
                  "joint_dofs": len(sim.world.joint_dofs),
                  "joint_torques": int(sum(hi - lo for _, _, lo, hi in sim._joint_torques)),
                  "dt_s": DT_S, "steps": steps, "c_api": sim._c is not None,
+                 "steady_window": True,
                  "c_api_reason": sim.capi_reason}
     try:
         sim.configure(run)
@@ -178,10 +184,9 @@ def run_bench(*, steps: int = 20000, design: str = DEFAULT_DESIGN,
 
 
 def _kernel_state(sim) -> tuple:
-    """The arrays a step updates in place (not the window sums: the bench never reaches its
-    window, and its per-cycle array is mostly untouched zero pages)."""
+    """The arrays a step updates in place, the window's sums included."""
     return (sim.bs, sim.rot, sim.cs, sim.co, sim.aprev, sim.aout, sim.wrench, sim.lv,
-            sim.status, sim.jd, sim.cw, sim.xw, sim.sc)
+            sim.status, sim.jd, sim.cw, sim.xw, sim.sc, sim.acc, sim.cyc)
 
 
 def _measure(sim, steps: int, run_python, run_compiled) -> dict:

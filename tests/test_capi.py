@@ -167,3 +167,58 @@ def test_run_that_never_settles_says_so():
     assert not r.stop["stopped"] and r.t_end_s == pytest.approx(0.2)
     assert len(r.stop["changes"]) >= 2 and min(r.stop["changes"]) > 1e-9
     assert r.window_start_s > run.ramp_s  # the last half of the complete cycles
+
+
+def _steps_from(sim, sid, keep, n, every=10):
+    """n steps of the compiled run loop from the saved state: (states, samples)."""
+    sim.world.client.restoreState(stateId=sid)
+    for a, k in keep:
+        a[:] = k
+    ns = n // every + 2
+    out = (np.zeros(ns), np.zeros((ns, sim.nb, 13)), np.zeros((ns,) + sim.co.shape),
+           np.zeros((ns, len(sim.aout))), np.zeros((ns, len(sim.lv))))
+    done, k = capi.run_steps(*sim._c_args(0, n, every, 0, False, 0, out))
+    assert done == n and k > 10
+    return [sim.bs.copy(), sim.co.copy(), sim.jd.copy(), sim.wrench.copy()], out
+
+
+def test_batched_wrenches_step_as_one_command_per_entry():
+    """apply_wrenches sends every body's force and torque in one command (each entry's vector
+    and position written again where PyBullet's server reads it).  From the same state, 400
+    steps of the MS9E give the same states and samples, bit for bit, as one command per entry
+    (the path before, and pybullet's Python API)."""
+    d = load_session("sessions/ms9e_baseline.toml").design
+    sim = Simulation(d)
+    try:
+        assert sim._c is not None, sim.capi_reason
+        fn = sim._c[0]
+        layout = int(fn[capi.F_OFF_VECTORS]), int(fn[capi.F_OFF_POSITIONS])
+        assert layout[0] > 0 and layout[1] > layout[0], "batching is off on this pybullet"
+        sid = sim.world.client.saveState()
+        keep = [(a, a.copy()) for a in (sim.bs, sim.rot, sim.cs, sim.co, sim.aprev, sim.aout,
+                                        sim.wrench, sim.lv, sim.status, sim.jd, sim.cw, sim.xw,
+                                        sim.sc, sim.acc, sim.cyc)]
+        step0 = sim.step_index
+        batched = _steps_from(sim, sid, keep, 400)
+        sim.step_index = step0
+        try:
+            fn[capi.F_OFF_VECTORS] = fn[capi.F_OFF_POSITIONS] = 0
+            single = _steps_from(sim, sid, keep, 400)
+        finally:
+            fn[capi.F_OFF_VECTORS], fn[capi.F_OFF_POSITIONS] = layout
+    finally:
+        sim.close()
+    assert np.abs(batched[0][3]).max() > 10.0  # real forces were applied
+    for a, b in zip(batched[0] + list(batched[1]), single[0] + list(single[1])):
+        assert np.array_equal(a, b)
+
+
+def test_batched_force_layout_is_checked_by_a_round_trip():
+    """The round trip that switches batching on refuses a layout one double off."""
+    assert capi.functions() is not None
+    d = load_session("sessions/ms9e_baseline.toml").design
+    Simulation(d).close()  # finds the layout
+    of, op = capi._STATE["layout"]
+    assert capi._check_batched((of, op))
+    assert not capi._check_batched((of + 8, op))
+    assert not capi._check_batched((of, op + 8))

@@ -40,6 +40,10 @@ from combviz.laws._jit import KERNEL_JIT as JIT
 # function table indices (F_*)
 (F_REQ_STATE, F_COMP_VEL, F_COMP_FK, F_SUBMIT, F_ACTUAL_STATE, F_LINK_STATE, F_STEP_INIT,
  F_FORCE_INIT, F_FORCE, F_TORQUE, F_JOINT_INIT, F_JOINT_TORQUE, F_MEMCPY) = range(13)
+# two more entries of the table, not addresses: where an apply-force command keeps entry 0's
+# vector and position (bytes from the command's start; 0: unknown, one command per entry)
+F_OFF_VECTORS, F_OFF_POSITIONS = 13, 14
+BATCH_BODIES = 200  # bodies per apply-force command (PyBullet 3.2.x holds 512 entries)
 _NAMES = (
     "b3RequestActualStateCommandInit", "b3RequestActualStateCommandComputeLinkVelocity",
     "b3RequestActualStateCommandComputeForwardKinematics", "b3SubmitClientCommandAndWaitStatus",
@@ -140,6 +144,7 @@ def _discover() -> dict:
         addrs.append(ctypes.cast(getattr(lib, n), ctypes.c_void_p).value)
     libc = ctypes.CDLL(None)
     addrs.append(ctypes.cast(libc.memcpy, ctypes.c_void_p).value)
+    addrs += [0, 0]  # F_OFF_VECTORS, F_OFF_POSITIONS: set by _force_layout on a client
     syms = _elf_symbols(path, (b"sPhysicsClients1", b"b3ConnectPhysicsDirect"))
     if b"sPhysicsClients1" not in syms or b"b3ConnectPhysicsDirect" not in syms:
         raise OSError("the client table sPhysicsClients1 is not in the module's symbol table")
@@ -171,6 +176,89 @@ def client_handle(cid: int) -> int:
     if functions() is None or not 0 <= cid < 1024:
         return 0
     return ctypes.c_uint64.from_address(_STATE["clients"] + 8 * cid).value
+
+
+def _force_fns():
+    lib = _STATE["lib"]
+    u64, i32 = ctypes.c_uint64, ctypes.c_int
+    init = lib.b3ApplyExternalForceCommandInit
+    init.restype, init.argtypes = u64, [u64]
+    force = lib.b3ApplyExternalForce
+    force.restype, force.argtypes = None, [u64, i32, i32, u64, u64, i32]
+    torque = lib.b3ApplyExternalTorque
+    torque.restype, torque.argtypes = None, [u64, i32, i32, u64, i32]
+    return init, force, torque
+
+
+def _force_layout(h: int) -> tuple[int, int]:
+    """(offset of entry 0's vector, offset of its position) in an apply-force command of client
+    ``h``, found by writing marked values through the API and looking for them (the command is
+    not submitted); (0, 0) when they are not where one entry of three doubles puts them."""
+    init, force, torque = _force_fns()
+    f = np.array([1.0 + 2.0 ** -40, -3.0 - 2.0 ** -38, 5.0 + 2.0 ** -37]) * 1e-123
+    p = f * 7.0
+    t = f * 11.0
+    cmd = init(h)
+    if not cmd:
+        return 0, 0
+    force(cmd, -1, -1, f.ctypes.data, p.ctypes.data, EF_WORLD_FRAME)
+    torque(cmd, -1, -1, t.ctypes.data, EF_WORLD_FRAME)
+    mem = ctypes.string_at(cmd, 20000)  # the command holds 3 x 512 doubles of each (28 kB)
+    # entry 1 (the torque) is written one double after entry 0 (PyBullet 3.2.x) or three
+    of = mem.find(f[:1].tobytes() + t.tobytes())
+    if of < 0:
+        of = mem.find(f.tobytes() + t.tobytes())
+    op = mem.find(p.tobytes())
+    if of <= 0 or op <= 0 or of % 8 or op % 8 or mem.count(p.tobytes()) != 1:
+        return 0, 0
+    return of, op
+
+
+def batch_forces(h: int) -> bool:
+    """Let apply_wrenches send all bodies' forces and torques in one command (it writes each
+    entry's vector and position where the server reads them, see apply_wrenches), after a round
+    trip on a scratch client: a force and a torque sent that way move a free body as one command
+    each does.  False (one command per entry) when anything is not as expected."""
+    fn = functions()
+    if fn is None:
+        return False
+    if fn[F_OFF_VECTORS] == 0 and "layout" not in _STATE:
+        _STATE["layout"] = _force_layout(h)
+        if _STATE["layout"][0] and _check_batched(_STATE["layout"]):
+            fn[F_OFF_VECTORS], fn[F_OFF_POSITIONS] = _STATE["layout"]
+    return bool(fn[F_OFF_VECTORS])
+
+
+def _check_batched(layout) -> bool:
+    import pybullet as pb
+
+    cid = pb.connect(pb.DIRECT)
+    try:
+        h = client_handle(cid)
+        pb.setGravity(0, 0, 0, physicsClientId=cid)
+        pb.setPhysicsEngineParameter(fixedTimeStep=1e-3, numSubSteps=0, physicsClientId=cid)
+        got = []
+        for k in range(2):
+            b = pb.createMultiBody(baseMass=2.0, basePosition=[0.3, -0.2, 0.1],
+                                   physicsClientId=cid)
+            pb.changeDynamics(b, -1, localInertiaDiagonal=[0.1, 0.2, 0.4], linearDamping=0,
+                              angularDamping=0, physicsClientId=cid)
+        plan = np.array([[0, -1, 1], [1, -1, 2]], dtype=np.int64)
+        w = np.array([[0.0] * 6, [1.0, 2.0, 3.0, 0.1, 0.2, 0.3], [-4.0, 5.0, -6.0, 0.7, -0.8, 0.9]])
+        bs = np.zeros((3, 13))
+        for uid in (0, 1):
+            pos, _ = pb.getBasePositionAndOrientation(uid, physicsClientId=cid)
+            bs[uid + 1, :3] = pos
+        fn = functions().copy()
+        fn[F_OFF_VECTORS], fn[F_OFF_POSITIONS] = layout
+        apply_wrenches(fn, np.uint64(h), plan, w, bs)
+        pb.stepSimulation(physicsClientId=cid)
+        for uid in (0, 1):
+            v, om = pb.getBaseVelocity(uid, physicsClientId=cid)
+            got.append(np.r_[np.array(v) * 2.0, np.array(om) * [0.1, 0.2, 0.4]] / 1e-3)
+        return bool(np.allclose(np.array(got), w[1:], rtol=1e-9, atol=1e-12))
+    finally:
+        pb.disconnect(cid)
 
 
 # ----------------------------------------------------------------------------- compiled I/O
@@ -247,15 +335,49 @@ def read_all(fn, h, plan, ls, ptrs, bs, juid, jbuf, jd):
 
 @numba.njit(**JIT)
 def apply_wrenches(fn, h, plan, w, bs):
-    """One force at the COM and one torque per body (world frame), one command each.
+    """One force at the COM and one torque per body (world frame): all in one command when the
+    command's layout is known (``batch_forces``), else one command each.
 
-    One command cannot carry several: b3ApplyExternalForce/Torque store entry i of a command
-    at element i of its force array while the server reads element 3 i (PyBullet 3.2.x), so a
-    second entry overwrites the first one's y and z (measured: a force (1, 2, 3) and a torque
-    (0.1, 0.2, 0.3) in one command arrive as (1, 0.1, 0.2) and (0.3, 0, 0)).  pybullet's own
-    Python wrappers send one entry per command, which is what this does, in C."""
+    b3ApplyExternalForce/Torque store entry i of a command at element i of its vector and
+    position arrays while the server reads element 3 i (PyBullet 3.2.x), so a second entry
+    overwrites the first one's y and z (measured: a force (1, 2, 3) and a torque (0.1, 0.2,
+    0.3) in one command arrive as (1, 0.1, 0.2) and (0.3, 0, 0)).  pybullet's own Python
+    wrappers send one entry per command.  Here the entries are added through the API (body,
+    link, flags and count), then every entry's vector and position is written again where the
+    server reads it (element 3 i), and the command is submitted once: 1 submit a step instead
+    of 2 per body.  The server adds the same vectors in the same order (a body's force, the zero
+    torque of a force at its COM, its torque), so the states are bit-identical
+    (``tests/test_capi.py``)."""
     w_addr = w.ctypes.data
     bs_addr = bs.ctypes.data
+    off_v = fn[F_OFF_VECTORS]
+    if off_v != 0:
+        off_p = fn[F_OFF_POSITIONS]
+        n = plan.shape[0]
+        lo = 0
+        while lo < n:
+            hi = min(n, lo + BATCH_BODIES)
+            cmd = ccall_u64(fn[F_FORCE_INIT], (h,))
+            for r in range(lo, hi):
+                slot = plan[r, 2]
+                wa = w_addr + np.uint64(slot * 6 * 8)
+                pa = bs_addr + np.uint64(slot * 13 * 8)
+                ccall_void(fn[F_FORCE], (cmd, np.int32(plan[r, 0]), np.int32(plan[r, 1]), wa, pa,
+                                         np.int32(EF_WORLD_FRAME)))
+                ccall_void(fn[F_TORQUE], (cmd, np.int32(plan[r, 0]), np.int32(plan[r, 1]),
+                                          wa + np.uint64(24), np.int32(EF_WORLD_FRAME)))
+            for r in range(lo, hi):
+                slot = plan[r, 2]
+                wa = w_addr + np.uint64(slot * 6 * 8)
+                e = np.uint64(2 * (r - lo) * 24)  # entry 2 (r - lo): the force; +1 the torque
+                ccall_u64(fn[F_MEMCPY], (cmd + off_v + e, wa, np.uint64(24)))
+                ccall_u64(fn[F_MEMCPY], (cmd + off_v + e + np.uint64(24), wa + np.uint64(24),
+                                         np.uint64(24)))
+                ccall_u64(fn[F_MEMCPY], (cmd + off_p + e, bs_addr + np.uint64(slot * 13 * 8),
+                                         np.uint64(24)))
+            ccall_u64(fn[F_SUBMIT], (h, cmd))
+            lo = hi
+        return
     for r in range(plan.shape[0]):
         uid = np.int32(plan[r, 0])
         link = np.int32(plan[r, 1])

@@ -594,17 +594,11 @@ def accumulate(co, acc, cyc, icyc):
 
 @numba.njit(inline="always", **JIT)
 def _accumulate_vals(acc, cyc, icyc, i, fn, v, s, pw, d):
-    acc[i, AC_FN] += fn
-    acc[i, AC_V] += v
-    acc[i, AC_S] += s
-    acc[i, AC_FNV] += fn * v
-    acc[i, AC_FNS] += fn * s
-    acc[i, AC_POW] += pw
-    acc[i, AC_DELTA] += d
-    acc[i, AC_N] += 1.0
+    """The window's sums of contact i: into its cycle's row of ``cyc`` (a run that stops when
+    steady keeps its last cycles), or into ``acc`` past the last cycle.  The window's sums are
+    ``acc + cyc.sum(0)`` (``Simulation.window_sums``): each step adds once, not twice."""
     slid = 1.0 if (s > 0.0 and fn > 0.0) else 0.0  # an open contact neither sticks nor slips
-    acc[i, AC_SLIP] += slid
-    if icyc >= 0:  # the same sums per cycle (a run that stops when steady keeps its last cycles)
+    if icyc >= 0:
         cyc[icyc, i, AC_FN] += fn
         cyc[icyc, i, AC_V] += v
         cyc[icyc, i, AC_S] += s
@@ -614,6 +608,16 @@ def _accumulate_vals(acc, cyc, icyc, i, fn, v, s, pw, d):
         cyc[icyc, i, AC_DELTA] += d
         cyc[icyc, i, AC_N] += 1.0
         cyc[icyc, i, AC_SLIP] += slid
+    else:
+        acc[i, AC_FN] += fn
+        acc[i, AC_V] += v
+        acc[i, AC_S] += s
+        acc[i, AC_FNV] += fn * v
+        acc[i, AC_FNS] += fn * s
+        acc[i, AC_POW] += pw
+        acc[i, AC_DELTA] += d
+        acc[i, AC_N] += 1.0
+        acc[i, AC_SLIP] += slid
 
 
 @numba.njit(inline="always", **JIT)

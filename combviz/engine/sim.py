@@ -287,6 +287,7 @@ class Simulation:
         if not h:
             self.capi_reason = "no C handle for this PyBullet client"
             return
+        capi.batch_forces(h)  # every body's force and torque in one command, where it can
         slot_of = {(mb, link): slot for mb, link, slot in self._apply}
         rows = []
         for mb in self._free:
@@ -887,7 +888,7 @@ class Simulation:
         except KeyboardInterrupt:
             interrupted = True
             k = self._samples_done
-        acc, cycles = self.acc.copy(), self.cyc.copy()
+        acc, cycles = self.window_sums(), self.cyc.copy()
         if run.stop_when_steady:
             stop, t_win, acc, cycles = self._stop_window(run, t_win, cycle)
         self.sc[9] = 1.0
@@ -906,6 +907,11 @@ class Simulation:
             wall_s=wall, interrupted=interrupted, stability=list(self.world.stability),
             stop=stop, contact_params=self.world.arrays["cp"].copy(),
         )
+
+    def window_sums(self) -> np.ndarray:
+        """The steady window's sums per contact (columns AC_*): the kernel adds each step to its
+        cycle's row of ``cyc`` only (``acc`` holds the steps past the last cycle)."""
+        return self.acc + self.cyc.sum(axis=0)
 
     def _stop_window(self, run: Run, t_win: float, cycle: float):
         """(stop report, window start, window sums, window cycles) of a run that stops when
@@ -926,7 +932,7 @@ class Simulation:
                   "t_s": self.t, "block_cycles": blocks, "tolerance": run.stop_tolerance,
                   "changes": st.get("changes", []), "max_duration_s": run.duration_s,
                   "window_cycles": int(sel.shape[0])}
-        acc = sel.sum(axis=0) if sel.shape[0] else self.acc.copy()
+        acc = sel.sum(axis=0) if sel.shape[0] else self.window_sums()
         return report, t_win + first * cycle, acc, sel.copy()
 
 

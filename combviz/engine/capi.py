@@ -19,6 +19,11 @@ Function addresses are passed to the compiled code as integers and called throug
 ``ccall_*`` intrinsics, so the compiled loop caches on disk like the rest of the kernel
 (numba refuses to cache code that embeds ctypes function pointers).
 
+A command is submitted with ``b3SubmitClientCommand`` and its status taken with
+``b3ProcessServerStatus`` (what ``b3SubmitClientCommandAndWaitStatus`` does, without its
+timeout clock): a World's client is DIRECT, so the command has run when the submit returns.
+All bodies' forces and torques go in one command (``apply_wrenches``, ``batch_forces``).
+
 Set ``COMBVIZ_PYBULLET_CAPI=0`` to force the Python path.
 """
 
@@ -43,6 +48,10 @@ from combviz.laws._jit import KERNEL_JIT as JIT
 # two more entries of the table, not addresses: where an apply-force command keeps entry 0's
 # vector and position (bytes from the command's start; 0: unknown, one command per entry)
 F_OFF_VECTORS, F_OFF_POSITIONS = 13, 14
+# b3SubmitClientCommand and b3ProcessServerStatus: what b3SubmitClientCommandAndWaitStatus
+# calls, without its clock (3 gettimeofday a command): a DIRECT client (every World's) has
+# processed the command and holds its status when the submit returns
+F_SUBMIT_ONLY, F_PROCESS_STATUS = 15, 16
 BATCH_BODIES = 200  # bodies per apply-force command (PyBullet 3.2.x holds 512 entries)
 _NAMES = (
     "b3RequestActualStateCommandInit", "b3RequestActualStateCommandComputeLinkVelocity",
@@ -145,6 +154,8 @@ def _discover() -> dict:
     libc = ctypes.CDLL(None)
     addrs.append(ctypes.cast(libc.memcpy, ctypes.c_void_p).value)
     addrs += [0, 0]  # F_OFF_VECTORS, F_OFF_POSITIONS: set by _force_layout on a client
+    for n in ("b3SubmitClientCommand", "b3ProcessServerStatus"):
+        addrs.append(ctypes.cast(getattr(lib, n), ctypes.c_void_p).value)
     syms = _elf_symbols(path, (b"sPhysicsClients1", b"b3ConnectPhysicsDirect"))
     if b"sPhysicsClients1" not in syms or b"b3ConnectPhysicsDirect" not in syms:
         raise OSError("the client table sPhysicsClients1 is not in the module's symbol table")
@@ -263,6 +274,13 @@ def _check_batched(layout) -> bool:
 
 # ----------------------------------------------------------------------------- compiled I/O
 @numba.njit(inline="always", **JIT)
+def _submit(fn, h, cmd):
+    """Submit a command of the DIRECT client h and return its status handle."""
+    ccall_i32(fn[F_SUBMIT_ONLY], (h, cmd))
+    return ccall_u64(fn[F_PROCESS_STATUS], (h,))
+
+
+@numba.njit(inline="always", **JIT)
 def _joints_from(fn, status, uid, juid, jbuf, ptrs, jd):
     """jd[:, JD_Q], jd[:, JD_QD] of uid's joint DOFs, from the actual-state status of uid."""
     p_addr = ptrs.ctypes.data
@@ -302,7 +320,7 @@ def read_all(fn, h, plan, ls, ptrs, bs, juid, jbuf, jd):
             if plan[r, 4] == 1:
                 ccall_i32(fn[F_COMP_VEL], (cmd, np.int32(1)))
                 ccall_i32(fn[F_COMP_FK], (cmd, np.int32(1)))
-            status = ccall_u64(fn[F_SUBMIT], (h, cmd))
+            status = _submit(fn, h, cmd)
             _joints_from(fn, status, uid, juid, jbuf, ptrs, jd)
         dst = bs_addr + np.uint64(slot * 13 * 8)
         if link < 0:
@@ -330,7 +348,7 @@ def read_all(fn, h, plan, ls, ptrs, bs, juid, jbuf, jd):
                 break
         if not read:
             cmd = ccall_u64(fn[F_REQ_STATE], (h, np.int32(uid)))
-            _joints_from(fn, ccall_u64(fn[F_SUBMIT], (h, cmd)), uid, juid, jbuf, ptrs, jd)
+            _joints_from(fn, _submit(fn, h, cmd), uid, juid, jbuf, ptrs, jd)
 
 
 @numba.njit(**JIT)
@@ -375,7 +393,7 @@ def apply_wrenches(fn, h, plan, w, bs):
                                          np.uint64(24)))
                 ccall_u64(fn[F_MEMCPY], (cmd + off_p + e, bs_addr + np.uint64(slot * 13 * 8),
                                          np.uint64(24)))
-            ccall_u64(fn[F_SUBMIT], (h, cmd))
+            _submit(fn, h, cmd)
             lo = hi
         return
     for r in range(plan.shape[0]):
@@ -386,10 +404,10 @@ def apply_wrenches(fn, h, plan, w, bs):
         cmd = ccall_u64(fn[F_FORCE_INIT], (h,))
         ccall_void(fn[F_FORCE], (cmd, uid, link, wa, bs_addr + np.uint64(slot * 13 * 8),
                                  np.int32(EF_WORLD_FRAME)))
-        ccall_u64(fn[F_SUBMIT], (h, cmd))
+        _submit(fn, h, cmd)
         cmd = ccall_u64(fn[F_FORCE_INIT], (h,))
         ccall_void(fn[F_TORQUE], (cmd, uid, link, wa + np.uint64(24), np.int32(EF_WORLD_FRAME)))
-        ccall_u64(fn[F_SUBMIT], (h, cmd))
+        _submit(fn, h, cmd)
 
 
 @numba.njit(**JIT)
@@ -407,12 +425,12 @@ def apply_joint_torques(fn, h, juid, jd):
                 ccall_i32(fn[F_JOINT_TORQUE], (cmd, np.int32(juid[r, 2]), jd[r, JD_TAU]))
             r += 1
         if cmd != 0:
-            ccall_u64(fn[F_SUBMIT], (h, cmd))
+            _submit(fn, h, cmd)
 
 
 @numba.njit(**JIT)
 def step_world(fn, h):
-    ccall_u64(fn[F_SUBMIT], (h, ccall_u64(fn[F_STEP_INIT], (h,))))
+    _submit(fn, h, ccall_u64(fn[F_STEP_INIT], (h,)))
 
 
 @numba.njit(inline="always", **JIT)

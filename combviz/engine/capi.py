@@ -47,6 +47,13 @@ _NAMES = (
     "b3ApplyExternalForceCommandInit", "b3ApplyExternalForce", "b3ApplyExternalTorque",
     "b3JointControlCommandInit2", "b3JointControlSetDesiredForceTorque",
 )
+# the pose commands settle's damping sends (``settle_steps``): a table of their own
+(P_POSE_INIT, P_BASE_LIN_VEL, P_BASE_ANG_VEL, P_JOINT_POS, P_JOINT_VEL) = range(5)
+_POSE_NAMES = (
+    "b3CreatePoseCommandInit", "b3CreatePoseCommandSetBaseLinearVelocity",
+    "b3CreatePoseCommandSetBaseAngularVelocity", "b3CreatePoseCommandSetJointPosition",
+    "b3CreatePoseCommandSetJointVelocity",
+)
 EF_WORLD_FRAME = 2
 CONTROL_MODE_TORQUE = 1
 # struct b3LinkState: doubles; COM position 0:3, COM orientation 3:7, ..., velocities 21:27
@@ -144,8 +151,9 @@ def _discover() -> dict:
     if b"sPhysicsClients1" not in syms or b"b3ConnectPhysicsDirect" not in syms:
         raise OSError("the client table sPhysicsClients1 is not in the module's symbol table")
     base = ctypes.cast(lib.b3ConnectPhysicsDirect, ctypes.c_void_p).value - syms[b"b3ConnectPhysicsDirect"]
+    pose = [ctypes.cast(getattr(lib, n), ctypes.c_void_p).value for n in _POSE_NAMES]
     return {"fn": np.array(addrs, dtype=np.uint64), "clients": base + syms[b"sPhysicsClients1"],
-            "lib": lib}
+            "lib": lib, "pose_fn": np.array(pose, dtype=np.uint64)}
 
 
 def functions() -> np.ndarray | None:
@@ -159,6 +167,12 @@ def functions() -> np.ndarray | None:
             except (OSError, AttributeError, ValueError) as e:
                 _STATE["reason"] = f"pybullet's C API is not reachable: {e}"
     return _STATE.get("fn")
+
+
+def pose_functions() -> np.ndarray | None:
+    """The pose-command table (``P_*``, uint64 addresses) ``settle_steps`` needs, or None."""
+    functions()
+    return _STATE.get("pose_fn")
 
 
 def unavailable_reason() -> str | None:
@@ -350,3 +364,62 @@ def run_steps(fn, h, rplan, aplan, juid, ls, ptrs, jbuf,
         if tap > 0 and (step0 + s) % tap == 0:
             return s + 1, k
     return nsteps, k
+
+
+@numba.njit(**JIT)
+def settle_steps(fn, pfn, h, rplan, aplan, juid, ls, ptrs, jbuf,
+                 bs, rot, cp, ci, cs, co, sp, si, lp, li, csv_t, csv_v, csv_off, lv,
+                 ap, ai, aprev, aout, g, sc, status, acc, cyc, w, cw, ymob, yrow, jd, xw,
+                 bases, dofs, decay, vbuf, step0, nsteps):
+    """Up to ``nsteps`` steps of ``Simulation.settle``'s damped relaxation, exactly as its
+    Python loop does them: a step (``Simulation.step``: read, the fused kernel, apply, step
+    PyBullet), then every base's velocity (``bases``: uids) and every joint DOF's speed
+    (``dofs`` rows: uid, joint index, q index, u index) read back and reset times ``decay``,
+    one state request and one pose command each, in the Python loop's order
+    (``getBaseVelocity``/``resetBaseVelocity``, ``getJointStates``/``resetJointState`` send
+    the same C commands).  Returns the steps done: fewer than ``nsteps`` when the kernel's
+    status is not OK (that step's forces were computed, nothing was applied)."""
+    dt = sc[1]
+    nj = juid.shape[0]
+    p_addr = ptrs.ctypes.data
+    v_addr = vbuf.ctypes.data
+    b_addr = jbuf.ctypes.data
+    for s in range(nsteps):
+        read_all(fn, h, rplan, ls, ptrs, bs, juid, jbuf, jd)
+        sc[0] = (step0 + s) * dt
+        step_kernel(bs, rot, cp, ci, cs, co, sp, si, lp, li, csv_t, csv_v, csv_off, lv,
+                    ap, ai, aprev, aout, g, sc, status, acc, cyc, w, cw, ymob, yrow, jd, xw)
+        if status[0] != 0:
+            return s
+        apply_wrenches(fn, h, aplan, w, bs)
+        if nj > 0:
+            apply_joint_torques(fn, h, juid, jd)
+        step_world(fn, h)
+        for r in range(bases.shape[0]):
+            uid = np.int32(bases[r])
+            st = ccall_u64(fn[F_SUBMIT], (h, ccall_u64(fn[F_REQ_STATE], (h, uid))))
+            ccall_i32(fn[F_ACTUAL_STATE], (st, np.uint64(0), np.uint64(0), np.uint64(0),
+                                           np.uint64(0), p_addr, p_addr + np.uint64(8),
+                                           np.uint64(0)))
+            ccall_u64(fn[F_MEMCPY], (v_addr, ptrs[1], np.uint64(6 * 8)))
+            for k in range(6):
+                vbuf[k] = vbuf[k] * decay
+            cmd = ccall_u64(pfn[P_POSE_INIT], (h, uid))
+            ccall_i32(pfn[P_BASE_LIN_VEL], (cmd, v_addr))
+            ccall_i32(pfn[P_BASE_ANG_VEL], (cmd, v_addr + np.uint64(24)))
+            ccall_u64(fn[F_SUBMIT], (h, cmd))
+        for r in range(dofs.shape[0]):
+            uid = np.int32(dofs[r, 0])
+            st = ccall_u64(fn[F_SUBMIT], (h, ccall_u64(fn[F_REQ_STATE], (h, uid))))
+            ccall_i32(fn[F_ACTUAL_STATE], (st, np.uint64(0), np.uint64(0), np.uint64(0),
+                                           np.uint64(0), p_addr, p_addr + np.uint64(8),
+                                           np.uint64(0)))
+            ccall_u64(fn[F_MEMCPY], (b_addr, ptrs[0] + np.uint64(8 * dofs[r, 2]), np.uint64(8)))
+            q = jbuf[0]
+            ccall_u64(fn[F_MEMCPY], (b_addr, ptrs[1] + np.uint64(8 * dofs[r, 3]), np.uint64(8)))
+            qd = jbuf[0]
+            cmd = ccall_u64(pfn[P_POSE_INIT], (h, uid))
+            ccall_i32(pfn[P_JOINT_POS], (h, cmd, np.int32(dofs[r, 1]), q))
+            ccall_i32(pfn[P_JOINT_VEL], (h, cmd, np.int32(dofs[r, 1]), qd * decay))
+            ccall_u64(fn[F_SUBMIT], (h, cmd))
+    return nsteps

@@ -523,16 +523,27 @@ class Simulation:
         ratio = math.inf
         n = 0
         self._settling = True
+        settle_c = self._settle_c_args(bases, dofs, decay)
         try:
             while n < n_max:
-                self.step()
-                n += 1
-                for mb in bases:  # every velocity decays: damped relaxation
-                    v, om = _gbv(mb, cid)
-                    _rbv(mb, [x * decay for x in v], [x * decay for x in om], physicsClientId=cid)
-                for mb, j in dofs:
-                    q, qd = _gjs(mb, [j], physicsClientId=cid)[0][:2]
-                    _rjs(mb, j, q, qd * decay, physicsClientId=cid)
+                if settle_c is not None:  # compiled: to the next residual check (capi.settle_steps)
+                    m = min(n_max, (n // 100 + 1) * 100) - n
+                    done = capi.settle_steps(*settle_c, self.step_index, m)
+                    n += done
+                    self.step_index += done
+                    self.t = self.step_index * self.dt_s
+                    if done < m:
+                        self._diverged()
+                else:
+                    self.step()
+                    n += 1
+                    for mb in bases:  # every velocity decays: damped relaxation
+                        v, om = _gbv(mb, cid)
+                        _rbv(mb, [x * decay for x in v], [x * decay for x in om],
+                             physicsClientId=cid)
+                    for mb, j in dofs:
+                        q, qd = _gjs(mb, [j], physicsClientId=cid)[0][:2]
+                        _rjs(mb, j, q, qd * decay, physicsClientId=cid)
                 if n % 100 == 0:
                     f, tq = self._residuals()
                     ratio = float(np.max(f[1:] / scale))
@@ -563,6 +574,21 @@ class Simulation:
             "residual_torque_n_m": {i.name: float(tq[i.slot]) for i in w.bodies},
             "com_displacement_m": {i.name: disp[i.slot].tolist() for i in w.bodies},
         }
+
+    def _settle_c_args(self, bases: list[int], dofs: list[tuple[int, int]],
+                       decay: float) -> tuple | None:
+        """``capi.settle_steps``' arguments (before step0, nsteps), or None: the Python loop
+        (no compiled run loop, or no pose commands in this pybullet)."""
+        pfn = capi.pose_functions() if self._c is not None else None
+        if pfn is None:
+            return None
+        qu = {(int(r[0]), int(d.pb_index)): (int(r[1]), int(r[2]))
+              for r, d in zip(self._c[4], self.world.joint_dofs, strict=True)}
+        rows = [(mb, j, *qu[(mb, j)]) for mb, j in dofs]
+        fn, h, rplan, aplan, juid, ls, ptrs, jbuf = self._c
+        return (fn, pfn, h, rplan, aplan, juid, ls, ptrs, jbuf, *self._kargs,
+                np.array(bases, dtype=np.int64),
+                np.array(rows, dtype=np.int64).reshape(-1, 4), float(decay), np.zeros(6))
 
     def _initial_state(self, st) -> None:
         w = self.world

@@ -173,3 +173,114 @@ def test_the_cache_keeps_its_newest_entries(cache, monkeypatch):
         os.utime(ic._path(k), (1e9 + i, 1e9 + i))  # stored one after the other
     assert ic.load(keys[0]) is None
     assert ic.load(keys[1]) == {"meta": {"n": 1}} and ic.load(keys[2]) == {"meta": {"n": 2}}
+
+
+SETTLE_REF = REPO / "tests" / "data" / "settle_ref_ms9e.json"
+
+
+def close_state(a, b, where="", scale=0.0, rel=1e-9) -> list[str]:
+    """Where two nested states differ: numbers to ``rel`` of the largest magnitude among their
+    siblings (a position's coordinates, a group's loads: a lateral coordinate that is zero by
+    symmetry, 1e-16 m of round-off, is not held to its own digits), everything else exactly."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if list(a) != list(b):
+            return [f"{where}: keys {sorted(set(a) ^ set(b))}"]
+        s = max([abs(v) for v in (*a.values(), *b.values()) if isinstance(v, float)], default=0.0)
+        return [d for k in a for d in close_state(a[k], b[k], f"{where}.{k}", s, rel)]
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return [f"{where}: length {len(a)} != {len(b)}"]
+        s = max([abs(v) for v in (*a, *b) if isinstance(v, float)], default=0.0)
+        return [d for i, (x, y) in enumerate(zip(a, b))
+                for d in close_state(x, y, f"{where}[{i}]", s, rel)]
+    if isinstance(a, float) and isinstance(b, float):
+        ok = a == b or abs(a - b) <= rel * max(scale, abs(a), abs(b))
+        return [] if ok else [f"{where}: {a!r} != {b!r}"]
+    return [] if (type(a) is type(b) and a == b) else [f"{where}: {a!r} != {b!r}"]
+
+
+def test_compiled_settle_equals_the_python_settle_recorded_from_main(monkeypatch):
+    """``Simulation.settle`` steps in the compiled loop (``capi.settle_steps``): the installed
+    state of three MS9E designs (stop clearance and location at the sweep's corners and
+    middle) equals, bit for bit, what the Python settle loop solved before the compiled one
+    existed (``tests/data/settle_ref_ms9e.json``, recorded from main by
+    ``tests/data/record_settle_ref.py`` in the test venv, the commit in the file): the settled
+    poses, the joint positions, the shims, the residual, each group's installed load to 1e-9
+    of their largest sibling (measured: bit for bit in the venv; a Python 3.11 with other numpy
+    builds moves coordinates that are zero by symmetry by 1e-16 m, on either loop), the
+    settle's steps and the shim iterations exactly."""
+    import importlib.util
+
+    from combviz.engine import capi
+
+    if capi.pose_functions() is None:
+        pytest.fail(f"the compiled settle is unavailable: {capi.unavailable_reason()}")
+    spec = importlib.util.spec_from_file_location("record_settle_ref",
+                                                  REPO / "tests" / "data" / "record_settle_ref.py")
+    rec = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rec)
+    ref = json.loads(SETTLE_REF.read_text())
+    assert set(ref["designs"]) == set(rec.DESIGNS)
+    calls = []
+    real = capi.settle_steps
+
+    def counted(*args):
+        calls.append(args[-1])
+        return real(*args)
+
+    monkeypatch.setattr(capi, "settle_steps", counted)
+    steps = set()
+    for name, want in ref["designs"].items():
+        calls.clear()
+        got = rec.installed(want["clearance_m"], want["x_m"])
+        assert sum(calls) >= got["installed"]["settle_steps"] > 0, "the Python loop settled"
+        diffs = close_state(got, {k: want[k] for k in ("initial", "initial_joints",
+                                                       "installed")}, name)
+        assert diffs == [], diffs[:5]
+        steps.add(got["installed"]["settle_steps"])
+    assert len(steps) > 1  # three designs that settle differently
+
+
+def test_a_study_worker_finds_a_design_by_its_template_without_building_it(tmp_path,
+                                                                           monkeypatch):
+    """Inside ``in_memory()`` a design loaded before is found by the hash of its template dict
+    (``install_cache.template_key``): the second load of the same session neither builds nor
+    hashes the built design and gives the same Design; a session whose override changes one
+    value of the template is built and installed afresh (its own state, not the first's);
+    outside the block nothing is remembered by template."""
+    from combviz.combustor import build
+    from combviz.spec.load import load_session
+
+    monkeypatch.setenv("COMBVIZ_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("COMBVIZ_NO_CACHE", raising=False)
+    builds = []
+    real = build.build_design
+
+    def counted(spec):
+        builds.append(1)
+        return real(spec)
+
+    monkeypatch.setattr(build, "build_design", counted)
+
+    def session(clearance: str) -> Path:
+        p = tmp_path / f"s_{clearance.replace(' ', '')}.toml"
+        p.write_text(f'design = "ms9e"\n[overrides]\n"stops.fore_aft_clearance_m" = "{clearance}"\n')
+        return p
+
+    a, b = session("0.1 mm"), session("0.05 mm")
+    ic._MEMORY.clear()
+    ic._TEMPLATES.clear()
+    cold = load_session(a).design  # outside in_memory(): disk cache only
+    assert len(builds) == 1 and not ic._TEMPLATES
+    with ic.in_memory():
+        first = load_session(a).design
+        assert len(builds) == 2 and len(ic._TEMPLATES) == 1
+        with monkeypatch.context() as m:
+            m.setattr(ic, "design_key", lambda *a: pytest.fail("hashed the built design"))
+            again = load_session(a).design
+        assert len(builds) == 2, "the design was built again"
+        other = load_session(b).design
+        assert len(builds) == 3, "another clearance was taken from memory"
+    assert first == cold and again == cold
+    assert other != cold
+    assert (other.meta["installed"]["face_shims_m"] != cold.meta["installed"]["face_shims_m"])

@@ -20,7 +20,12 @@
   worker that installs the same design again takes one of its last ``KEEP_MEMORY`` states from
   memory, kept as the entry's JSON text (each hit is parsed afresh, so no caller shares or
   alters another's dict), without reading or checking the disk entry.  Outside the block only
-  the disk is used.
+  the disk is used.  In memory the state is also found by the cheap key ``template_key``: a
+  hash of the design's own (template) dict, as the design file and the overrides give it,
+  before ``build_design`` expands it (a few kB instead of the built 85 kB; the build is a pure
+  function of that dict).  ``remembered(template, design_file)`` is looked up before the
+  expansion, so a hit skips building, validating and hashing the built design (about 0.07 s of
+  a study point's 0.08 s of loading, see docs/speed.md).
 * Only a successful solve is stored: an interference raises as before, every time.
 * A hit returns the same values as the solve (tests/test_install_cache.py checks the state bit
   for bit and a run's summary.json against a cold run's); lists where the solve made tuples.
@@ -46,6 +51,7 @@ VERSION = 1  # of the entry format
 KEEP = 500  # entries (about 0.1 MB each for the MS9E): the oldest beyond are removed
 KEEP_MEMORY = 32  # states kept in this process's memory (the JSON text, about 0.1 MB each)
 _MEMORY: OrderedDict[str, str] = OrderedDict()  # key -> the state's JSON text, newest last
+_TEMPLATES: OrderedDict[str, str] = OrderedDict()  # template_key -> its design_key in _MEMORY
 _LOCAL = threading.local()  # .memory: inside in_memory()
 
 
@@ -106,6 +112,31 @@ def design_key(raw: dict, design_file: str) -> str:
     return h.hexdigest()
 
 
+def template_key(template: dict, design_file: str) -> str:
+    """The cheap in-memory key: the design's template dict (before ``build_design``), the
+    design file's name and the code version."""
+    h = hashlib.sha256(b"template " + code_key().encode())
+    h.update(Path(design_file).name.encode())
+    h.update(_dumps(template).encode())
+    return h.hexdigest()
+
+
+def remembered(template: dict, design_file: str) -> tuple[str | None, dict | None]:
+    """Inside ``in_memory()``: (the template's cheap key, the installed state this process
+    solved or loaded before for the same template dict, parsed afresh, or None); outside it
+    (None, None).  The key goes to ``cached_install(..., template_hash=)``, taken before the
+    template is built."""
+    if not (getattr(_LOCAL, "memory", False) and enabled()):
+        return None, None
+    tkey = template_key(template, design_file)
+    key = _TEMPLATES.get(tkey)
+    text = _MEMORY.get(key) if key is not None else None
+    if text is None:
+        return tkey, None
+    _MEMORY.move_to_end(key)
+    return tkey, json.loads(text)
+
+
 def _path(key: str) -> Path:
     return cache_dir() / f"{key[:32]}.json"
 
@@ -141,15 +172,23 @@ def store(key: str, state: dict) -> None:
         pass
 
 
-def cached_install(raw: dict, *, design_file: str = "<design>", solve=None) -> dict:
+def cached_install(raw: dict, *, design_file: str = "<design>", solve=None,
+                   template_hash: str | None = None) -> dict:
     """``install(raw, design_file=...)``, from the cache when this design was installed before
-    by this code; a miss solves and stores the state."""
+    by this code; a miss solves and stores the state.  ``template_hash``: the cheap key
+    (``template_key``, from ``remembered``) of the dict ``raw`` was built from, under which the
+    state is also kept in memory."""
     if solve is None:
         from combviz.combustor.install import install as solve
     if not enabled():
         return solve(raw, design_file=design_file)
     key = design_key(raw, design_file)
     memory = getattr(_LOCAL, "memory", False)
+    if memory and template_hash is not None:  # the template builds this design
+        _TEMPLATES[template_hash] = key
+        _TEMPLATES.move_to_end(template_hash)
+        while len(_TEMPLATES) > KEEP_MEMORY:
+            _TEMPLATES.popitem(last=False)
     text = _MEMORY.get(key) if memory else None
     if text is not None:
         _MEMORY.move_to_end(key)

@@ -371,6 +371,13 @@ def load_design_dict(raw: dict[str, Any], *, file: Path,
     so); ``install=False`` only validates, for callers that check values and run nothing.
     ``origins``: design key paths set by a session (see ``validation_to_input_error``)."""
     generated = raw.get("template") is not None
+    tkey = None
+    if install and generated:  # a study's worker that installed this very design before
+        from combviz.combustor.install_cache import remembered
+
+        tkey, hit = remembered(raw, str(file))
+        if hit is not None:
+            return Design.model_validate(hit)
     spec_raw = raw
     raw = expand_template(raw, file=file, origins=origins)
     try:
@@ -379,7 +386,7 @@ def load_design_dict(raw: dict[str, Any], *, file: Path,
             from combviz.combustor.install_cache import cached_install
 
             try:  # from the installed-state cache when this design was solved before
-                installed = cached_install(raw, design_file=str(file))
+                installed = cached_install(raw, design_file=str(file), template_hash=tkey)
             except InputError as exc:
                 if not (exc.key or "").startswith("contacts."):
                     raise

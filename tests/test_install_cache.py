@@ -191,7 +191,7 @@ def close_state(a, b, where="", scale=0.0, rel=1e-9) -> list[str]:
         if len(a) != len(b):
             return [f"{where}: length {len(a)} != {len(b)}"]
         s = max([abs(v) for v in (*a, *b) if isinstance(v, float)], default=0.0)
-        return [d for i, (x, y) in enumerate(zip(a, b))
+        return [d for i, (x, y) in enumerate(zip(a, b, strict=True))
                 for d in close_state(x, y, f"{where}[{i}]", s, rel)]
     if isinstance(a, float) and isinstance(b, float):
         ok = a == b or abs(a - b) <= rel * max(scale, abs(a), abs(b))
@@ -264,7 +264,8 @@ def test_a_study_worker_finds_a_design_by_its_template_without_building_it(tmp_p
 
     def session(clearance: str) -> Path:
         p = tmp_path / f"s_{clearance.replace(' ', '')}.toml"
-        p.write_text(f'design = "ms9e"\n[overrides]\n"stops.fore_aft_clearance_m" = "{clearance}"\n')
+        p.write_text(f'design = "ms9e"\n[overrides]\n'
+                     f'"stops.fore_aft_clearance_m" = "{clearance}"\n')
         return p
 
     a, b = session("0.1 mm"), session("0.05 mm")

@@ -268,6 +268,8 @@ def analyse(res: Results, *, maps: bool = True) -> WearResult:  # pragma: no mut
 
     rows: list[dict] = []
     samples: dict[str, dict] = {}
+    hardness_of: dict = {}
+    harmonics: dict = {}  # drv.velocity_features' design matrices, the same for every contact
     for i in wear_idx:
         name = names[i]
         ct = design.contacts[name]
@@ -280,7 +282,12 @@ def analyse(res: Results, *, maps: bool = True) -> WearResult:  # pragma: no mut
                 value=w.law,
                 expected=f"one of {sorted(registry.WEAR_LAWS)} or a registered law",
             )
-        hard = resolve_hardness(design, ct)
+        # one lookup per distinct (materials, side, hardness, temperature): the table's path
+        # resolution cost more than the rest of a contact's wear (the same Hardness each time)
+        hkey = (ct.materials and tuple(ct.materials), w.side, w.hardness_pa, w.temperature_k)
+        hard = hardness_of.get(hkey)
+        if hard is None:
+            hard = hardness_of[hkey] = resolve_hardness(design, ct)
         if hard.clamped:
             out.warnings.append(
                 f"{name}: hardness temperature outside table '{hard.table}' (clamped)"
@@ -402,7 +409,8 @@ def analyse(res: Results, *, maps: bool = True) -> WearResult:  # pragma: no mut
             "load": load,
             # the driver (load- or velocity-driven) reads the velocity the wear law uses
             "feat": drv.velocity_features(
-                t, rub_all[:, i] if w.velocity == "rubbing" else slip_all[:, i], f_exc),
+                t, rub_all[:, i] if w.velocity == "rubbing" else slip_all[:, i], f_exc,
+                cache=harmonics),
             "map_body": map_body,
             "surf": surf,
             "map_points": map_pts,

@@ -47,11 +47,16 @@ FREQ_MIN = 0.5
 BORDERLINE = math.log(1.1)  # |margin| below this: load and speed stand out alike (within 10 %)
 
 
-def velocity_features(t: np.ndarray, v: np.ndarray, f_exc: float | None) -> dict:
+def velocity_features(t: np.ndarray, v: np.ndarray, f_exc: float | None, *,
+                      cache: dict | None = None) -> dict:
     """Spectral features of one contact's rubbing velocity v (n, 3) m/s sampled at t (n,) s.
 
     Returns dict(power (nf,), freqs (nf,), explained, total (variances, (m/s)^2),
-    amplitude_m)."""
+    amplitude_m).  ``cache``: a dict kept over the calls for one ``t`` (the contacts of one
+    run), holding the arrays that depend on t and f_exc only (the window, the frequencies, the
+    harmonic and drift design matrices), so they are built once (the same arrays: the same
+    figures)."""
+    t_given = t  # the cache's key (asarray may return another object for the same times)
     t = np.asarray(t, float)
     v = np.asarray(v, float)
     n = len(t)
@@ -64,26 +69,23 @@ def velocity_features(t: np.ndarray, v: np.ndarray, f_exc: float | None) -> dict
     }
     if n < 8:
         return out
-    dt = float(np.median(np.diff(t)))
+    key = (id(t_given), n, f_exc)
+    arrays = cache.get(key) if cache is not None else None
+    if arrays is None or arrays[0] is not t_given:
+        arrays = (t_given, *_time_arrays(t, f_exc))
+        if cache is not None:
+            cache[key] = arrays
+    _, dt, w, nfft, freqs, a, a_drift = arrays
     x = v - v.mean(axis=0)
     total = float((x**2).sum(axis=1).mean())
     # spectrum (Hann, zero-padded 4x for the peak position)
-    w = np.hanning(n)
-    nfft = 1 << int(math.ceil(math.log2(4 * n)))
     spec = np.fft.rfft(x * w[:, None], n=nfft, axis=0)
     out["power"] = (np.abs(spec) ** 2).sum(axis=1)
-    out["freqs"] = np.fft.rfftfreq(nfft, dt)
+    out["freqs"] = freqs.copy()
     # harmonic fit
     explained = 0.0
     if f_exc and f_exc > 0:
-        kmax = int(min(math.floor(0.5 / dt / f_exc * 0.999), 40, (n - 1) // 2 - 1))
-        if kmax >= 1:
-            tt = t - t[0]
-            cols = [np.ones(n)]
-            for k in range(1, kmax + 1):
-                ph = 2 * math.pi * k * f_exc * tt
-                cols += [np.cos(ph), np.sin(ph)]
-            a = np.stack(cols, axis=1)
+        if a is not None:
             coef, *_ = np.linalg.lstsq(a, v, rcond=None)
             fit = a[:, 1:] @ coef[1:]
             explained = float((fit**2).sum(axis=1).mean())
@@ -94,15 +96,36 @@ def velocity_features(t: np.ndarray, v: np.ndarray, f_exc: float | None) -> dict
     d = np.concatenate(
         [np.zeros((1, 3)), np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t)[:, None], axis=0)]
     )
-    tt = t - t.mean()
-    a = np.stack([np.ones(n), tt], axis=1)
-    coef, *_ = np.linalg.lstsq(a, d, rcond=None)
-    d = d - a @ coef
+    coef, *_ = np.linalg.lstsq(a_drift, d, rcond=None)
+    d = d - a_drift @ coef
     if np.any(d):
         _, _, vt = np.linalg.svd(d, full_matrices=False)
         proj = d @ vt[0]
         out["amplitude_m"] = 0.5 * float(proj.max() - proj.min())
     return out
+
+
+def _time_arrays(t: np.ndarray, f_exc: float | None) -> tuple:
+    """What ``velocity_features`` builds from the sample times alone: (dt, Hann window, nfft,
+    frequencies, harmonic design matrix or None, drift design matrix)."""
+    n = len(t)
+    dt = float(np.median(np.diff(t)))
+    w = np.hanning(n)
+    nfft = 1 << int(math.ceil(math.log2(4 * n)))
+    freqs = np.fft.rfftfreq(nfft, dt)
+    a = None
+    if f_exc and f_exc > 0:
+        kmax = int(min(math.floor(0.5 / dt / f_exc * 0.999), 40, (n - 1) // 2 - 1))
+        if kmax >= 1:
+            tt = t - t[0]
+            cols = [np.ones(n)]
+            for k in range(1, kmax + 1):
+                ph = 2 * math.pi * k * f_exc * tt
+                cols += [np.cos(ph), np.sin(ph)]
+            a = np.stack(cols, axis=1)
+    tt = t - t.mean()
+    a_drift = np.stack([np.ones(n), tt], axis=1)
+    return dt, w, nfft, freqs, a, a_drift
 
 
 def combine(features: list[dict], weights: list[float]) -> dict:

@@ -84,6 +84,7 @@ def _contact_fretting(res) -> list[dict]:
         ktm = float(cp[i, K.CP_KTM]) if cp is not None else 0.0
         mu = float(cp[i, K.CP_MUS]) if cp is not None else 0.0
         energies, amps = [], []
+        stuck = []  # (cycle, its mean normal load) of the stuck cycles that dissipate
         for c in full:
             if cyc[c, i, K.AC_SLIP] > 0 or len(sel[c]) < 4:
                 continue
@@ -93,10 +94,11 @@ def _contact_fretting(res) -> list[dict]:
             row["stuck_cycles"] += 1
             if ktm <= 0.0 or mu <= 0.0:
                 continue
-            nn = float(ld.mean())
-            q = fl.cycle_amplitude_n(ft[sel[c], i])
+            stuck.append((c, float(ld.mean())))
+        qs = _cycle_amplitudes([ft[sel[c], i] for c, _ in stuck])
+        for (_, nn), q in zip(stuck, qs, strict=True):
             q = min(q, mu * nn * (1.0 - 1e-9))  # stuck at every step: at the limit at most
-            energies.append(fl.mindlin_deresiewicz_energy_j(q, nn, mu, ktm * nn ** (1.0 / 3.0)))
+            energies.append(_md_energy_j(q, nn, mu, ktm * nn ** (1.0 / 3.0)))
             amps.append(q)
         if ktm > 0.0 and mu > 0.0 and full:
             e = float(np.sum(energies)) / len(full) if energies else 0.0
@@ -105,6 +107,40 @@ def _contact_fretting(res) -> list[dict]:
             row["fretting_q_amplitude_n"] = float(np.mean(amps)) if amps else None
         out.append(row)
     return out
+
+
+def _cycle_amplitudes(forces: list[np.ndarray]) -> list[float]:
+    """``fl.cycle_amplitude_n`` of each cycle's force (n, 3), the SVDs of equal-length cycles
+    in one stacked call (LAPACK's routine on each matrix, as one call per cycle made it)."""
+    out: list[float | None] = [None] * len(forces)
+    by_len: dict[int, list[int]] = {}
+    for j, f in enumerate(forces):
+        if f.ndim != 2 or len(f) < 2:
+            out[j] = fl.cycle_amplitude_n(f)
+        else:
+            by_len.setdefault(f.shape, []).append(j)
+    for js in by_len.values():
+        d = np.stack([forces[j] - forces[j].mean(axis=0) for j in js])
+        _, _, vt = np.linalg.svd(d, full_matrices=False)
+        for m, j in enumerate(js):
+            p = d[m] @ vt[m, 0]
+            out[j] = 0.5 * float(p.max() - p.min())
+    return out
+
+
+def _md_energy_j(q: float, n: float, mu: float, kt: float) -> float:
+    """``fl.mindlin_deresiewicz_energy_j`` of one cycle in Python floats (the same operations
+    in the same order; numpy's scalar path calls the same libm ``pow``): NaN outside its
+    domain, as there."""
+    q = abs(q)
+    lim = mu * n
+    if not (n > 0 and mu > 0 and kt > 0 and q < lim):
+        return math.nan
+    x = q / lim
+    y = 1.0 - x
+    bracket = 1.0 - y ** (5.0 / 3.0) - (5.0 * x / 6.0) * (1.0 + y ** (2.0 / 3.0))
+    w = 9.0 * lim ** 2 / (10.0 * (kt / 8.0)) * bracket
+    return max(w, 0.0)
 
 
 def combine(subs: list[dict]) -> dict:

@@ -333,6 +333,9 @@ class Simulation:
             out = (e, np.zeros((0, self.nb, 13)), np.zeros((0,) + self.co.shape),
                    np.zeros((0, len(self.aout))), np.zeros((0, len(self.lv))))
             capi.run_steps(*self._c_args(0, 0, 1, 0, False, 0, out))
+            settle_c = self._settle_c_args([], [], 1.0)  # and the compiled settle
+            if settle_c is not None:
+                capi.settle_steps(*settle_c, 0, 0)
         keep = [x.copy() for x in (self.cs, self.co, self.aprev, self.aout, self.acc, self.cyc,
                                    self.wrench, self.lv, self.status, self.rot, self.jd, self.cw,
                                    self.xw, self.sc)]

@@ -21,6 +21,9 @@ Flags (``code``: what, and whether the figures are valid with it):
   valid**.
 * ``not_settled`` -- the installed state did not settle (the run does not start at rest):
   **not valid**.
+* ``shims_not_converged`` -- the bodies settled, but the stop-shim solve did not bring every
+  stop face's installed gap to its declared clearance (``combviz.combustor.install``): **not
+  valid**.
 * ``worn_through`` -- a component wears through its part within the service hours: a valid,
   important result (past the wear-through the wear model no longer holds for that part, but
   the hours up to it do).
@@ -41,7 +44,7 @@ import math
 
 from combviz.fileio import number as _num
 
-INVALID = ("interrupted", "not_steady", "coarse_dt", "not_settled")
+INVALID = ("interrupted", "not_steady", "coarse_dt", "not_settled", "shims_not_converged")
 EXIT_INVALID = 4
 
 BASIS_REASON = {
@@ -180,13 +183,21 @@ def flags(summary: dict) -> list[dict]:
                                                                 "accuracy"),
                          stab.get("worst_element")))
     inst = summary.get("installed_state") or {}
-    if inst and not (inst.get("settle_converged", True) and inst.get("converged", True)):
+    if inst and not inst.get("settle_converged", True):
         out.append(_flag("not_settled",
                          "installed state not settled (residual "
                          f"{_num(inst.get('residual_ratio')) or float('nan'):.1e} of a body's "
                          "weight; stop shims "
                          + ("converged" if inst.get("converged", True) else "not converged")
                          + "): the run does not start at rest"))
+    elif inst and not inst.get("converged", True):  # at rest, but not at the declared clearances
+        out.append(_flag("shims_not_converged",
+                         "stop shims not converged (worst installed gap "
+                         f"{1e6 * (_num(inst.get('worst_error_m')) or float('nan')):.3f} µm from "
+                         f"its clearance after {inst.get('iterations')} iterations; the bodies "
+                         "settled, residual "
+                         f"{_num(inst.get('residual_ratio')) or float('nan'):.1e} of a body's "
+                         "weight): the stops are not installed as declared"))
     service = _service_hours(summary)
     for cname, c in (summary.get("components") or {}).items():
         lf = life(c)

@@ -115,8 +115,14 @@ def test_not_steady_and_why_the_early_stop_disagrees():
 def test_each_flag_from_its_own_figure():
     assert _codes(_summary(stability={"accurate": False, "note": "too coarse",
                                       "worst_element": "k"})) == ["coarse_dt"]
+    # shims that did not converge have their own code (the bodies are at rest); a settle that
+    # did not converge is not_settled, whatever the shims did
     assert _codes(_summary(installed_state={"converged": False, "settle_converged": True,
-                                            "residual_ratio": 1e-6})) == ["not_settled"]
+                                            "residual_ratio": 1e-6})) == ["shims_not_converged"]
+    assert _codes(_summary(installed_state={"converged": False, "settle_converged": False,
+                                            "residual_ratio": 1e-4})) == ["not_settled"]
+    assert _codes(_summary(installed_state={"converged": True, "settle_converged": False,
+                                            "residual_ratio": 1e-4})) == ["not_settled"]
     assert _codes(_summary(interrupted=True)) == ["interrupted"]
     past = _summary(components={"nozzle": _comp(hours_to_limit=6000.0, wear_depth_mm=1.8,
                                                 exceeds_limit_within_service=True)})
@@ -128,7 +134,7 @@ def test_each_flag_from_its_own_figure():
                                              hours_to_wear_through=3000.0)})
     assert _codes(thr) == ["worn_through"]
     assert vd.flags(thr)[0]["valid"] and "3,000 h" in vd.flags(thr)[0]["message"]
-    for code in ("interrupted", "not_steady", "coarse_dt", "not_settled"):
+    for code in ("interrupted", "not_steady", "coarse_dt", "not_settled", "shims_not_converged"):
         assert code in vd.INVALID
     for code in ("worn_through", "past_limit", "outside_calibration", "calibration_off"):
         assert code not in vd.INVALID  # a result, not a model that does not hold

@@ -37,6 +37,17 @@ HULA_GROUPS = ("hula_top", "hula_side", "hula_bottom", "hula_oblique")
 FRICTIONLESS_GROUPS = ("liner_stops", "nozzle_liner", *HULA_GROUPS)
 TOL_M = 5e-8
 MAX_ITER = 8
+# Shim iterations before the liner's roll is held (when its roll moment is what stays unbalanced):
+# at a side can gravity's part across the liner puts a moment about its axis on it (the
+# frictionless supports' lines of action miss the axis by the misalignments), and while settling
+# nothing restrains that roll but the lateral stops, which the shims open: the liner creeps round
+# at the rate the settle's damping allows and the shims chase it (no installed state exists with
+# every face at its clearance).  In service the rubbing junctions' friction holds that moment (a
+# few mN m against their N m of friction capacity), so the solve holds the roll and reports the
+# moment held (``roll_moment_held_n_m``).  Cans that converge before (the top and bottom cans,
+# where the moment vanishes by symmetry) are solved exactly as without the hold.
+HOLD_AFTER = 4
+ROLL_BODY = "liner"
 # the template keys that place each contact group: an interference of a generated contact, as
 # assembled or while settling, is reported against these (the user never wrote 'finger_07')
 GROUP_KEYS = {
@@ -138,7 +149,9 @@ def install(raw: dict, *, design_file: str = "<design>") -> dict:
               "frictionless_groups": [g for g in FRICTIONLESS_GROUPS if g in present]}
     history = []
     state = None
-    for _ in range(MAX_ITER):
+    held_at = None
+    roll = 0.0
+    for it in range(MAX_ITER + HOLD_AFTER):
         cur = apply_shims(raw, faces)
         cur["settle"] = {**settle, **(state or {})}
         sim = Simulation(Design.model_validate(cur), design_file=design_file)
@@ -147,6 +160,10 @@ def install(raw: dict, *, design_file: str = "<design>") -> dict:
             gaps, loads = installed_contacts(sim, cur)
             info = sim.installed
             bodies, joints = sim.state_of_bodies()
+            moment = sim.residual_moment_n_m.get(ROLL_BODY)
+            if moment is not None:
+                axis = sim.roll_axis(ROLL_BODY)
+                roll = float(moment @ axis)
         finally:
             sim.close()
         state = {"initial": bodies, "initial_joints": joints}
@@ -155,8 +172,14 @@ def install(raw: dict, *, design_file: str = "<design>") -> dict:
         history.append(worst)
         if worst < TOL_M:
             break
+        if held_at is None and it + 1 == HOLD_AFTER and moment is not None \
+                and abs(roll) >= 0.5 * float(np.linalg.norm(moment)):
+            held_at = it + 1  # the roll is what stays unbalanced: hold it from here on
+            settle["hold_roll"] = [ROLL_BODY]
         for n, e in err_f.items():
             faces[n] += e
+        if held_at is None and it + 1 >= MAX_ITER:
+            break
     cur["settle"] = {**settle, **state}
     disp = info["com_displacement_m"]
     cur["meta"] = {**cur["meta"], "installed": {
@@ -168,4 +191,8 @@ def install(raw: dict, *, design_file: str = "<design>") -> dict:
         "com_displacement_m": disp,
         "transverse_displacement_m": {b: float(math.hypot(*v[1:])) for b, v in disp.items()},
     }}
+    if held_at is not None:  # the liner's roll held from this shim iteration on, and the
+        # moment about its axis that the hold carries (N m)
+        cur["meta"]["installed"].update({"roll_held_from_iteration": held_at,
+                                         "roll_moment_held_n_m": roll})
     return cur

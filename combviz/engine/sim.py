@@ -476,6 +476,7 @@ class Simulation:
         self.read_states()
         f = np.zeros(self.nb)
         tq = np.zeros(self.nb)
+        self.residual_moment_n_m: dict[str, np.ndarray] = {}
         for info in self.world.bodies:
             a = self.bs[info.slot, 7:10] / self.dt_s
             alpha = self.bs[info.slot, 10:13] / self.dt_s
@@ -483,6 +484,7 @@ class Simulation:
             inertia = r @ np.diag(info.moments) @ r.T
             f[info.slot] = info.mass_kg * float(np.linalg.norm(a))
             tq[info.slot] = float(np.linalg.norm(inertia @ alpha))
+            self.residual_moment_n_m[info.name] = inertia @ alpha  # its vector (world)
         self.cs[:], self.jd[:], self.cw[:] = keep
         self._set_state(bodies, q, 0.0)
         self.read_states()
@@ -520,6 +522,10 @@ class Simulation:
         wall0 = time.perf_counter()
         bases = [i.mb for i in w.bodies if i.link == -1]  # free bodies and multibody bases
         dofs = [(d.mb, d.pb_index) for d in w.joint_dofs]
+        # held rolls: the body's angular velocity about its own axis is removed each step (the
+        # roll moves by at most a*dt^2 a step: no creep along a mode nothing else restrains)
+        held = [(i.mb, i.slot, i.rot0) for i in w.bodies
+                if i.name in set(st.hold_roll) and i.link == -1]
         ratio = math.inf
         n = 0
         self._settling = True
@@ -533,6 +539,8 @@ class Simulation:
                 for mb, j in dofs:
                     q, qd = _gjs(mb, [j], physicsClientId=cid)[0][:2]
                     _rjs(mb, j, q, qd * decay, physicsClientId=cid)
+                for mb, slot, rot0 in held:
+                    self._hold_roll(mb, rot0, cid)
                 if n % 100 == 0:
                     f, tq = self._residuals()
                     ratio = float(np.max(f[1:] / scale))
@@ -563,6 +571,20 @@ class Simulation:
             "residual_torque_n_m": {i.name: float(tq[i.slot]) for i in w.bodies},
             "com_displacement_m": {i.name: disp[i.slot].tolist() for i in w.bodies},
         }
+
+    def roll_axis(self, name: str) -> np.ndarray:
+        """World direction of the body's own axis (the assembly x axis carried by the body)."""
+        r, _ = self.body_frame(name)
+        return r[:, 0] / np.linalg.norm(r[:, 0])
+
+    def _hold_roll(self, mb: int, rot0: np.ndarray, cid: int) -> None:
+        pos, q = _gbpo(mb, cid)
+        r = quat_to_matrix(q) @ rot0.T
+        ax = r[:, 0] / np.linalg.norm(r[:, 0])
+        v, om = _gbv(mb, cid)
+        om = np.asarray(om, float)
+        om = om - float(om @ ax) * ax
+        _rbv(mb, list(v), om.tolist(), physicsClientId=cid)
 
     def _initial_state(self, st) -> None:
         w = self.world

@@ -830,6 +830,10 @@ class Settle(Strict):
     max_duration_s: Q("s", gt=0, le=100) = 1.0
     initial: dict[str, InitialBody] = Field(default_factory=dict)
     initial_joints: dict[str, list[float]] = Field(default_factory=dict)
+    # bodies whose roll about their own axis (the assembly x axis carried by the body) is held
+    # while settling: set by the install's shim solve where nothing else restrains that roll
+    # (combviz.combustor.install); the held moment is reported as the installed state's
+    hold_roll: list[str] = Field(default_factory=list)
 
 class WearSettings(Strict):
     """How depth is read for life.  ``depth_basis``: "component" (default, the study's

@@ -96,7 +96,7 @@ def can_jobs(session_path: Path, *,
     from combviz.spec.load import load_session, read_toml
 
     session_path = Path(session_path)
-    sess = load_session(session_path)
+    sess = load_session(session_path, install=False)  # each can installs in its own task
     inst = sess.raw_design.get("installation")
     if sess.raw_design.get("template") != "combustor" or not isinstance(inst, dict):
         raise InputError("not a combustor session: the can ring needs a combustor template design "
@@ -265,20 +265,33 @@ def _num(x, fmt: str) -> str:  # pragma: no mutate block
     return format(x, fmt) if isinstance(x, int | float) and math.isfinite(x) else "-"
 
 
+def _import_plots() -> None:  # pragma: no mutate block
+    import contextlib
+
+    with contextlib.suppress(Exception):  # an import that fails here fails again where used
+        import combviz.studies.plots  # noqa: F401
+
+
 def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | None = None,
              workers: int | None = None, resume: bool = False, quiet: bool = False,
              run: dict | None = None) -> dict:  # pragma: no mutate block
-    from combviz.fileio import atomic_save_figure, atomic_write_text
+    import threading
+
+    from combviz.fileio import atomic_write, atomic_write_text
     from combviz.outdir import check_dir, study_dir
-    from combviz.studies.plots import can_ring
 
     session_path = Path(session_path)
     out = check_dir(out_dir, "cans")
     jobs, cans, service_h = can_jobs(session_path, run=run)
+    # the ring figure's imports (matplotlib, about 1 s) while the cans compute, not after
+    plots_import = threading.Thread(target=_import_plots, daemon=True)
+    plots_import.start()
     with study_dir(out, "cans"):
         records, stats = evaluate_jobs(jobs, out / "results.jsonl", scheduler=scheduler,
                                        workers=workers, resume=resume, label="cans",
                                        quiet=quiet)
+    plots_import.join()
+    from combviz.studies.plots import can_ring
     rows = can_rows(records, service_h)
     write_csv(rows, out / "cans.csv")
     write_parquet(flat_rows(records, []), out / "cans.parquet")
@@ -309,7 +322,9 @@ def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | 
         fig = can_ring(rows, service_h=service_h, thresholds=rule,
                        title=f"{session_path.stem}: wear of every component that can set the "
                              "inspection interval, around the ring")
-        atomic_save_figure(fig, out / "can_ring.png")
+        # zlib level 1: the same pixels, a third of the level-6 default's CPU
+        atomic_write(out / "can_ring.png", lambda tmp: fig.savefig(
+            tmp, format="png", dpi=120, pil_kwargs={"compress_level": 1}))
     from combviz.report.study_reports import write_cans_report
 
     write_cans_report(out, report, records)  # report.md, report.html

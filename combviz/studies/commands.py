@@ -86,8 +86,10 @@ def cmd_cans(args) -> int:
     from combviz.spec.load import load_session
     from combviz.studies.cans import run_cans
 
-    sess = load_session(args.session, install=False)  # its name; the cans settle
-    out = args.out or default_dir(sess.name, file=sess.path or sess.design_path, fmt="{}_cans")
+    out = args.out
+    if out is None:  # the session's name names the folder (the cans settle, not this)
+        sess = load_session(args.session, install=False)
+        out = default_dir(sess.name, file=sess.path or sess.design_path, fmt="{}_cans")
     rep = run_cans(args.session, out, scheduler=args.scheduler, workers=args.workers,
                    resume=args.resume, quiet=args.quiet)
     print(_done_line(rep, f"{rep['cans']} can positions"))

@@ -44,9 +44,11 @@ MAX_ITER = 8
 # at the rate the settle's damping allows and the shims chase it (no installed state exists with
 # every face at its clearance).  In service the rubbing junctions' friction holds that moment (a
 # few mN m against their N m of friction capacity), so the solve holds the roll and reports the
-# moment held (``roll_moment_held_n_m``).  Cans that converge before (the top and bottom cans,
-# where the moment vanishes by symmetry) are solved exactly as without the hold.
-HOLD_AFTER = 4
+# moment held (``roll_moment_held_n_m``).  Cans that converge before (on the MS9E the top and
+# bottom cans, where the moment vanishes by symmetry, and cans 2, 3, 13, 14, in 2 or 3
+# iterations) and cans whose unbalanced moment is not mostly a roll are solved exactly as
+# without the hold.
+HOLD_AFTER = 2
 ROLL_BODY = "liner"
 # the template keys that place each contact group: an interference of a generated contact, as
 # assembled or while settling, is reported against these (the user never wrote 'finger_07')

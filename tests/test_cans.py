@@ -64,7 +64,7 @@ def test_a_side_can_installs_at_its_clearances_in_static_equilibrium(k, monkeypa
     state = _installed(k, monkeypatch)
     meta = state["meta"]["installed"]
     assert meta["converged"] and meta["settle_converged"], meta
-    assert meta["roll_held_from_iteration"] is not None  # the roll needed holding here
+    assert meta.get("roll_held_from_iteration") is not None  # the roll needed holding here
     held = meta["roll_moment_held_n_m"]
     design = Design.model_validate(state)
     g = np.asarray(design.gravity.vector_m_s2, float)

@@ -281,8 +281,8 @@ def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | 
     from combviz.outdir import check_dir, study_dir
 
     session_path = Path(session_path)
-    jobs, cans, service_h = can_jobs(session_path, run=run)  # a bad session before the folder
     out = check_dir(out_dir, "cans")
+    jobs, cans, service_h = can_jobs(session_path, run=run)
     # the ring figure's imports (matplotlib, about 1 s) while the cans compute, not after
     plots_import = threading.Thread(target=_import_plots, daemon=True)
     plots_import.start()

@@ -1,7 +1,10 @@
 import copy
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
+import threading
 import time
 import tomllib
 import traceback
@@ -112,17 +115,84 @@ def xdist_group_of(item) -> str | None:
     return None
 
 
+# The order the two workers take the suite's units in (a unit: an xdist group, or a test of
+# none; pyproject's --no-loadscope-reorder keeps this order).  First the tests that compile no
+# numba kernel (EARLY: they run while the warm-up child compiles), then the units longest first,
+# so that no long unit starts near the end and leaves the other worker idle.  SLOW_S: seconds a
+# unit took in the CI emulation (`bash .ci/run`, --durations: setup and call); any other test
+# counts DEFAULT_S.  A stale figure only changes the order, never what runs.
+EARLY = (
+    "tests/test_campaign_inputs.py",
+    "tests/test_docs.py",
+    "tests/test_spec.py",
+    "tests/test_fileio.py",
+    "tests/test_suite_groups.py",
+    "tests/test_viewer_pacing.py",
+)
+# the EARLY files' tests that do compile (found with a probe of numba's Dispatcher.compile)
+NOT_EARLY = (
+    "tests/test_campaign_inputs.py::test_hostile_input_is_one_line_exit_2_and_writes_nothing"
+    "[installed-interference-5mm]",
+)
+SLOW_S = {
+    "tests/test_viewer.py::test_browser_change_a_stop_clearance_and_watch_the_table": 130.0,
+    "tests/test_viewer.py::test_browser_hostile_typed_values_are_refused_and_the_field_restored":
+        90.0,
+    "tests/test_record.py": 160.0,
+    "tests/test_ensemble.py": 110.0,
+    "tests/test_browser_figures.py::test_browser_chart_and_table_agree_for_every_group_and_"
+    "dead_controls_say_so": 54.0,
+    "tests/test_runfast.py": 60.0,
+    "serial": 60.0,
+}
+DEFAULT_S = 1.0
+
+
+def is_early(nodeid: str) -> bool:
+    return nodeid.split("::", 1)[0] in EARLY and nodeid not in NOT_EARLY
+
+
+def unit_of(item) -> str:
+    """The unit the scheduler hands a worker: the item's xdist group, else the item itself."""
+    mark = item.get_closest_marker("xdist_group")
+    return mark.args[0] if mark is not None and mark.args else item.nodeid
+
+
+def unit_order(items) -> list:
+    """``items`` in the order described at EARLY and SLOW_S (a unit's items keep their order)."""
+    units: dict[str, list[int]] = {}
+    for i, item in enumerate(items):
+        units.setdefault(unit_of(item), []).append(i)
+
+    def weight(unit: str, idx: list[int]) -> float:
+        if unit in SLOW_S:
+            return SLOW_S[unit]
+        return sum(SLOW_S.get(items[i].nodeid, DEFAULT_S) for i in idx)
+
+    def early(idx: list[int]) -> bool:
+        return all(is_early(items[i].nodeid) for i in idx)
+
+    ranked = sorted(units.items(),
+                    key=lambda u: (not early(u[1]), -weight(*u) if not early(u[1]) else 0.0,
+                                   u[1][0]))
+    return [items[i] for _, idx in ranked for i in idx]
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             group = xdist_group_of(item)
             if group is not None:
                 item.add_marker(pytest.mark.xdist_group(group))
+    items[:] = unit_order(items)
 
 
 # numba compiles the kernels once per cache (~100 s; the cache is keyed by the compiled sources,
 # combviz/laws/_jit.py).  Two workers meeting a cold cache would both compile them, so the
-# controlling process compiles them first, in a child process, before the workers start.
+# controlling process starts a child compiling them, and the workers start meanwhile on the tests
+# that need no kernel (EARLY, first in the order below).  A process meeting its first numba
+# compilation before the child ends (a worker, or a `combviz` a test started) waits for it
+# (COMBVIZ_NUMBA_WARMUP, combviz/laws/_jit.py) and then loads the child's work from the cache.
 WARM = """\
 from combviz.engine.sim import Simulation
 from combviz.spec.load import load_design
@@ -132,6 +202,29 @@ sim.run(d.run.model_copy(update={"duration_s": 20 * sim.dt_s, "ramp_s": 0.0,
                                  "stop_when_steady": False, "steady_window_s": None}))
 """
 _warmed: list[str] = []
+_warmup: dict = {}
+
+
+def _watch_warmup(proc: subprocess.Popen, flag: Path, t0: float) -> None:
+    """Wait for the warm-up child, say how it went, and create ``flag`` whatever happened (the
+    waiting processes go on: a test that needs the kernels then says what is wrong)."""
+    try:
+        try:
+            _, err = proc.communicate(timeout=1800)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, err = proc.communicate()
+        took = time.perf_counter() - t0
+        if proc.returncode == 0:
+            _warmed.append(f"numba kernels compiled or loaded in a child beside the first "
+                           f"tests: {took:.1f} s")
+        else:
+            tail = " | ".join((err or "").strip().splitlines()[-3:])
+            _warmed.append(f"numba warm-up failed (exit {proc.returncode}, {took:.1f} s): {tail}")
+    finally:
+        tmp = flag.with_name(flag.name + ".tmp")
+        tmp.write_text(str(proc.returncode))
+        os.replace(tmp, flag)
 
 
 @pytest.hookimpl(trylast=True)
@@ -139,16 +232,44 @@ def pytest_configure(config):
     if (hasattr(config, "workerinput") or config.option.collectonly
             or not config.getoption("numprocesses", None)):
         return  # a worker, a collection, or no xdist: the first test compiles what it needs
-    t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-c", WARM], cwd=REPO, capture_output=True, text=True,
-                       timeout=1800)
-    took = time.perf_counter() - t0
-    if r.returncode == 0:
-        _warmed.append(f"numba kernels compiled or loaded before the workers: {took:.1f} s")
-    else:  # the tests that need the kernels will say what is wrong
-        tail = " | ".join(r.stderr.strip().splitlines()[-3:])
-        _warmed.append(f"numba warm-up failed (exit {r.returncode}, {took:.1f} s): {tail}")
+    folder = Path(tempfile.mkdtemp(prefix="combviz-warmup-"))
+    flag = folder / "done"
+    env = {k: v for k, v in os.environ.items() if k != "COMBVIZ_NUMBA_WARMUP"}
+    proc = subprocess.Popen([sys.executable, "-c", WARM], cwd=REPO, env=env, text=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # the workers (started after this hook) and what they start inherit it
+    os.environ["COMBVIZ_NUMBA_WARMUP"] = str(flag)
+    watcher = threading.Thread(target=_watch_warmup, args=(proc, flag, time.perf_counter()),
+                               daemon=True)
+    watcher.start()
+    _warmup.update(proc=proc, folder=folder, flag=flag, watcher=watcher)
+
+
+def pytest_unconfigure(config):
+    proc = _warmup.pop("proc", None)
+    if proc is None:
+        return
+    if proc.poll() is None:  # the run ended first (an interrupt, a collection error)
+        proc.kill()
+    _warmup["watcher"].join(30)
+    os.environ.pop("COMBVIZ_NUMBA_WARMUP", None)
+    shutil.rmtree(_warmup["folder"], ignore_errors=True)
 
 
 def pytest_report_header(config):
-    return list(_warmed)
+    if "proc" in _warmup:
+        return ["numba kernels: compiling or loading in a child while the workers start"]
+    return []
+
+
+def pytest_terminal_summary(terminalreporter):
+    for line in _warmed:
+        terminalreporter.write_line(line)
+    if "folder" in _warmup and (_warmup["folder"] / "waits").exists():
+        # each line: seconds waited, the function, the test (combviz/laws/_jit.py)
+        rows = [ln.split("\t") for ln in (_warmup["folder"] / "waits").read_text().splitlines()]
+        rows = sorted((r for r in rows if len(r) == 3), key=lambda r: -float(r[0]))
+        total = sum(float(r[0]) for r in rows)
+        terminalreporter.write_line(
+            f"  {len(rows)} processes waited for it, {total:.0f} s in all; the longest: "
+            + "; ".join(f"{r[0]} s {r[2].split(' ')[0]}" for r in rows[:4]))

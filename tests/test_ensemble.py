@@ -79,13 +79,17 @@ def setup(tmp_path_factory):
     b = _session_b(tmp, a)
     best = tomllib.loads(BASELINE.read_text())["overrides"]
     indep = {"a": [], "b": []}
+    # only summary.json of a member's own run is read: no report, contacts.csv or time series
+    # (`run.outputs` chooses files, never figures: combviz/outputs.py computes the summary
+    # before it looks at the list)
+    run = {**SHORT_RUN, "outputs": ["summary"]}
     for k, (pre, seal, _) in enumerate(MEMBERS, 1):
         ov = _member_overrides(pre, seal)
         sa = _write(tmp / f"indep_a{k}.toml", {"name": f"indep_a{k}", "design": "ms9e",
-                                               "overrides": {**best, **ov}, "run": SHORT_RUN})
+                                               "overrides": {**best, **ov}, "run": run})
         sb = _write(tmp / f"indep_b{k}.toml", {"name": f"indep_b{k}", "design": "ms9e",
                                                "overrides": {**best, **ov, **B_OWN},
-                                               "run": SHORT_RUN})
+                                               "run": run})
         for side, sess in (("a", sa), ("b", sb)):
             out = tmp / "runs" / sess.stem
             # 0.15 s runs need not be steady (exit 4): their figures are compared here

@@ -48,3 +48,52 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
         numba.config.CACHE_DIR = str(_root / sources_key())
     except OSError:  # no writable home: numba's default (beside the sources, or its own)
         pass
+
+
+# The test suite compiles the kernels once, in a child process, while its workers start on the
+# tests that need none (tests/conftest.py).  It names a file in COMBVIZ_NUMBA_WARMUP that the
+# child's end creates; a process that meets a first compilation before then (a worker, or a
+# `combviz` a test started) waits for it and then loads the child's work from the disk cache,
+# instead of compiling the same kernels a second time on the same cores.
+WARMUP_WAIT_S = 1800.0
+
+
+def wait_for_warmup(flag: Path, timeout_s: float = WARMUP_WAIT_S) -> bool:
+    """Wait until ``flag`` exists (True) or ``timeout_s`` passed (False)."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not flag.exists():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.1)
+    return True
+
+
+def _install_warmup_wait(flag: Path) -> None:
+    from numba.core.dispatcher import Dispatcher
+
+    first = Dispatcher.compile
+
+    def compile(self, sig):  # the first compilation of this process (a cache load included)
+        Dispatcher.compile = first
+        if not flag.exists():
+            import time
+
+            t0 = time.monotonic()
+            wait_for_warmup(flag)
+            # who waited and how long (the suite's summary counts them); the folder is the
+            # suite's own
+            try:
+                with open(flag.with_name("waits"), "a") as f:
+                    f.write(f"{time.monotonic() - t0:.1f}\t{self.py_func.__qualname__}\t"
+                            f"{os.environ.get('PYTEST_CURRENT_TEST', '')}\n")
+            except OSError:
+                pass
+        return first(self, sig)
+
+    Dispatcher.compile = compile
+
+
+if os.environ.get("COMBVIZ_NUMBA_WARMUP"):
+    _install_warmup_wait(Path(os.environ["COMBVIZ_NUMBA_WARMUP"]))

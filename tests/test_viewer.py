@@ -820,6 +820,10 @@ def test_browser_hostile_typed_values_are_refused_and_the_field_restored(served)
             box = _field(page, label)
             box.wait_for(timeout=120_000)
             page.set_default_timeout(90_000)  # software WebGL on a busy machine: slow actions
+            # paused, the server steps nothing and the scene keeps still: a busy software-WebGL
+            # page made every fill and keystroke here wait (5-56 s each on a loaded machine).
+            # What a field refuses or applies is the same either way (the server checks it).
+            page.get_by_role("button", name="pause").click(timeout=120_000)
             assert box.input_value() == "250"
             page.evaluate(WATCH_TOASTS)
             # the two a browser number input mangles, and the empty field (the parser's other

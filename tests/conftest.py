@@ -129,10 +129,14 @@ EARLY = (
     "tests/test_suite_groups.py",
     "tests/test_viewer_pacing.py",
 )
-# the EARLY files' tests that do compile (found with a probe of numba's Dispatcher.compile)
+# the EARLY files' tests that do compile (the CI emulation's waits: each held its worker until
+# the warm-up ended; a probe of Dispatcher.compile sees only a process's first compiling test)
 NOT_EARLY = (
     "tests/test_campaign_inputs.py::test_hostile_input_is_one_line_exit_2_and_writes_nothing"
     "[installed-interference-5mm]",
+    "tests/test_campaign_inputs.py::test_hostile_input_is_one_line_exit_2_and_writes_nothing"
+    "[installed-heavy-liner]",
+    "tests/test_docs.py::test_tutorial_check_and_runs",
 )
 SLOW_S = {
     "tests/test_viewer.py::test_browser_change_a_stop_clearance_and_watch_the_table": 130.0,

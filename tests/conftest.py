@@ -148,6 +148,7 @@ SLOW_S = {
     "dead_controls_say_so": 54.0,
     "tests/test_runfast.py": 60.0,
     "serial": 60.0,
+    "tests/test_docs.py::test_tutorial_check_and_runs": 30.0,
 }
 DEFAULT_S = 1.0
 

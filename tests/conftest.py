@@ -138,17 +138,26 @@ NOT_EARLY = (
     "[installed-heavy-liner]",
     "tests/test_docs.py::test_tutorial_check_and_runs",
 )
-SLOW_S = {
-    "tests/test_viewer.py::test_browser_change_a_stop_clearance_and_watch_the_table": 130.0,
-    "tests/test_viewer.py::test_browser_hostile_typed_values_are_refused_and_the_field_restored":
-        90.0,
-    "tests/test_record.py": 160.0,
-    "tests/test_ensemble.py": 110.0,
+SLOW_S = {  # the CI emulation of main 292a4e3 (loaded, 15-25; 3,809 s of tests): setup + call
+    "tests/test_ensemble.py": 760.0,
     "tests/test_browser_figures.py::test_browser_chart_and_table_agree_for_every_group_and_"
-    "dead_controls_say_so": 54.0,
-    "tests/test_runfast.py": 60.0,
-    "serial": 60.0,
-    "tests/test_docs.py::test_tutorial_check_and_runs": 30.0,
+    "dead_controls_say_so": 551.0,
+    "tests/test_runfast.py::test_a_warm_run_imports_no_matplotlib_pint_or_trimesh_and_writes_"
+    "the_slow_paths_files": 464.0,
+    "tests/test_viewer.py::test_browser_hostile_typed_values_are_refused_and_the_field_restored":
+        359.0,
+    "tests/test_record.py": 300.0,
+    "tests/test_fsweep.py": 270.0,
+    "tests/test_viewer.py": 250.0,
+    "tests/test_study_speed.py::test_a_cans_row_from_the_ring_equals_that_can_run_alone": 190.0,
+    "serial": 150.0,
+    "tests/test_viewer.py::test_browser_change_a_stop_clearance_and_watch_the_table": 140.0,
+    "tests/test_worn_through.py::test_the_ms9eu_outputs_show_no_depth_beyond_a_part": 131.0,
+    "tests/test_studies.py::test_bench_studies_runs_every_point_on_both_clusters": 128.0,
+    "tests/test_figure_text.py": 110.0,
+    "tests/test_engine.py::test_registered_laws_run_from_design_and_match_builtins": 106.0,
+    "tests/test_install_cache.py::test_run_from_the_cache_writes_the_cold_runs_summary": 105.0,
+    "tests/test_docs.py::test_tutorial_check_and_runs": 90.0,
 }
 DEFAULT_S = 1.0
 

@@ -210,3 +210,75 @@ def _pids_running(needle: str) -> list[int]:
         if needle in cmd and "zombie" not in state:
             out.append(int(d.name))
     return out
+
+
+# ------------------------------------------------------------------ the help, byte for byte
+# tests/data/cli_help/: `combviz --help`, every `combviz CMD --help` and the generated CLI
+# reference (docs/_gen/reference.py's cli_md), taken from main at 292a4e3 before issue 24 moved
+# each command beside its code. The timings line (combviz/timings.json, rewritten by
+# bench-workflows --write-docs) is replaced by TIMINGS so a re-measurement does not change it.
+# A deliberate change of a command's help: `python tests/test_cli_help.py` rewrites the
+# snapshot (then read its diff).
+
+SNAPSHOT = REPO / "tests" / "data" / "cli_help"
+HELP_COLUMNS = "100"  # argparse wraps to the terminal's width ($COLUMNS)
+TIMINGS = "<TIMINGS: combviz/timings.json>"
+
+
+def _timed() -> str:
+    import textwrap
+
+    from combviz.timings import help_lines
+
+    return textwrap.fill(help_lines(), 95)
+
+
+def _snapshot_name(name: str) -> str:
+    return name.replace(" ", "_") + ".txt"
+
+
+def _render_help() -> dict[str, str]:
+    """{file name: text} of every command's --help and the CLI reference (COLUMNS fixed)."""
+    sys.path.insert(0, str(REPO / "docs" / "_gen"))
+    try:
+        import reference  # docs/_gen/reference.py
+    finally:
+        sys.path.remove(str(REPO / "docs" / "_gen"))
+    timed = _timed()
+
+    def strip(text: str) -> str:
+        return text.replace(timed, TIMINGS) if timed else text
+
+    out = {_snapshot_name(n): strip(p.format_help()) for n, p in _all_parsers()}
+    out["cli_reference.md"] = strip(reference.cli_md())
+    return out
+
+
+def test_every_help_and_the_cli_reference_are_the_snapshot_byte_for_byte(monkeypatch):
+    monkeypatch.setenv("COLUMNS", HELP_COLUMNS)
+    now = _render_help()
+    stored = {p.name: p.read_bytes() for p in SNAPSHOT.iterdir() if p.name != "README"}
+    assert sorted(now) == sorted(stored), "the commands differ from the snapshot's"
+    for fname, text in now.items():
+        assert text.encode() == stored[fname], f"{fname} differs from tests/data/cli_help/"
+
+
+def test_the_command_line_prints_the_snapshot_help():
+    """The real command (``python -m combviz.cli``), not only the parser: its --help output."""
+    env = {**_env(), "COLUMNS": HELP_COLUMNS}
+    timed = _timed()
+    for args, fname in ((["--help"], "combviz.txt"), (["run", "--help"], "combviz_run.txt"),
+                        (["cans", "--help"], "combviz_cans.txt")):
+        r = subprocess.run([sys.executable, "-m", "combviz.cli", *args], capture_output=True,
+                           text=True, timeout=120, env=env)
+        assert r.returncode == 0, r.stderr
+        text = r.stdout.replace(timed, TIMINGS) if timed else r.stdout
+        assert text.encode() == (SNAPSHOT / fname).read_bytes(), fname
+
+
+if __name__ == "__main__":  # rewrite the snapshot (a deliberate change of the help)
+    os.environ["COLUMNS"] = HELP_COLUMNS
+    SNAPSHOT.mkdir(parents=True, exist_ok=True)
+    for fname, text in _render_help().items():
+        (SNAPSHOT / fname).write_bytes(text.encode())
+    print(f"wrote {SNAPSHOT}")

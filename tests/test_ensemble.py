@@ -345,7 +345,8 @@ def test_band_against_hand_figures():
 
 
 def test_sign_note_needs_a_significant_change_each_way():
-    from combviz.studies.ensemble import _paired, sign_note
+    from combviz.report.texts import sign_note
+    from combviz.studies.ensemble import _paired
 
     p = _paired([100.0, 100.0, 100.0], [110.0, 90.0, 100.1])  # +10 %, -10 %, +0.1 %
     assert (p["members_up"], p["members_down"], p["members_same"]) == (1, 1, 1)

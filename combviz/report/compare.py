@@ -251,7 +251,7 @@ def attach_ensemble(rows: list[dict], ensemble: dict | None) -> None:
     'sign depends on the calibration' note or None)."""
     if not ensemble:
         return
-    from combviz.studies.ensemble import direction_text, sign_note
+    from combviz.report.texts import direction_text, sign_note
 
     n = ensemble.get("evaluated") or 0
     for r in rows:

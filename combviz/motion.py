@@ -16,6 +16,9 @@ Per group the report gives the load-weighted mean of |part| over time and the gr
 states (the same samples as the time series).  The parts are signed vectors, so
 their magnitudes need not add up to the rubbing speed; the largest one names the motion to
 change (a stiffness, a mass, a clearance) to change that group's rubbing.
+
+``motion_amplitudes`` and ``run_settings`` are what a study point records of the motion (the
+bodies' and accelerometers' amplitudes of a frequency sweep's point, what the point ran).
 """
 
 from __future__ import annotations
@@ -134,3 +137,39 @@ def group_rubbing_motion(res, *, own_parts: bool = False) -> dict[str, dict]:
                 for body, v in own.items()}
     return out
 
+
+def motion_amplitudes(res) -> dict:
+    """Per body over the steady window: half the peak-to-peak of its COM displacement along its
+    main direction of motion (m, and that direction) and of its rotation about its mean
+    attitude (rad); per accelerometer half its peak-to-peak (m/s^2)."""
+    from scipy.spatial.transform import Rotation
+
+    win = res.window_mask()
+    bodies = {}
+    for name in res.body_names:
+        b = res.body(name)[win]
+        if b.shape[0] < 2:
+            bodies[name] = {"amplitude_m": None, "direction": None, "rotation_amplitude_rad": None}
+            continue
+        d = b[:, 0:3] - b[:, 0:3].mean(axis=0)
+        _, _, vt = np.linalg.svd(d, full_matrices=False)
+        u = vt[0]
+        rot = Rotation.from_quat(b[:, 3:7])
+        rv = (rot.mean().inv() * rot).as_rotvec()
+        rv = rv - rv.mean(axis=0)
+        _, _, wt = np.linalg.svd(rv, full_matrices=False)
+        bodies[name] = {"amplitude_m": float(0.5 * np.ptp(d @ u)),
+                        "direction": [round(float(x), 4) for x in u * np.sign(u[np.argmax(
+                            np.abs(u))])],
+                        "rotation_amplitude_rad": float(0.5 * np.ptp(rv @ wt[0]))}
+    acc = {}
+    a = res.accel_m_s2[win] if res.accel_m_s2.size else np.zeros((0, 0))
+    for i, name in enumerate(res.accel_names):
+        acc[name] = float(0.5 * np.ptp(a[:, i])) if a.shape[0] >= 2 else None
+    return {"bodies": bodies, "accelerometers": acc}
+
+
+def run_settings(res) -> dict:
+    """What a point actually ran: its duration, step, steady window and cycle."""
+    return {"duration_s": float(res.t_end_s), "dt_s": float(res.dt_s),
+            "window_s": float(res.t_end_s - res.window_start_s), "cycle_s": float(res.cycle_s)}

@@ -234,7 +234,7 @@ def evaluate_point(task: dict) -> dict:
 
             figs["rubbing_motion"] = group_rubbing_motion(res, own_parts=True)
         if task.get("motion_amplitudes"):  # a frequency sweep's point
-            from combviz.studies.fsweep import motion_amplitudes, run_settings
+            from combviz.motion import motion_amplitudes, run_settings
 
             figs.update(motion_amplitudes(res))
             figs["run"] = run_settings(res)

@@ -183,46 +183,6 @@ def window_cycles(run, f0_hz: float, cycles: int | None) -> int:
     return cycles if cycles is not None else max(2, round(window * f0_hz))
 
 
-# ------------------------------------------------------------------------------ one point
-
-
-def motion_amplitudes(res) -> dict:
-    """Per body over the steady window: half the peak-to-peak of its COM displacement along its
-    main direction of motion (m, and that direction) and of its rotation about its mean
-    attitude (rad); per accelerometer half its peak-to-peak (m/s^2)."""
-    from scipy.spatial.transform import Rotation
-
-    win = res.window_mask()
-    bodies = {}
-    for name in res.body_names:
-        b = res.body(name)[win]
-        if b.shape[0] < 2:
-            bodies[name] = {"amplitude_m": None, "direction": None, "rotation_amplitude_rad": None}
-            continue
-        d = b[:, 0:3] - b[:, 0:3].mean(axis=0)
-        _, _, vt = np.linalg.svd(d, full_matrices=False)
-        u = vt[0]
-        rot = Rotation.from_quat(b[:, 3:7])
-        rv = (rot.mean().inv() * rot).as_rotvec()
-        rv = rv - rv.mean(axis=0)
-        _, _, wt = np.linalg.svd(rv, full_matrices=False)
-        bodies[name] = {"amplitude_m": float(0.5 * np.ptp(d @ u)),
-                        "direction": [round(float(x), 4) for x in u * np.sign(u[np.argmax(
-                            np.abs(u))])],
-                        "rotation_amplitude_rad": float(0.5 * np.ptp(rv @ wt[0]))}
-    acc = {}
-    a = res.accel_m_s2[win] if res.accel_m_s2.size else np.zeros((0, 0))
-    for i, name in enumerate(res.accel_names):
-        acc[name] = float(0.5 * np.ptp(a[:, i])) if a.shape[0] >= 2 else None
-    return {"bodies": bodies, "accelerometers": acc}
-
-
-def run_settings(res) -> dict:
-    """What a point actually ran: its duration, step, steady window and cycle."""
-    return {"duration_s": float(res.t_end_s), "dt_s": float(res.dt_s),
-            "window_s": float(res.t_end_s - res.window_start_s), "cycle_s": float(res.cycle_s)}
-
-
 # ------------------------------------------------------------------------------ points
 
 

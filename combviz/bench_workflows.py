@@ -371,7 +371,7 @@ def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None, repeats: int
                 if why:
                     out["replay"] = {"skipped": why}
                 else:
-                    from combviz.record.browser import replay_first_frame_bench
+                    from combviz.record.bench import replay_first_frame_bench
 
                     say("replay: the recording's first frame in the rerun web viewer")
                     out["replay"] = replay_first_frame_bench(session)

@@ -104,7 +104,7 @@ def test_linear_frequency_response_and_its_peak(tmp_path, client):
     """Friction zero: every point's amplitude and V within 2 % of the closed form (measured
     within 0.9 %); three refinement rounds put the V peak at fn = 100 Hz within their
     resolution; the operating frequency 105 Hz is within 10 % of it: near a resonance."""
-    from combviz.studies.fsweep import run_frequency_sweep
+    from combviz.studies.fsweep_run import run_frequency_sweep
 
     c = 2 * ZETA * math.sqrt(K_LIN * M)
     sess = _design(tmp_path / "linear.toml", k=K_LIN, f0=105.0, damping=c, duration=0.4,
@@ -156,7 +156,7 @@ def test_den_hartog_coulomb_resonance_curve(tmp_path, client):
     63.7 Hz), swept from b = 0.63 to 2.5: amplitude and V = 4 f X within 2 % of Den Hartog
     wherever his non-stop solution holds (measured: within 1.5 %); the operating frequency
     175 Hz is far from the peak: not near a resonance."""
-    from combviz.studies.fsweep import run_frequency_sweep
+    from combviz.studies.fsweep_run import run_frequency_sweep
 
     k = 4e5
     fn = math.sqrt(k / M) / (2 * math.pi)
@@ -191,7 +191,7 @@ def test_resume_completes_without_recomputing_done_points(tmp_path, client):
     """A sweep cut short (its store holds 3 points and a torn line) is completed by --resume:
     the 3 are not recomputed (their lines stay as they were), the rest are, and the result is
     the full sweep."""
-    from combviz.studies.fsweep import run_frequency_sweep
+    from combviz.studies.fsweep_run import run_frequency_sweep
     from combviz.studies.store import read_records
 
     c = 2 * ZETA * math.sqrt(K_LIN * M)

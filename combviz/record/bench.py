@@ -105,3 +105,18 @@ def run_record_bench(session: str = DEFAULT_SESSION, *, rate_hz: float | None = 
         out["replay"] = replay
     out["versions"] = {"python": platform.python_version(), "rerun_sdk": version("rerun-sdk")}
     return out
+
+
+def replay_first_frame_bench(session: str = "sessions/ms9e_baseline.toml", *,
+                             timeout_s: float = 900.0) -> dict:
+    """For ``combviz bench-workflows``: run ``session`` as ``combviz run`` does (with its
+    recording) and time the recording's first frame in the browser (:func:`first_frame`);
+    the figure is ``first_frame_s``."""
+    from combviz.record.browser import first_frame
+    from combviz.spec.load import load_session
+
+    sess = load_session(session)
+    with tempfile.TemporaryDirectory(prefix="combviz-replay-bench-") as d:
+        out = Path(d) / "run"
+        _one(sess, out, record=True, rate_hz=None)
+        return {"session": sess.name, **first_frame(out / "recording.rrd", timeout_s=timeout_s)}

@@ -18,14 +18,13 @@ The page is polled for the viewer's own state (``WebHandle.viewer_state()``, the
   busy software rasterizer).
 
 Used by ``combviz bench-record --first-frame`` and offered to ``combviz bench-workflows``
-(:func:`replay_first_frame_bench`)."""
+(``combviz.record.bench.replay_first_frame_bench``)."""
 
 from __future__ import annotations
 
 import os
 import shutil
 import subprocess
-import tempfile
 import time
 from pathlib import Path
 
@@ -204,18 +203,3 @@ def first_frame(path: str | Path, *, timeout_s: float = 900.0, width: int = 1280
         "load_average_1min": round(os.getloadavg()[0], 2),
         "cpus": os.cpu_count(),
     }
-
-
-def replay_first_frame_bench(session: str = "sessions/ms9e_baseline.toml", *,
-                             timeout_s: float = 900.0) -> dict:
-    """For ``combviz bench-workflows``: run ``session`` as ``combviz run`` does (with its
-    recording) and time the recording's first frame in the browser (:func:`first_frame`);
-    the figure is ``first_frame_s``."""
-    from combviz.record.bench import _one
-    from combviz.spec.load import load_session
-
-    sess = load_session(session)
-    with tempfile.TemporaryDirectory(prefix="combviz-replay-bench-") as d:
-        out = Path(d) / "run"
-        _one(sess, out, record=True, rate_hz=None)
-        return {"session": sess.name, **first_frame(out / "recording.rrd", timeout_s=timeout_s)}

@@ -201,7 +201,7 @@ def cmd_uq(args) -> int:
 
 
 def cmd_frequency_sweep(args) -> int:
-    from combviz.studies.fsweep import run_frequency_sweep
+    from combviz.studies.fsweep_run import run_frequency_sweep
 
     rep = run_frequency_sweep(args.session, args.out, f_from=args.f_from, f_to=args.f_to,
                               points=args.points, refine=args.refine, band_pct=args.band,

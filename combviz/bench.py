@@ -48,7 +48,7 @@ TIMED = ("step_us", "python_step_us", "bare_python_step_us", "read_us", "kernel_
 
 def _load(design: str):
     """(design, label, file) of a session file, a design file or a built-in design name."""
-    from combviz.spec.load import load_design, load_session
+    from combviz.design.load import load_design, load_session
 
     p = Path(design)
     if p.suffix == ".toml" and p.is_file():

@@ -80,7 +80,7 @@ def changed_session(session: str, tmp: Path, factor: float) -> Path:
 
     import tomli_w
 
-    from combviz.spec.load import builtin_designs, load_session
+    from combviz.design.load import builtin_designs, load_session
 
     src = Path(session)
     raw = tomllib.loads(src.read_text(encoding="utf-8"))
@@ -109,7 +109,7 @@ def _get(sess, raw: dict, key: str) -> float:
 
 
 def _live_change(session: str, tmp: Path, say) -> list[float]:
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
     from combviz.viewer import controls as ctl
     from combviz.viewer.simthread import SimThread
 

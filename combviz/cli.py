@@ -94,7 +94,7 @@ def cmd_modes(args) -> int:
     from combviz.modes import compute_modes
     from combviz.modes.outputs import summary_lines, write_modes
     from combviz.outdir import check_dir, clean_debris, default_dir
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     t0 = time.perf_counter()
     if not (args.max_hz > 0 and math.isfinite(args.max_hz)):
@@ -133,7 +133,7 @@ def cmd_modes(args) -> int:
 def cmd_run(args) -> int:
     from combviz.engine.sim import Simulation
     from combviz.outputs import write_outputs
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(args.session)
     out = _out_dir(args, sess)
@@ -288,7 +288,7 @@ def _run_session(path: str, out: Path, *, quiet: bool, folder: str,
     from combviz.engine.sim import Simulation
     from combviz.outdir import claim_dir
     from combviz.outputs import write_outputs
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(path)
     sim = Simulation(sess.design, dt_s=sess.run.dt_s, design_file=str(sess.design_path))
@@ -314,7 +314,7 @@ def cmd_compare(args) -> int:
     from combviz.report import write_comparison
     from combviz.report.study_reports import write_compare_report
     from combviz.run_report import report_summary
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sa, sb = load_session(args.session_a), load_session(args.session_b)  # validate both first
     fa = safe_name(sa.name, file=sa.path or sa.design_path)
@@ -371,7 +371,7 @@ def cmd_compare(args) -> int:
 
 def cmd_check(args) -> int:
     from combviz.engine.world import build_world
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(args.session)
     d = sess.design
@@ -401,7 +401,7 @@ def cmd_designs(args) -> int:
     import shutil
     import textwrap
 
-    from combviz.spec.load import builtin_designs, load_design
+    from combviz.design.load import builtin_designs, load_design
 
     designs = builtin_designs()
     col = max((len(n) for n in designs), default=0) + 2

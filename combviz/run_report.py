@@ -229,7 +229,7 @@ def design_assumptions(design_file: str | Path | None) -> list[dict]:
     from the file (the comment beside it, the derivation above it, a continued comment), the
     value as written and whether a calibration replaces it; a design that ``extends`` another
     takes the base's assumptions it does not restate.  [] when the file cannot be read."""
-    from combviz.spec.load import builtin_designs
+    from combviz.design.load import builtin_designs
 
     if not design_file:
         return []

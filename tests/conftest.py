@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from combviz.spec.load import builtin_designs
+from combviz.design.load import builtin_designs
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -125,7 +125,7 @@ def pytest_collection_modifyitems(config, items):
 # controlling process compiles them first, in a child process, before the workers start.
 WARM = """\
 from combviz.engine.sim import Simulation
-from combviz.spec.load import load_design
+from combviz.design.load import load_design
 d, _, path = load_design("ms9e")
 sim = Simulation(d, design_file=str(path))
 sim.run(d.run.model_copy(update={"duration_s": 20 * sim.dt_s, "ramp_s": 0.0,

@@ -190,7 +190,7 @@ def test_a_complex_reflection_moves_the_mode_off_the_real_axis_with_decay():
 def _ms9e_raw(**acoustics):
     import copy
 
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     raw = copy.deepcopy(load_session("sessions/ms9e_baseline.toml", install=False).raw_design)
     raw.setdefault("operating_point", {}).setdefault("acoustics", {}).update(acoustics)
@@ -285,7 +285,7 @@ def test_a_closed_exit_gives_phases_of_zero_or_pi_and_a_lossy_one_does_not():
 
 def test_a_flame_source_beyond_the_duct_is_one_clear_error():
     from combviz.errors import InputError
-    from combviz.spec.load import expand_template
+    from combviz.design.load import expand_template
 
     with pytest.raises(InputError, match="operating_point.acoustics.source_x_m"):
         from pathlib import Path

@@ -17,7 +17,7 @@ import pytest
 from combviz.engine.sim import simulate
 from combviz.errors import InputError
 from combviz.laws import friction as fr
-from combviz.spec.load import load_design, load_design_dict
+from combviz.design.load import load_design, load_design_dict
 
 F_HZ, DT = 175.0, 5e-5
 K_AXIS, K_PERP = 1.5e7, 0.5e7  # unequal, so a swap shows (3x)

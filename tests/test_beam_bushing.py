@@ -12,7 +12,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from combviz.engine.sim import simulate
-from combviz.spec.load import load_design_dict
+from combviz.design.load import load_design_dict
 
 
 def _design(raw: dict):
@@ -152,7 +152,7 @@ def _spec(design: str, **tp):
     import copy
 
     from combviz.combustor.spec import CombustorSpec
-    from combviz.spec.load import load_design
+    from combviz.design.load import load_design
 
     _, raw, _ = load_design(design, install=False)
     raw = copy.deepcopy(raw)
@@ -183,7 +183,7 @@ def test_tp_segments_reproduce_the_reference_mass_com_and_inertia(design, segmen
     x0 + R sin(s/R), R (1 - cos(s/R)), R = L / 13 deg) and the reference inertia about it, to
     1e-9 (round-off)."""
     from combviz.combustor.build import build_design, tp_segment_names
-    from combviz.spec.model import Body
+    from combviz.design.model import Body
 
     spec = _spec(design, segments=segments)
     bodies = build_design(spec)["bodies"]

@@ -12,7 +12,7 @@ import tomli_w
 
 from combviz.cli import main
 from combviz.errors import InputError
-from combviz.spec.load import load_session
+from combviz.design.load import load_session
 from combviz.studies.calibrate import _evaluate, calibrate, identifiability, read_targets
 
 W_DRIVE = 150.0  # rad/s
@@ -317,7 +317,7 @@ def test_ensemble_margin_keeps_members_as_good_as_a_best_fit_that_misses_the_tol
 def test_the_shipped_ms9e_targets_give_every_parameter_a_prior_and_a_reason():
     from pathlib import Path
 
-    from combviz.spec.load import load_session as _load
+    from combviz.design.load import load_session as _load
 
     repo = Path(__file__).resolve().parents[1]
     sess = _load(repo / "sessions" / "ms9e_uncalibrated.toml")

@@ -443,7 +443,7 @@ def test_overrides_from_resolves_recursively_and_reports_the_chain(tmp_path):
     the calibrated values; load_session and summary.json say which files they came from."""
     import tomllib
 
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     cal = tomllib.loads(BASELINE.read_text())["overrides"]
     uprate = REPO / "sessions" / "ms9eu_baseline.toml"
@@ -461,7 +461,7 @@ def test_overrides_from_resolves_recursively_and_reports_the_chain(tmp_path):
 
 
 def test_a_diamond_of_overrides_from_applies_each_file_once_in_order(tmp_path):
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     _write(tmp_path / "d.toml", osc_session('"bodies.block.mass_kg" = 2.0\n'
                                             '"joints.rail.damping" = 5.0'))
@@ -478,7 +478,7 @@ def test_a_diamond_of_overrides_from_applies_each_file_once_in_order(tmp_path):
 
 
 def test_find_line_reads_tables_dotted_quoted_inline_and_arrays_of_tables():
-    from combviz.spec.load import find_line
+    from combviz.design.load import find_line
 
     text = textwrap.dedent('''\
         name = "x"            # 1

@@ -627,7 +627,7 @@ def test_a_full_disk_leaves_nothing_half_written(tmp_path, monkeypatch, capsys):
 def test_an_unexpected_error_is_one_line_and_a_log(tmp_path, monkeypatch, capsys):
     """A bug (here: an exception planted in the loader) gives one line naming a log file
     that holds the traceback; exit 3."""
-    import combviz.spec.load as load
+    import combviz.design.load as load
     from combviz.cli import main
 
     def boom(*a, **k):

@@ -12,7 +12,7 @@ import pytest
 
 from combviz.engine import capi
 from combviz.engine.sim import Simulation
-from combviz.spec.load import load_session
+from combviz.design.load import load_session
 
 pytestmark = pytest.mark.skipif(capi.functions() is None,
                                 reason=f"C path unavailable: {capi.unavailable_reason()}")

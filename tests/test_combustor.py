@@ -14,7 +14,7 @@ from combviz.cli import main
 from combviz.combustor.build import gravity_vector, hula_group
 from combviz.combustor.spec import Installation
 from combviz.errors import InputError
-from combviz.spec.load import load_design, load_session, read_design_raw, resolve_design_path
+from combviz.design.load import load_design, load_session, read_design_raw, resolve_design_path
 
 REPO = Path(__file__).resolve().parents[1]
 G = 9.80665

@@ -64,7 +64,7 @@ def _write_csv(path: Path, t_s, cols: dict[str, np.ndarray], units: dict[str, st
 @pytest.fixture(scope="module")
 def synthetic(tmp_path_factory):
     from combviz.engine.sim import simulate
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     d = tmp_path_factory.mktemp("correlate")
     (d / "four.toml").write_text(_design_text())
@@ -103,7 +103,7 @@ def correlated(synthetic):
 def test_combustor_designs_carry_the_tests_twelve_accelerometers(name):
     from combviz.combustor.build import build_design
     from combviz.combustor.spec import CombustorSpec
-    from combviz.spec.load import builtin_designs, load_design, read_design_raw
+    from combviz.design.load import builtin_designs, load_design, read_design_raw
 
     design, _, _ = load_design(name, install=False)
     acc = design.accelerometers
@@ -134,7 +134,7 @@ def test_combustor_designs_carry_the_tests_twelve_accelerometers(name):
 
 
 def test_accelerometers_are_overridable_from_a_session(tmp_path):
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     s = tmp_path / "s.toml"
     s.write_text('design = "ms9e"\n[overrides]\n"accelerometers.liner_aft_z.point_m.0" = 0.7\n'

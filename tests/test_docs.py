@@ -91,7 +91,7 @@ def test_every_model_field_is_described_and_no_description_is_stale():
     import pydantic
 
     from combviz.combustor import spec as cs
-    from combviz.spec import model as sm
+    from combviz.design import model as sm
 
     descs = reference.descriptions()
     documented, missing = set(), []

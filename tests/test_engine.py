@@ -10,7 +10,7 @@ from combviz.engine.sim import Simulation, simulate
 from combviz.errors import InputError, SimulationError
 from combviz.laws import friction, normal, registry
 from combviz.outputs import write_outputs
-from combviz.spec.load import load_design, load_design_dict
+from combviz.design.load import load_design, load_design_dict
 
 
 def _short(raw, **run):

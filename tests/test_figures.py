@@ -30,7 +30,7 @@ def run(tmp_path_factory):
     its Results, its output folder and its summary."""
     from combviz.engine.sim import simulate
     from combviz.outputs import write_outputs
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(BASELINE)
     res = simulate(sess.design, design_file=str(sess.design_path))

@@ -135,7 +135,7 @@ def test_the_ms9e_fingers_carry_their_geometric_rates():
     """Wiring: every MS9E finger contact's normal rate and its [axial, circumferential] pair
     (axis: the liner axis) are the finger's rates for the design's geometry (width by hand:
     2 pi (r_liner + s)/44 - slot); the axial one along x, not swapped."""
-    from combviz.spec.load import load_design
+    from combviz.design.load import load_design
 
     d, raw, _ = load_design("ms9e", install=False)
     h = raw["hula"]

@@ -24,7 +24,7 @@ def baseline():
     """The shipped calibrated MS9E, run once (as tests/test_validation.py): (Results, summary)."""
     from combviz.engine.sim import simulate
     from combviz.outputs import summary
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(BASELINE)
     res = simulate(sess.design, run=sess.run)

@@ -223,7 +223,7 @@ def test_harmonics_rules_and_the_combustor_drive():
     model at 350 Hz (the standing field is re-solved at the moved frequency)."""
     from combviz.combustor import acoustics
     from combviz.combustor.spec import CombustorSpec
-    from combviz.spec.load import load_session, read_toml
+    from combviz.design.load import load_session, read_toml
     from combviz.studies.evaluate import absolute_session, session_from_raw
     from combviz.studies.fsweep import find_drive, moved_harmonics
 

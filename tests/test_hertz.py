@@ -21,7 +21,7 @@ from scipy.integrate import quad
 from combviz.engine import kernel as K
 from combviz.engine.sim import Simulation
 from combviz.laws import normal
-from combviz.spec.model import Design
+from combviz.design.model import Design
 
 E, NU = 200e9, 0.3  # the fingers' hula_coating and the verification steel
 E_STAR = 1.0 / (2 * (1 - NU**2) / E)
@@ -256,7 +256,7 @@ def test_wear_patch_of_an_elliptical_hertz_contact():
     """The wear map's Hertz patch of an elliptical contact is the circle of the ellipse's area,
     sqrt(a b) with a, b of the Boussinesq-checked ellipse (verification bore, r2/r1 = 1.2, at
     the ball's weight); Greenwood's circle would be 4.2 % larger here."""
-    from combviz.spec.load import load_design
+    from combviz.design.load import load_design
     from combviz.wear.geometry import hertz_radius
 
     design, _, _ = load_design("hertz_sphere_in_bore")

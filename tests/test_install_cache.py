@@ -16,8 +16,8 @@ import pytest
 
 from combviz.combustor import install_cache as ic
 from combviz.combustor.install import install
-from combviz.spec.load import builtin_designs, expand_template, read_design_raw
-from combviz.spec.model import Design
+from combviz.design.load import builtin_designs, expand_template, read_design_raw
+from combviz.design.model import Design
 
 REPO = Path(__file__).resolve().parents[1]
 

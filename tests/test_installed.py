@@ -17,8 +17,8 @@ import pytest
 
 from combviz.engine import kernel as K
 from combviz.engine.sim import Simulation
-from combviz.spec.load import load_session
-from combviz.spec.model import Design
+from combviz.design.load import load_session
+from combviz.design.model import Design
 
 G = 9.80665
 E, NU = 200e9, 0.3

@@ -28,7 +28,7 @@ from combviz.engine import capi
 from combviz.engine import kernel as K
 from combviz.engine.sim import Simulation
 from combviz.laws import normal as nl
-from combviz.spec.load import load_session
+from combviz.design.load import load_session
 
 REF = Path(__file__).parent / "data" / "kernel_ref_ms9e.npz"
 RTOL = 1e-9

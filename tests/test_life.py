@@ -17,7 +17,7 @@ from test_wear import HOUR, IN, T, _collar, _design, _fake, _harmonic
 
 from combviz.report import write_report
 from combviz.run_report import report_summary
-from combviz.spec.load import load_design_dict, read_design_raw, resolve_design_path
+from combviz.design.load import load_design_dict, read_design_raw, resolve_design_path
 from combviz.studies.cans import can_rows, gravity_in_can
 from combviz.wear import analyse
 
@@ -174,7 +174,7 @@ def test_depth_past_the_part_and_a_missing_limit_are_flagged(tmp_path):
 
 
 def _ms9e(overrides=None):
-    from combviz.spec.load import set_by_path
+    from combviz.design.load import set_by_path
 
     path = resolve_design_path("ms9e")
     raw = read_design_raw(path)

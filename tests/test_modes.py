@@ -20,7 +20,7 @@ import pytest
 import scipy.linalg
 
 from combviz.modes import compute_modes
-from combviz.spec.model import Design
+from combviz.design.model import Design
 
 G = 9.80665
 
@@ -79,7 +79,7 @@ def _rigid_body():
 
 def _rigid_body_closed_form():
     """6x6 by hand: a bushing k (assembly axes) at r from the COM; the point moves u - [r]x th."""
-    from combviz.spec.model import rpy_matrix
+    from combviz.design.model import rpy_matrix
 
     kk = np.zeros((6, 6))
     for p, k in zip(RB_POINTS, RB_K, strict=True):
@@ -156,7 +156,7 @@ def test_two_mass_three_spring_chain():
 
 
 def test_free_two_mass_slider():
-    from combviz.spec.load import load_design
+    from combviz.design.load import load_design
 
     res = compute_modes(load_design("free_two_mass")[0])
     w = math.sqrt(3000.0 * 4.0 / 3.0)

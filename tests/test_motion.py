@@ -5,7 +5,7 @@ import numpy as np
 from combviz.engine.kernel import CO_N
 from combviz.engine.sim import simulate
 from combviz.motion import COMPONENTS, group_rubbing_motion, rubbing_part_speeds, rubbing_parts
-from combviz.spec.load import load_design
+from combviz.design.load import load_design
 
 
 def _short_run():

@@ -20,7 +20,7 @@ import tomli_w
 from combviz.cli import main
 from combviz.record import convert as cv
 from combviz.record import meshes as mh
-from combviz.spec.load import load_design
+from combviz.design.load import load_design
 from combviz.wear.geometry import Surface
 
 REPO = Path(__file__).resolve().parents[1]
@@ -140,7 +140,7 @@ def test_wear_colours():
 
 
 def test_wear_surface_mesh_lies_on_its_map(design_raw):
-    from combviz.spec.model import WearMap
+    from combviz.design.model import WearMap
 
     plane = WearMap(origin_m=(0.1, 0.2, 0.3), u_axis=(0, 1, 0), v_axis=(0, 0, 1),
                     size_m=(0.04, 0.02), cells=(41, 21))
@@ -162,7 +162,7 @@ def test_wear_surface_mesh_lies_on_its_map(design_raw):
 
 
 def test_combustor_meshes():
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(REPO / "sessions" / "ms9e_baseline.toml")
     ms = mh.body_meshes(sess.design, sess.raw_design)
@@ -362,7 +362,7 @@ def test_wear_colours_change_and_end_at_the_wear_map(recorded):
 
 
 def _wear_map(contact, out):
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(next(out.parent.glob("*.toml")))
     return sess.design.contacts[contact].wear.map
@@ -398,7 +398,7 @@ def test_interrupted_run_leaves_a_valid_recording(tmp_path):
     from combviz.engine.sim import Simulation
     from combviz.outputs import write_outputs
     from combviz.record import start_recording
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(_baseline_session(tmp_path, "cut", duration_s=0.3, ramp_s=0.05,
                                           steady_window_s=0.2))

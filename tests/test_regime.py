@@ -25,7 +25,7 @@ import pytest
 
 from combviz.engine.sim import Simulation, simulate
 from combviz.errors import InputError
-from combviz.spec.load import load_design, load_design_dict, load_session
+from combviz.design.load import load_design, load_design_dict, load_session
 
 # the study's figures are read to ~10 %; the finest distinction combviz reports is a design
 # change of a few % (e.g. the stops moving L*V by 15-20 %): 3 % keeps the step's own error

@@ -237,6 +237,6 @@ def test_comparison_same_names_and_empty(tmp_path):
 
 
 def test_physics_core_does_not_import_report():
-    code = ("import sys, combviz.engine.sim, combviz.spec.load, combviz.laws; "
+    code = ("import sys, combviz.engine.sim, combviz.design.load, combviz.laws; "
             "sys.exit(any(m.startswith('combviz.report') for m in sys.modules))")
     assert subprocess.run([sys.executable, "-c", code], timeout=120).returncode == 0

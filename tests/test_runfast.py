@@ -164,7 +164,7 @@ def mesh_cache(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="module")
 def ms9e():
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     return load_session(REPO / "sessions" / "ms9e_baseline.toml")
 
@@ -221,7 +221,7 @@ def test_cached_wear_surface_mesh_and_a_damaged_entry(mesh_cache, ms9e):
 def test_mesh_key_is_the_same_in_another_process(ms9e):
     from combviz.record import meshes as mh
 
-    code = ("import hashlib; from combviz.spec.load import load_session; "
+    code = ("import hashlib; from combviz.design.load import load_session; "
             "from combviz.record import meshes as mh; "
             "d = load_session('sessions/ms9e_baseline.toml').design; "
             "print(hashlib.sha256(repr(mh._canon(d)).encode()).hexdigest())")

@@ -18,7 +18,7 @@ import pytest
 
 from combviz.engine.sim import simulate
 from combviz.outputs import summary, table_groups
-from combviz.spec.load import load_design, load_design_dict
+from combviz.design.load import load_design, load_design_dict
 from combviz.wear.analysis import analyse
 
 # a tungsten-carbide ball on a gold flat: moduli and Poisson ratios far apart, so that a

@@ -8,7 +8,7 @@ import pytest
 import tomli_w
 
 from combviz.errors import InputError
-from combviz.spec.load import load_design, load_design_dict, load_session
+from combviz.design.load import load_design, load_design_dict, load_session
 from combviz.units import to_si
 
 

@@ -320,7 +320,7 @@ def test_cans_cover_the_ring_with_gravity_turning(tmp_path, cluster, capsys):
 
 
 def test_optimize_writes_the_best_session_and_resumes(tmp_path, cluster):
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
     from combviz.studies.optimize import run_optimize
 
     study = _study(tmp_path, "opt", parameters={"stops.x_m": {"min": 0.05, "max": 0.2}},

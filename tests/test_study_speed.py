@@ -41,7 +41,7 @@ def _figures(result: dict) -> dict:
 
 
 def _stops_task(clearance_m: float, x_m: float) -> dict:
-    from combviz.spec.load import read_toml
+    from combviz.design.load import read_toml
     from combviz.studies.evaluate import absolute_session
 
     raw = absolute_session(read_toml(BASELINE), BASELINE.parent)

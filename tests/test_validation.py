@@ -54,7 +54,7 @@ def _run(session) -> tuple:
 def baseline():
     """The shipped calibrated MS9E, run once for this module (0.23 s simulated, < 1 s wall once
     the kernels are compiled): (session, Results, summary)."""
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(BASELINE)
     res, summ = _run(sess)
@@ -375,7 +375,7 @@ def test_bottom_can_nozzle_wears_more_than_the_top_can(baseline, bottom_can):
 
 def _print_snapshot() -> None:
     """Print SNAPSHOT_GROUPS, SNAPSHOT_INTERVAL_H and SNAPSHOT_STEPS from the current code."""
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     res, summ = _run(load_session(BASELINE))
     print("SNAPSHOT_GROUPS = {")

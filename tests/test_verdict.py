@@ -267,7 +267,7 @@ def test_compare_carries_each_sides_own_flags(planted):
 def test_study_and_can_rows_carry_the_flags(planted):
     """The same session as one study point (what cans, sweeps and uq run): its table row and
     its can row and cans.md carry the flags."""
-    from combviz.spec.load import read_toml
+    from combviz.design.load import read_toml
     from combviz.studies.cans import can_rows, explain
     from combviz.studies.evaluate import absolute_session, evaluate_point
     from combviz.studies.tables import flat_row

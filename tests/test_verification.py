@@ -22,7 +22,7 @@ from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation
 
 from combviz.engine.sim import simulate
-from combviz.spec.load import load_design, load_design_dict
+from combviz.design.load import load_design, load_design_dict
 
 G0 = 9.80665
 

@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 
 from combviz.engine import kernel as K
 from combviz.engine.sim import Simulation
-from combviz.spec.load import load_design_dict
+from combviz.design.load import load_design_dict
 
 DT = 5e-5  # the combustor's time step
 F_DRIVE = 175.0  # Hz, the combustor's dynamic pressure

@@ -132,7 +132,7 @@ def _liner_supports(design):
 
 @pytest.fixture(scope="module")
 def zero_offsets():
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     ls = load_session(REPO / "sessions" / "ms9e_baseline.toml")
     raw = ls.raw_design if hasattr(ls, "raw_design") else None
@@ -154,7 +154,7 @@ def test_ms9e_installed_with_zero_offsets_matches_the_closed_form(tmp_path, zero
     ~ 3e-5 rad), which turns 3 kN x 3e-5 = 0.1 N (0.05 % of W) across the axis."""
     import tomli_w
 
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     p = tmp_path / "zero.toml"
     sess = dict(zero_offsets)

@@ -21,7 +21,7 @@ import tomli_w
 
 from combviz.combustor.spec import CombustorSpec
 from combviz.errors import InputError
-from combviz.spec.load import load_design_dict, load_session
+from combviz.design.load import load_design_dict, load_session
 from combviz.viewer import controls as ctl
 from combviz.viewer import results as rs
 from combviz.viewer import scene as sc

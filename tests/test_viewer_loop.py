@@ -26,7 +26,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def ms9e_results():
     from combviz.engine.sim import Simulation
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     ls = load_session(REPO / "sessions" / "ms9e_baseline.toml")
     d = ls.design
@@ -193,7 +193,7 @@ def test_published_figures_wake_the_gui_loop(ms9e_results, tmp_path):
     """A figure is never held back by the GUI's frame cap: publishing sets Shared.wake."""
     from types import SimpleNamespace
 
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
     from combviz.viewer.simthread import SimThread
 
     ls = load_session(REPO / "sessions" / "ms9e_baseline.toml")
@@ -245,7 +245,7 @@ def test_a_change_while_a_change_computes_supersedes_it(tmp_path):
 
     import tomli_w
 
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
     from combviz.viewer import controls as ctl
     from combviz.viewer.simthread import SimThread
 

@@ -20,8 +20,8 @@ from combviz.engine.world import matrix_to_quat, principal_frame
 from combviz.laws import registry
 from combviz.laws import wear as laws
 from combviz.outputs import write_outputs
-from combviz.spec.load import load_design_dict
-from combviz.spec.model import Component, Material, rpy_matrix
+from combviz.design.load import load_design_dict
+from combviz.design.model import Component, Material, rpy_matrix
 from combviz.wear import (
     DEFAULT_HARDNESS_PA,
     analyse,

@@ -19,7 +19,7 @@ from combviz import colormap
 from combviz.engine import kernel as K
 from combviz.engine.sim import Results, simulate
 from combviz.engine.world import matrix_to_quat, principal_frame
-from combviz.spec.load import load_design_dict, load_session
+from combviz.design.load import load_design_dict, load_session
 
 REPO = Path(__file__).resolve().parents[1]
 IN = 0.0254

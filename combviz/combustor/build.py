@@ -1,4 +1,4 @@
-"""Turn a CombustorSpec into a generic design (raw dict, validated by combviz.spec.Design).
+"""Turn a CombustorSpec into a generic design (raw dict, validated by combviz.design.Design).
 
 Every junction of the reference model (combustor-data.md, "How the original model
 represented each junction"):
@@ -440,7 +440,7 @@ def build_design(spec: CombustorSpec) -> dict:
 
     contacts: dict[str, dict] = {}
     # ------------------------------------------------------------------ components (wear limits)
-    # footprint_area_m2 is per junction (combviz.spec.Component): a component's footprint is its
+    # footprint_area_m2 is per junction (combviz.design.Component): a component's footprint is its
     # junctions x that area, and its depth under wear.depth_basis = "component" (the study's
     # reading) is its junctions' total worn volume over that footprint.
     if st.wear_limit_m is not None:

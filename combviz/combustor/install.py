@@ -129,7 +129,7 @@ def install(raw: dict, *, design_file: str = "<design>") -> dict:
     ``meta.installed`` records the shims, the residual, each body's sag, the installed hula
     offset and each contact group's installed load (e.g. the fuel nozzle's)."""
     from combviz.engine.sim import Simulation
-    from combviz.spec.model import Design
+    from combviz.design.model import Design
 
     clearances_m = {n: float(raw["contacts"][n]["clearance_m"]) for n in _faces(raw)}
     faces = {n: 0.0 for n in _faces(raw)}

@@ -5,7 +5,7 @@
 * **Key**: a hash of the built design dict (``build_design``'s output: every value that reaches
   the solve, in canonical JSON with exact float reprs), the design file's name (it is named in
   the solve's error messages) and the code version: the sources of the packages the solve runs
-  (``combviz/engine``, ``combviz/combustor``, ``combviz/laws``, ``combviz/spec``) and the
+  (``combviz/engine``, ``combviz/combustor``, ``combviz/laws``, ``combviz/design``) and the
   versions of Python, numpy, numba and pybullet.  A changed design, a changed solver or another
   library is a different key: a miss, solved afresh.
 * **Where**: ``$XDG_CACHE_HOME/combviz/installed/`` (default ``~/.cache``), or

@@ -16,7 +16,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from combviz.spec.model import Harmonic, Inertia, Q, Run, Strict, _vec3
+from combviz.design.model import Harmonic, Inertia, Q, Run, Strict, _vec3
 
 Vec2M = tuple[Q("m"), Q("m")]
 Vec2Rad = tuple[Q("rad"), Q("rad")]

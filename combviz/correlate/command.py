@@ -35,7 +35,7 @@ def run_correlate(session: str | Path, measured: str | Path, out: str | Path | N
     from combviz.engine.sim import Simulation, design_cycle_s
     from combviz.outdir import check_dir, clean_debris, commit_dir, default_dir, partial_dir
     from combviz.outputs import write_outputs
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     t0 = time.perf_counter()
     say = say or (lambda _m: None)

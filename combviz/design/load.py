@@ -14,22 +14,9 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from combviz.design.assets import assets_dir, builtin_designs, repo_root  # noqa: F401
+from combviz.design.model import Design, Run, Strict
 from combviz.errors import InputError
-from combviz.spec.model import Design, Run, Strict
-
-
-def repo_root() -> Path:
-    return Path(__file__).resolve().parents[2]
-
-
-def assets_dir() -> Path:
-    env = os.environ.get("COMBVIZ_ASSETS")
-    return Path(env) if env else repo_root() / "assets"
-
-
-def builtin_designs() -> dict[str, Path]:
-    d = assets_dir() / "designs"
-    return {p.stem: p for p in sorted(d.glob("*.toml"))}
 
 
 # the largest input file read: designs and sessions are kilobytes, a calibrated session with

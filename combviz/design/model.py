@@ -99,7 +99,7 @@ class Material(Strict):
     @model_validator(mode="after")
     def _check_table(self):
         if self.hardness_table is not None:
-            from combviz.wear.hardness import find_table  # lazy: combviz.wear imports this module
+            from combviz.design.assets import find_table
 
             find_table(self.hardness_table)  # ValueError naming the available tables
         return self

@@ -16,7 +16,7 @@ from combviz.engine.steady import group_block_change, steady_check
 from combviz.engine.world import World, build_world, matrix_to_quat, pb, quat_to_matrix
 from combviz.errors import InputError, SimulationError
 from combviz.laws import registry
-from combviz.spec.model import Design, Run
+from combviz.design.model import Design, Run
 
 _gbpo = pb.getBasePositionAndOrientation
 _gbv = pb.getBaseVelocity
@@ -489,7 +489,7 @@ class Simulation:
         return f, tq
 
     def settle(self) -> dict:
-        """Relax to the installed state (see ``combviz.spec.model.Settle``); returns what it did:
+        """Relax to the installed state (see ``combviz.design.model.Settle``); returns what it did:
         steps, time, the largest residual force over the body's weight (or the largest static load,
         if larger) ``residual_ratio``, per-body residual force (N) and
         torque (N*m) and COM displacement from the assembly position (m)."""

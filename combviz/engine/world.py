@@ -53,7 +53,7 @@ from combviz.laws.normal import (
     hertz_coefficient,
     preload_interference,
 )
-from combviz.spec.model import GROUND, LOAD_UNITS, Design
+from combviz.design.model import GROUND, LOAD_UNITS, Design
 from combviz.units import to_si
 
 _JOINT_CHAINS = {

@@ -54,7 +54,7 @@ def run_record_bench(session: str = DEFAULT_SESSION, *, rate_hz: float | None = 
                      compare: bool = True, first_frame: bool = False) -> dict:
     """The recorder's costs; with ``first_frame`` also the recording's first frame in the
     rerun web viewer in headless Chromium (combviz.record.browser.first_frame: ``replay``)."""
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(session)
     import combviz.run_report  # noqa: F401  (matplotlib: imported once, by neither run alone)
@@ -113,7 +113,7 @@ def replay_first_frame_bench(session: str = "sessions/ms9e_baseline.toml", *,
     recording) and time the recording's first frame in the browser (:func:`first_frame`);
     the figure is ``first_frame_s``."""
     from combviz.record.browser import first_frame
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     sess = load_session(session)
     with tempfile.TemporaryDirectory(prefix="combviz-replay-bench-") as d:

@@ -96,7 +96,7 @@ def resolved_spec(sess, file: str | Path) -> dict:
     from pydantic import ValidationError
 
     from combviz.combustor.spec import CombustorSpec
-    from combviz.spec.load import validation_to_input_error
+    from combviz.design.load import validation_to_input_error
 
     raw = sess.raw_design
     if raw.get("template") != "combustor":
@@ -814,7 +814,7 @@ def prepare(session_a: str | Path, session_b: str | Path,
             groups: list[str] | None = None, *, split_acoustics: bool = False) -> dict:
     """Load and check both sessions, find the changes, build and check every point.  Raises
     InputError for bad input before anything is written."""
-    from combviz.spec.load import load_session, read_toml
+    from combviz.design.load import load_session, read_toml
 
     pa, pb = Path(session_a), Path(session_b)
     # validation and the resolved specs only: the points settle when they run

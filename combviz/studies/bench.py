@@ -21,7 +21,7 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from combviz.spec.load import repo_root
+from combviz.design.load import repo_root
 from combviz.studies.evaluate import absolute_session, evaluate_point
 from combviz.studies.executor import Job, run_points, study_client
 from combviz.studies.store import ResultStore
@@ -31,7 +31,7 @@ from combviz.studies.study import Point, point_id
 def bench_studies(*, session: str | Path | None = None, points: int = 12, duration_s: float = 0.4,
                   workers: tuple[int, ...] = (1, 2), repeat: int = 2,
                   quiet: bool = True) -> dict:
-    from combviz.spec.load import read_toml
+    from combviz.design.load import read_toml
 
     session = Path(session) if session else repo_root() / "sessions" / "ms9e_baseline.toml"
     raw = absolute_session(read_toml(session), session.parent)

@@ -113,7 +113,7 @@ from combviz.children import pool_worker_init
 from combviz.errors import CombvizError, InputError
 from combviz.fileio import atomic_write_text
 from combviz.outdir import check_file
-from combviz.spec.load import load_session, read_toml, set_by_path
+from combviz.design.load import load_session, read_toml, set_by_path
 from combviz.studies.evaluate import group_values
 from combviz.studies.evaluate import session_with as _session_with
 from combviz.studies.study import get_by_path

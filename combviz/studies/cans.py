@@ -93,7 +93,7 @@ def gravity_in_can(g_m_s2) -> dict:
 
 def can_jobs(session_path: Path, *,
              run: dict | None = None) -> tuple[list[Job], int, float]:  # pragma: no mutate block
-    from combviz.spec.load import load_session, read_toml
+    from combviz.design.load import load_session, read_toml
 
     session_path = Path(session_path)
     sess = load_session(session_path)

@@ -83,7 +83,7 @@ def _mm(x) -> str:
 
 def cmd_cans(args) -> int:
     from combviz.outdir import default_dir
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
     from combviz.studies.cans import run_cans
 
     sess = load_session(args.session, install=False)  # its name; the cans settle

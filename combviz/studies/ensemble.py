@@ -10,7 +10,7 @@ session's ``[overrides]``), N further parameter sets that fit the targets within
     "hula.lost_preload_n" = 30.1          # key paths of the design, as in [overrides]
 
 A session takes the ensemble of its own calibration, or else the one of a session it names in
-``overrides_from`` (found through ``spec.load.overrides_from_sessions``, like the overrides):
+``overrides_from`` (found through ``design.load.overrides_from_sessions``, like the overrides):
 the MS9E-U prediction takes the MS9E's.  A member applied is the session with the member's
 values in place of the best fit's, at the layer the ensemble came from: over the session's own
 overrides when the ensemble is its own, over the inherited ones (and under the session's own)
@@ -42,8 +42,8 @@ from pydantic import ValidationError
 
 from combviz.errors import CombvizError, InputError
 from combviz.report.texts import direction_text
-from combviz.spec.load import Session, overrides_from_sessions, read_toml, set_by_path
-from combviz.spec.load import validation_to_input_error as _validation_error
+from combviz.design.load import Session, overrides_from_sessions, read_toml, set_by_path
+from combviz.design.load import validation_to_input_error as _validation_error
 from combviz.studies.evaluate import absolute_session, session_from_raw
 from combviz.studies.executor import Job, evaluate_jobs
 from combviz.studies.study import Point, point_id
@@ -191,7 +191,7 @@ def session_ensemble(session_path: str | Path) -> Ensemble:
                          key="calibration.ensemble",
                          expected="a session written by `combviz calibrate --ensemble N`, or one "
                                   "taking its overrides_from such a session")
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     raw_design = load_session(session_path, install=False).raw_design
     for m in ens.members:

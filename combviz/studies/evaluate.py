@@ -20,7 +20,7 @@ from typing import Any
 
 import tomli_w
 
-from combviz.spec.load import builtin_designs, load_session, read_toml
+from combviz.design.load import builtin_designs, load_session, read_toml
 
 # one simulation at a time per process: a worker run with several threads still never has two
 # PyBullet clients stepping at once in one process

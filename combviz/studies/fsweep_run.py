@@ -40,7 +40,7 @@ class FrequencySweep:
                  refine: int = DEFAULT_REFINE, band_pct: float = DEFAULT_BAND_PCT,
                  cycles: int | None = None, harmonics: str = "scale"):
         from combviz.engine.world import build_world
-        from combviz.spec.load import load_session, read_toml
+        from combviz.design.load import load_session, read_toml
         from combviz.studies.evaluate import absolute_session
 
         self.session_path = Path(session_path)
@@ -99,7 +99,7 @@ class FrequencySweep:
         self.token = hashlib.sha1(json.dumps(
             [self.session_raw, harmonics, cycles, MIN_STEPS_PER_CYCLE, SAMPLES_PER_CYCLE],
             sort_keys=True, default=str).encode()).hexdigest()[:12]
-        from combviz.spec.model import Run
+        from combviz.design.model import Run
 
         for f in (f_lo, f_hi):  # the longest and the finest run must be valid runs
             try:
@@ -135,7 +135,7 @@ def installed_modes(sw: "FrequencySweep", *, quiet: bool = False):
     (None, why) where they cannot be computed (the sweep goes on without them)."""
     from combviz.errors import CombvizError
     from combviz.modes import compute_modes
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     try:
         sess = load_session(sw.session_path)

@@ -25,7 +25,7 @@ import tomli_w
 from combviz.errors import CombvizError, InputError
 from combviz.fileio import atomic_write_text
 from combviz.outdir import check_dir, check_file, default_dir, safe_name, study_dir
-from combviz.spec.load import builtin_designs
+from combviz.design.load import builtin_designs
 from combviz.studies.executor import Job, RunStats, run_points, study_client
 from combviz.studies.store import ResultStore
 from combviz.studies.study import Point, Study, check_quantity, load_study, point_id, quantity

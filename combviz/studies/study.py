@@ -59,7 +59,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from combviz.errors import InputError
-from combviz.spec.load import (
+from combviz.design.load import (
     load_session,
     read_toml,
     set_by_path,
@@ -91,7 +91,7 @@ def key_unit(key: str) -> str | None:
 
 
 class _Strict(BaseModel):
-    # no NaN or infinite float anywhere in a study (as in a design: combviz.spec.model.Strict)
+    # no NaN or infinite float anywhere in a study (as in a design: combviz.design.model.Strict)
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 

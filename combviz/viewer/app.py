@@ -1067,7 +1067,7 @@ def _group_color(group: str) -> tuple[int, int, int]:
 
 def default_presets(session_path: Path | None) -> dict[str, Path]:
     """The design presets: the loaded session, the calibrated MS9E and the MS9E-U prediction."""
-    from combviz.spec.load import builtin_designs, repo_root
+    from combviz.design.load import builtin_designs, repo_root
 
     out: dict[str, Path] = {}
     if session_path is not None:
@@ -1085,7 +1085,7 @@ def serve(session: str | Path | None = None, *, host: str = "127.0.0.1", port: i
           block: bool = True, on_ready=None) -> tuple[ViewerApp, SimThread]:
     """Load the session (a bad file raises InputError before anything starts), start the
     simulation thread and the browser app; with ``block`` wait until Ctrl-C."""
-    from combviz.spec.load import builtin_designs, load_session, repo_root
+    from combviz.design.load import builtin_designs, load_session, repo_root
 
     if session is None:
         default = repo_root() / "sessions" / "ms9e_baseline.toml"

@@ -51,7 +51,7 @@ def list_sessions(sessions_dir: Path) -> list[str]:
 def design_reference(design_path: Path, sessions_dir: Path) -> str:
     """How a session in ``sessions_dir`` names its design: a built-in design by name, else a
     path relative to the sessions folder."""
-    from combviz.spec.load import builtin_designs
+    from combviz.design.load import builtin_designs
 
     design_path = Path(design_path).resolve()
     for name, p in builtin_designs().items():
@@ -96,7 +96,7 @@ def save_session(sessions_dir: Path, name: str, text: str, *, overwrite: bool = 
 def session_overrides(loaded) -> dict[str, Any]:
     """A loaded session's overrides as load_session applied them: those of the sessions it
     takes them from (``overrides_from``, recursively), then its own."""
-    from combviz.spec.load import resolve_overrides
+    from combviz.design.load import resolve_overrides
 
     if loaded.path is None:
         return {}

@@ -334,7 +334,7 @@ class SimThread:
 
     # ------------------------------------------------------------------ sessions and bases
     def _load(self, session):
-        from combviz.spec.load import load_session
+        from combviz.design.load import load_session
 
         if isinstance(session, str | Path):
             return load_session(session)
@@ -439,7 +439,7 @@ class SimThread:
     def _design_for(self, values: dict):
         """(design, template spec) of the base session with ``values``; InputError if invalid."""
         from combviz.combustor.spec import CombustorSpec
-        from combviz.spec.load import load_design_dict
+        from combviz.design.load import load_design_dict
 
         b = self.base
         if b.spec is None:

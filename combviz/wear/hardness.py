@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from combviz.design.assets import available_tables, find_table, materials_dir  # noqa: F401
 from combviz.units import convert, to_si
 
 DEFAULT_HARDNESS_PA = 0.78e9
@@ -71,34 +72,9 @@ class Hardness:
     temperature_k: float | None = None
 
 
-def materials_dir() -> Path:
-    from combviz.spec.load import assets_dir
-
-    return assets_dir() / "materials"
-
-
-def available_tables() -> list[str]:
-    d = materials_dir()
-    return sorted(p.stem for p in d.glob("*.toml")) if d.is_dir() else []
-
-
-def find_table(name: str) -> Path:
-    """The file of hardness table ``name`` (a stem in assets/materials/ or a path)."""
-    p = Path(name)
-    if p.suffix == ".toml" and p.is_file():
-        return p
-    cand = materials_dir() / f"{name}.toml"
-    if cand.is_file():
-        return cand
-    raise ValueError(
-        f"hardness table '{name}' not found; expected one of {available_tables()} "
-        "(assets/materials/*.toml) or a path to a .toml table"
-    )
-
-
 def _temperature_to_k(x, unit: str) -> float:
     if isinstance(x, str):
-        from combviz.spec.model import _temperature_k
+        from combviz.design.model import _temperature_k
 
         return _temperature_k(x)
     return convert(float(x), unit, "K")

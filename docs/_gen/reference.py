@@ -4,9 +4,9 @@ A page holds a marker line ``<!-- generated: NAME -->``; ``on_page_markdown`` re
 the generated Markdown:
 
 * ``design-keys``: every key of a design file, walked from the pydantic models of
-  ``combviz.spec.model`` (``Design`` down): type, unit (from the ``Q(unit)`` / vector
+  ``combviz.design.model`` (``Design`` down): type, unit (from the ``Q(unit)`` / vector
   annotations), range (the fields' ``gt``/``ge``/``lt``/``le``), default, description.
-* ``session-keys``: the session file (``combviz.spec.load.Session``).
+* ``session-keys``: the session file (``combviz.design.load.Session``).
 * ``combustor-keys``: the combustor template (``combviz.combustor.spec.CombustorSpec``), with
   the MS9E's value and its note from ``assets/designs/ms9e.toml`` beside each key.
 * ``cli``: every command, argument and option of ``combviz.cli.build_parser()``.
@@ -78,7 +78,7 @@ def _pretty_unit(u: str) -> str:
 
 
 def _unit_from_meta(meta) -> str | None:
-    from combviz.spec import model as sm
+    from combviz.design import model as sm
 
     for m in meta:
         if isinstance(m, BeforeValidator):
@@ -298,7 +298,7 @@ def sections_markdown(sections: list[Section], *, extra: dict[str, dict[str, str
 
 
 def design_sections(descs=None) -> list[Section]:
-    from combviz.spec.model import Design, Pattern
+    from combviz.design.model import Design, Pattern
 
     secs = walk(Design, descs=descs)
     # contacts.NAME.pattern is expanded before validation (it is not a Contact field)
@@ -307,14 +307,14 @@ def design_sections(descs=None) -> list[Section]:
 
 
 def session_sections(descs=None) -> list[Section]:
-    from combviz.spec.load import Session
+    from combviz.design.load import Session
 
     return walk(Session, "", descs=descs)
 
 
 def combustor_sections(descs=None) -> list[Section]:
     from combviz.combustor.spec import CombustorSpec
-    from combviz.spec import model as sm
+    from combviz.design import model as sm
 
     # the tables shared with design files are documented on the design-file page
     where = {s.model: s.path for s in design_sections(descs={})}

@@ -139,7 +139,7 @@ def cmd_run(args) -> int:
     out = _out_dir(args, sess)
     ens = None
     if args.ensemble:  # checked before anything runs: a session without one is refused
-        from combviz.studies.ensemble import session_ensemble
+        from combviz.calibration.ensemble import session_ensemble
 
         ens = session_ensemble(args.session)
     run = sess.run
@@ -248,7 +248,7 @@ def cmd_run(args) -> int:
                     row += f"  {len(v['worn_through_junctions'])} junction(s) worn through"
             lines.append(row)
     if summ.get("ensemble"):
-        from combviz.studies.ensemble import run_lines
+        from combviz.calibration.ensemble import run_lines
 
         lines += run_lines(summ["ensemble"])
     if (out / "report.md").exists():
@@ -269,7 +269,7 @@ def _run_ensemble(args, ens, res) -> dict | None:
     """{"ensemble": block} of ``combviz run --ensemble`` (None when interrupted: the run is
     written without it)."""
     from combviz.outputs import wear_result
-    from combviz.studies.ensemble import run_ensemble
+    from combviz.calibration.ensemble import run_ensemble
     from combviz.studies.evaluate import point_figures
 
     block = run_ensemble(args.session, ens, point_figures(res, wear_result(res)),
@@ -330,7 +330,7 @@ def cmd_compare(args) -> int:
     clean_debris(out.parent if str(out.parent) else Path("."))
     ensembles = None
     if args.ensemble:  # both must take the same ensemble: members are paired across A and B
-        from combviz.studies.ensemble import compare_ensembles
+        from combviz.calibration.ensemble import compare_ensembles
 
         ensembles = compare_ensembles(args.session_a, args.session_b)
     want = ensembles is not None
@@ -342,7 +342,7 @@ def cmd_compare(args) -> int:
     b = report_summary(summ_b, sb.design)
     block = None
     if ensembles is not None:
-        from combviz.studies.ensemble import compare_ensemble
+        from combviz.calibration.ensemble import compare_ensemble
 
         block = compare_ensemble(args.session_a, args.session_b, best_a, best_b,
                                  ensembles=ensembles, scheduler=args.scheduler,
@@ -363,7 +363,7 @@ def cmd_compare(args) -> int:
         print("\n".join(f"  {name}: {ln}" if i == 0 else f"  {ln}"
                         for i, ln in enumerate(vd.report_lines(s))))
     if block is not None:
-        from combviz.studies.ensemble import compare_lines
+        from combviz.calibration.ensemble import compare_lines
 
         print("\n".join(compare_lines(block)))
     return 130 if ensembles is not None and block is None else 0
@@ -480,7 +480,7 @@ def cmd_bench_workflows(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from combviz.studies.calibrate import DISPLAY, calibrate
+    from combviz.calibration.calibrate import DISPLAY, calibrate
 
     def say(msg: str) -> None:
         if not args.quiet:

@@ -13,7 +13,7 @@ import tomli_w
 from combviz.cli import main
 from combviz.errors import InputError
 from combviz.design.load import load_session
-from combviz.studies.calibrate import _evaluate, calibrate, identifiability, read_targets
+from combviz.calibration.calibrate import _evaluate, calibrate, identifiability, read_targets
 
 W_DRIVE = 150.0  # rad/s
 PERIOD = 2 * math.pi / W_DRIVE
@@ -253,7 +253,7 @@ def test_ensemble_search_keeps_only_members_within_tolerance():
     (0.5, 0.5), prior sigmas 0.25: u0 is determined (s = 1), u1 is not, but steps along it beyond
     half a prior sigma break the 10 % tolerance (most candidates do).  Every kept member must
     meet it and lie >= 0.2 prior sigma (ensemble_min_distance) from the best fit and the others."""
-    from combviz.studies.calibrate import Targets, _ensemble
+    from combviz.calibration.calibrate import Targets, _ensemble
 
     def model(u):
         return np.array([4 * (u[0] - 0.5), 0.4 * ((u[1] - 0.5) / 0.25) ** 2])
@@ -290,7 +290,7 @@ def test_ensemble_margin_keeps_members_as_good_as_a_best_fit_that_misses_the_tol
     moves): without a margin no member qualifies; with ensemble_margin 0.05 a member is kept
     when each residual is within max(0.1, |best's| + 0.05), i.e. 0.35 for the first and 0.1 for
     the second, and none beyond."""
-    from combviz.studies.calibrate import Targets, _ensemble
+    from combviz.calibration.calibrate import Targets, _ensemble
 
     def model(u):
         return np.array([0.3 + 0.2 * ((u[1] - 0.5) / 0.25) ** 2, 0.4 * ((u[1] - 0.5) / 0.25) ** 2])
@@ -353,7 +353,7 @@ def test_ensemble_candidates_draw_the_uncertain_inputs_and_keep_only_those_that_
     model's residual (x - 0.17) / 0.3 rejects draws beyond 0.2 from 0.17 at a 10 % tolerance.
     Every member carries its draw, within range and within what the targets admit, and the
     draws differ between members; the free parameters are stepped as without draws."""
-    from combviz.studies.calibrate import Drawn, Targets, _ensemble
+    from combviz.calibration.calibrate import Drawn, Targets, _ensemble
 
     def model(u, x):
         return np.array([4 * (u[0] - 0.5), 0.1 * ((u[1] - 0.5) / 0.25) ** 2, (x - 0.17) / 0.3])

@@ -181,7 +181,7 @@ def test_compare_two_designs(tmp_path, capsys):
     assert "Inspection interval" in md and "MS9E-U" in md
 
 
-# the prior every calibration parameter needs (combviz/studies/calibrate.py)
+# the prior every calibration parameter needs (combviz/calibration/calibrate.py)
 PRIOR = {"prior": 30.0, "prior_min": 0.0, "prior_max": 80.0, "reason": "test"}
 
 
@@ -189,7 +189,7 @@ def test_calibrate_recovers_a_known_parameter(tmp_path):
     """Fit lost hula preload to the side-finger load the model itself gives at 25 N lost:
     the fit must find 25 N again (within the steady-window noise)."""
     from combviz.engine.sim import simulate
-    from combviz.studies.calibrate import calibrate, group_values
+    from combviz.calibration.calibrate import calibrate, group_values
 
     s_true = _short_session(tmp_path, "truth", "ms9e", overrides={"hula.lost_preload_n": 25.0})
     sess = load_session(s_true)
@@ -213,7 +213,7 @@ def test_calibrate_recovers_a_known_parameter(tmp_path):
 def test_calibrate_robust_points_count_in_the_fit(tmp_path):
     """Perturbed operating points (settings.robust) are run for every parameter set and their
     residuals reported; one identical to the nominal point changes nothing."""
-    from combviz.studies.calibrate import calibrate
+    from combviz.calibration.calibrate import calibrate
 
     t = tmp_path / "targets.toml"
     freq = "operating_point.dynamic_pressure.harmonics.0.frequency_hz"
@@ -237,7 +237,7 @@ def test_calibrate_robust_points_count_in_the_fit(tmp_path):
     ([{"hula.no_such_key": 3.0}], "hula.no_such_key"),
 ])
 def test_calibrate_rejects_bad_robust_points(tmp_path, robust, key):
-    from combviz.studies.calibrate import calibrate
+    from combviz.calibration.calibrate import calibrate
 
     t = tmp_path / "targets.toml"
     t.write_text(tomli_w.dumps({

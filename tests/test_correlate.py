@@ -323,7 +323,7 @@ def test_correlate_reports_channels_the_file_lacks(synthetic, tmp_path):
 
 def test_calibrate_recovers_the_stiffness_from_the_measured_accelerometers(correlated,
                                                                           synthetic, tmp_path):
-    from combviz.studies.calibrate import calibrate, read_targets
+    from combviz.calibration.calibrate import calibrate, read_targets
 
     out, _ = correlated
     measured = tomllib.loads((out / "correlation_targets.toml").read_text())["accelerometers"]

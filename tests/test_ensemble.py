@@ -209,7 +209,7 @@ def test_compare_without_ensemble_is_unchanged(setup, ens_compare):
 
 
 def test_ensemble_is_taken_through_overrides_from_at_its_layer(setup):
-    from combviz.studies.ensemble import find_ensemble, member_session_raw
+    from combviz.calibration.ensemble import find_ensemble, member_session_raw
     from combviz.studies.evaluate import session_from_raw
     from combviz.studies.study import get_by_path
 
@@ -333,7 +333,7 @@ def test_two_ensembles_in_overrides_from_are_ambiguous(tmp_path, capsys):
 
 
 def test_band_against_hand_figures():
-    from combviz.studies.ensemble import band
+    from combviz.calibration.ensemble import band
 
     b = band([3.0, 1.0, 2.0])
     assert (b["median"], b["min"], b["max"], b["p10"], b["n"]) == (2.0, 1.0, 3.0, None, 3)
@@ -346,7 +346,7 @@ def test_band_against_hand_figures():
 
 def test_sign_note_needs_a_significant_change_each_way():
     from combviz.report.texts import sign_note
-    from combviz.studies.ensemble import _paired
+    from combviz.calibration.ensemble import _paired
 
     p = _paired([100.0, 100.0, 100.0], [110.0, 90.0, 100.1])  # +10 %, -10 %, +0.1 %
     assert (p["members_up"], p["members_down"], p["members_same"]) == (1, 1, 1)
@@ -362,7 +362,7 @@ def test_five_members_give_the_10_90_range_in_summary_and_report(tmp_path):
     from pathlib import Path as P
 
     from combviz.report.report import _ensemble_section
-    from combviz.studies.ensemble import Ensemble, Member, run_block
+    from combviz.calibration.ensemble import Ensemble, Member, run_block
 
     loads = [50.0, 10.0, 40.0, 20.0, 30.0]  # median 30; 10 % point 10 + 0.4 * 10 = 14
 

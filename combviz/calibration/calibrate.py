@@ -414,7 +414,7 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
 def _read_drawn(tables: dict, path: Path, taken: set) -> tuple[Drawn, ...]:
     """The [drawn."key"] tables: min < max (in ``unit``), a reason; not a free parameter.
     Whether each key applies to the session is checked when a member is applied
-    (studies.ensemble)."""
+    (calibration.ensemble)."""
     if not isinstance(tables, dict):
         raise InputError("expected [drawn.\"key.path\"] tables", file=str(path), key="drawn")
     out = []

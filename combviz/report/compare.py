@@ -233,7 +233,7 @@ def comparison_markdown(rows: list[dict], a: dict, b: dict, name_a: str, name_b:
 
 
 # the ensemble's paired-change entry of each compared quantity: (key in the block's groups,
-# SI -> CSV unit); see combviz.studies.ensemble.paired_block
+# SI -> CSV unit); see combviz.calibration.ensemble.paired_block
 _ENSEMBLE_KEYS = {"mean_load": ("load_n", 1.0), "mean_slip_velocity": ("slip_velocity_m_s", 1e3),
                   "mean_rubbing_velocity": ("rubbing_velocity_m_s", 1e3), "lv": ("lv_w", 1.0)}
 _WORDS = {q[1]: q[5] for q in GROUP_QUANTITIES}
@@ -352,7 +352,7 @@ def write_comparison(out_dir: Path, *, a: dict, b: dict, name_a: str, name_b: st
     wear"), Archard's wear rate being proportional to L·V.  Missing values and groups show
     as "—" (empty in the CSV).
 
-    ``ensemble``: the paired calibration-ensemble block (``studies.ensemble.paired_block``):
+    ``ensemble``: the paired calibration-ensemble block (``calibration.ensemble.paired_block``):
     adds a section to the markdown and the band columns to the CSV."""
     out_dir = Path(out_dir)
     a, b = a or {}, b or {}

@@ -497,7 +497,7 @@ def _no_offsets(fig) -> None:
 
 
 def _band_cells(b: dict, dual, *, deciles: bool) -> list[str]:
-    """best fit, median, 'min to max' (and '10 to 90 %') of one band (studies.ensemble.band)."""
+    """best fit, median, 'min to max' (and '10 to 90 %') of one band (calibration.ensemble.band)."""
     if not b or not b.get("n"):
         return [dual(b.get("best") if b else None), DASH, DASH] + ([DASH] if deciles else [])
     cells = [dual(b.get("best")), dual(b["median"]), f"{dual(b['min'])} to {dual(b['max'])}"]

@@ -26,7 +26,7 @@ from combviz.viewer import controls as ctl
 from combviz.viewer import results as rs
 from combviz.viewer import scene as sc
 from combviz.viewer import sessions as ss
-from combviz.viewer.commands import Command, CommandQueue
+from combviz.viewer.command_queue import Command, CommandQueue
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINE = REPO / "sessions" / "ms9e_baseline.toml"

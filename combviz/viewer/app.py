@@ -30,7 +30,7 @@ from combviz.viewer import scene as sc
 from combviz.viewer import sessions as ss
 from combviz.viewer import trace
 from combviz.viewer import unitsys as us
-from combviz.viewer.commands import Command
+from combviz.viewer.command_queue import Command
 from combviz.viewer.simthread import DEFAULT_SPEED, SPEEDS, SimThread
 
 GUI_HZ = 10.0  # scene poses and panels (software WebGL in a busy browser falls behind faster)

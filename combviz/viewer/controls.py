@@ -28,7 +28,7 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from combviz.viewer.commands import Command
+from combviz.viewer.command_queue import Command
 
 # folders, in the order the browser shows them
 FOLDERS = (

@@ -1,7 +1,7 @@
 """The viewer's simulation thread: the only thread that runs physics.
 
 It owns the Simulation (one PyBullet client, used from this thread only) and drains the
-:class:`~combviz.viewer.commands.CommandQueue` between steps.  What it computes it publishes
+:class:`~combviz.viewer.command_queue.CommandQueue` between steps.  What it computes it publishes
 in :class:`Shared` (under a lock) for the GUI thread to show.
 
 **How figures follow a change.**  A change of a design value restarts the simulation *from
@@ -47,7 +47,7 @@ from combviz.viewer import results as rs
 from combviz.viewer import scene as sc
 from combviz.viewer import sessions as ss
 from combviz.viewer import trace
-from combviz.viewer.commands import RESTART_KINDS, Command, CommandQueue
+from combviz.viewer.command_queue import RESTART_KINDS, Command, CommandQueue
 
 SPEEDS = {
     "1/1000 real time": 1e-3,

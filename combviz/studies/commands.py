@@ -335,3 +335,82 @@ def register(sub) -> None:
     b.add_argument("--json", action="store_true", help="print one JSON line")
     b.add_argument("--progress", action="store_true", help="show progress bars")
     b.set_defaults(func=cmd_bench_studies)
+
+
+# ---------------------------------------------------------------- combviz attribute (issue 10)
+def cmd_attribute(args) -> int:
+    from combviz.studies.attribute import run_attribute
+
+    rep = run_attribute(args.session_a, args.session_b, args.out, groups=args.group,
+                        split_acoustics=args.split_acoustics,
+                        scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+                        quiet=args.quiet)
+    print(_done_line(rep, f"attribution {rep['a']['label']} -> {rep['b']['label']}: "
+                          f"{len(rep['changes'])} changes, {rep['points']} points"))
+    for n in rep["run_notes"]:
+        print(f"  {n}")
+    for e in rep["errors"][:5]:
+        print(f"  failed {e['point']}: {e['error']}")
+    rows = rep["rows"]
+    print(f"  {'group':<14} {'dLV A->B':>9} {'interact.':>9}  largest change (added to A / "
+          f"removed from B, % of A's L*V)")
+    for g in dict.fromkeys(r["group"] for r in rows):
+        tot = next(r for r in rows if r["group"] == g and r["direction"] == "total")
+        inter = next(r for r in rows if r["group"] == g and r["change"] == "interaction")
+        mine = [r for r in rows if r["group"] == g and r["direction"] == "add"
+                and r["change"] != "interaction" and r["delta_lv_w"] is not None]
+        top = max(mine, key=lambda r: abs(r["delta_lv_w"]), default=None)
+
+        def pct(r):
+            return "-" if r is None or r["delta_lv_pct_of_a"] is None \
+                else f"{r['delta_lv_pct_of_a']:+.1f}%"
+
+        line = f"  {g:<14} {pct(tot):>9} {pct(inter):>9}  "
+        if top is not None:
+            rm = next(r for r in rows if r["group"] == g and r["change"] == top["change"]
+                      and r["direction"] == "remove")
+            line += f"{top['change']} ({pct(top)} / {pct(rm)})"
+        print(line)
+    ia = next(p for p in rep["interval"] if p["point"] == "A")
+    ib = next(p for p in rep["interval"] if p["point"] == "B")
+
+    def hours(p):
+        return "-" if p["interval_h"] is None else f"{p['interval_h']:,.0f} h"
+
+    print(f"  inspection interval: A {hours(ia)} ({ia['set_by'] or '-'}), "
+          f"B {hours(ib)} ({ib['set_by'] or '-'})")
+    print(f"  wrote {rep['out']}/attribution.md, attribution.csv, attribution.png, "
+          "attribution.json, report.md, report.html")
+    return _interrupted(rep)
+
+
+def _add_attribute(sub) -> None:
+    a = sub.add_parser("attribute", help="why the wear changes from design A to B: each "
+                                         "difference applied alone to A and removed alone from "
+                                         "B, per group dL, dV, dL*V, interval and motion path")
+    a.add_argument("session_a", help="session of design A (e.g. sessions/ms9e_baseline.toml)")
+    a.add_argument("session_b", help="session of design B (e.g. sessions/ms9eu_baseline.toml)")
+    a.add_argument("--group", action="append", metavar="NAME=KEY[,KEY...]",
+                   help="apply these differing key paths (or the tables holding them) as one "
+                        "change NAME (repeatable; the rest keep the default grouping)")
+    a.add_argument("--split-acoustics", action="store_true",
+                   help="also split every change that moves the station pressures (F2, F3 "
+                        "amplitude ratio and phase of the acoustic model) into its acoustic "
+                        "part (the pressures alone) and its structural part (the rest, the "
+                        "pressures held)")
+    _common(a, out_help="output folder (default runs/attribute_<A>_vs_<B>)")
+    a.set_defaults(func=cmd_attribute)
+
+
+# register() adds these, in this order; attribute is added on its own (after serve in --help)
+STUDY_COMMANDS = ("cans", "sweep", "optimize", "uq", "frequency-sweep", "bench-studies")
+NAMES = (*STUDY_COMMANDS, "attribute")
+
+
+def add_parser(subparsers, names=NAMES) -> None:
+    """Add the commands ``names`` (of :data:`NAMES`) to combviz's subparsers: the study
+    commands come together (``register``)."""
+    if any(n in STUDY_COMMANDS for n in names):
+        register(subparsers)
+    if "attribute" in names:
+        _add_attribute(subparsers)

@@ -90,3 +90,12 @@ def cmd_serve(args) -> int:
         print(f"combviz: error: the simulation thread stopped:\n{sim.error}", file=sys.stderr)
         return 3
     return 0
+
+
+NAMES = ("serve",)
+
+
+def add_parser(subparsers, names=NAMES) -> None:
+    """Add ``serve`` (the only command of the viewer) to combviz's subparsers."""
+    if "serve" in names:
+        register(subparsers)

@@ -10,6 +10,8 @@ the generated Markdown:
 * ``combustor-keys``: the combustor template (``combviz.combustor.spec.CombustorSpec``), with
   the MS9E's value and its note from ``assets/designs/ms9e.toml`` beside each key.
 * ``cli``: every command, argument and option of ``combviz.cli.build_parser()``.
+* ``layout``: the code's layers, top to bottom (pyproject.toml's import-linter "layers"
+  contract), each module or package with the first sentence of its docstring.
 
 Descriptions come from a field's own ``Field(description=...)`` or else from ``keys.toml``
 beside this file (``"Model.field" = "..."``); ``tests/test_docs.py`` requires one for every
@@ -453,6 +455,49 @@ def _cli_anchor(name: str) -> str:
     return "cli-" + name.replace(" ", "-")
 
 
+# --------------------------------------------------------------------------- the layout
+
+
+def layers() -> list[list[str]]:
+    """The layers of pyproject.toml's import-linter "layers" contract, top first: each a list
+    of module names."""
+    cfg = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
+    contract = next(c for c in cfg["tool"]["importlinter"]["contracts"]
+                    if c["type"] == "layers")
+    return [[m.strip() for m in re.split(r"[:|]", line)] for line in contract["layers"]]
+
+
+def module_file(name: str) -> Path:
+    """combviz.x.y -> combviz/x/y.py or combviz/x/y/__init__.py (read, never imported)."""
+    base = REPO.joinpath(*name.split("."))
+    return base / "__init__.py" if base.is_dir() else base.with_suffix(".py")
+
+
+def first_sentence(doc: str) -> str:
+    """A docstring's first sentence (of its first paragraph), its ``code`` as Markdown's."""
+    para = " ".join(_first_paragraph(doc).split())
+    m = re.search(r"(?<!e\.g)(?<!i\.e)\.(\s|$)", para)
+    text = para[:m.start() + 1] if m else para
+    text = text[:-1] + "." if text.endswith(":") else text
+    return re.sub(r"``([^`]+)``", r"`\1`", text).replace(":func:", "").replace(":class:", "")
+
+
+def layout_md() -> str:
+    import ast
+
+    rows = []
+    for i, layer in enumerate(layers(), 1):
+        for name in layer:
+            f = module_file(name)
+            doc = ast.get_docstring(ast.parse(f.read_text(encoding="utf-8"))) or ""
+            if not doc.strip():
+                raise ValueError(f"{f.relative_to(REPO)} has no docstring for the layout")
+            shown = str(f.relative_to(REPO).parent if f.name == "__init__.py"
+                        else f.relative_to(REPO)) + ("/" if f.name == "__init__.py" else "")
+            rows.append(f"| {i} | `{shown}` | {_cell(first_sentence(doc))} |")
+    return "\n".join(["| layer | module | what it holds |", "|---|---|---|", *rows, ""])
+
+
 # --------------------------------------------------------------------------- the hook
 
 GENERATORS = {
@@ -460,6 +505,7 @@ GENERATORS = {
     "session-keys": session_keys_md,
     "combustor-keys": combustor_keys_md,
     "cli": cli_md,
+    "layout": layout_md,
 }
 
 

@@ -153,3 +153,22 @@ def test_no_spec_package_remains(module):
     importlib.import_module(module)
     with pytest.raises(ModuleNotFoundError):
         importlib.import_module("combviz.spec")
+
+
+def test_the_generated_layout_lists_every_layer_module_in_its_layer():
+    """docs/development.md's table (docs/_gen/reference.py's ``layout``): one row a module of
+    the contract, numbered by its layer, in the contract's order."""
+    sys.path.insert(0, str(REPO / "docs" / "_gen"))
+    try:
+        import reference
+    finally:
+        sys.path.remove(str(REPO / "docs" / "_gen"))
+    rows = [r.split("|")[1:3] for r in reference.layout_md().splitlines()[2:] if r]
+    layers = next(c for c in CONFIG["contracts"] if c["type"] == "layers")["layers"]
+    want = []
+    for i, line in enumerate(layers, 1):
+        for m in re.split(r"[:|]", line):
+            f = REPO.joinpath(*m.strip().split("."))
+            shown = f"{f.relative_to(REPO)}/" if f.is_dir() else f"{f.relative_to(REPO)}.py"
+            want.append([f" {i} ", f" `{shown}` "])
+    assert rows == want

@@ -80,7 +80,7 @@ def changed_session(session: str, tmp: Path, factor: float) -> Path:
 
     import tomli_w
 
-    from combviz.spec.load import builtin_designs, load_session
+    from combviz.design.load import builtin_designs, load_session
 
     src = Path(session)
     raw = tomllib.loads(src.read_text(encoding="utf-8"))
@@ -109,7 +109,7 @@ def _get(sess, raw: dict, key: str) -> float:
 
 
 def _live_change(session: str, tmp: Path, say) -> list[float]:
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
     from combviz.viewer import controls as ctl
     from combviz.viewer.simthread import SimThread
 
@@ -371,7 +371,7 @@ def run_workflow_bench(session: str = DEFAULT_SESSION, *, say=None, repeats: int
                 if why:
                     out["replay"] = {"skipped": why}
                 else:
-                    from combviz.record.browser import replay_first_frame_bench
+                    from combviz.record.bench import replay_first_frame_bench
 
                     say("replay: the recording's first frame in the rerun web viewer")
                     out["replay"] = replay_first_frame_bench(session)

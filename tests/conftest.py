@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from combviz.spec.load import builtin_designs
+from combviz.design.load import builtin_designs
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -209,7 +209,7 @@ def pytest_collection_modifyitems(config, items):
 # (COMBVIZ_NUMBA_WARMUP, combviz/laws/_jit.py) and then loads the child's work from the cache.
 WARM = """\
 from combviz.engine.sim import Simulation
-from combviz.spec.load import load_design
+from combviz.design.load import load_design
 d, _, path = load_design("ms9e")
 sim = Simulation(d, design_file=str(path))
 sim.run(d.run.model_copy(update={"duration_s": 20 * sim.dt_s, "ramp_s": 0.0,

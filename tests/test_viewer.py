@@ -21,12 +21,12 @@ import tomli_w
 
 from combviz.combustor.spec import CombustorSpec
 from combviz.errors import InputError
-from combviz.spec.load import load_design_dict, load_session
+from combviz.design.load import load_design_dict, load_session
 from combviz.viewer import controls as ctl
 from combviz.viewer import results as rs
 from combviz.viewer import scene as sc
 from combviz.viewer import sessions as ss
-from combviz.viewer.commands import Command, CommandQueue
+from combviz.viewer.command_queue import Command, CommandQueue
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINE = REPO / "sessions" / "ms9e_baseline.toml"

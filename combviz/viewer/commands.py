@@ -1,70 +1,101 @@
-"""Commands from the browser to the simulation thread, and the queue that coalesces them.
-
-GUI callbacks never run physics: they put a :class:`Command` on a :class:`CommandQueue`, and
-the simulation thread drains the queue between steps.  Commands with the same ``key``
-coalesce: a burst of changes to one control keeps only the latest value (moved to the end, so
-the order of different controls is kept), and repeated "step" presses add up.  The queue can
-hold at most one command per key, so it never backs up.
-"""
+"""``combviz serve``: the interactive browser design session (argparse part; imports nothing
+heavy until the command runs)."""
 
 from __future__ import annotations
 
-import threading
-import time
-from collections import OrderedDict
-from dataclasses import dataclass, field, replace
-from typing import Any
+import errno
+import os
+import sys
 
-# commands that start a new simulation (their figures are recomputed from rest)
-RESTART_KINDS = frozenset({"set", "reset", "preset", "load_session"})
-MAX_STEPS = 1000
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 
-@dataclass(frozen=True)
-class Command:
-    kind: str  # set, play, pause, step, reset, speed, preset, load_session, save_session, ...
-    key: str = ""  # coalescing key (default: the kind)
-    value: Any = None
-    t_wall: float = field(default_factory=time.perf_counter)  # when the browser asked
+def register(sub) -> None:
+    """Add the ``serve`` subcommand to combviz's subparsers."""
+    s = sub.add_parser(
+        "serve", help="interactive design session in the browser (viser)",
+        description="Start a browser app: change stop clearances, misalignment, seal, mount and "
+                    "load values live and watch loads, wear and the inspection interval respond.")
+    s.add_argument("session", nargs="?", default=None,
+                   help="session or design file (default sessions/ms9e_baseline.toml)")
+    s.add_argument("--host", default="127.0.0.1",
+                   help="interface to bind (default 127.0.0.1: this machine only)")
+    s.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
+    s.add_argument("--sessions", default="sessions",
+                   help="folder that 'Save session' writes to and 'Load session' lists "
+                        "(default sessions/)")
+    s.add_argument("--record-dir", default=None,
+                   help="folder for .rrd recordings (default runs/recordings/)")
+    s.set_defaults(func=cmd_serve)
 
-    def __post_init__(self):
-        if not self.key:
-            object.__setattr__(self, "key", self.kind)
+
+def check_bind(host: str, port: int) -> None:
+    """Refuse, before anything starts, an address the server cannot listen on: a host name
+    that does not resolve to an address of this machine, or a port in use (viser would try
+    the next thousand ports and, when none binds, wait forever)."""
+    import socket
+
+    from combviz.errors import InputError
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except (socket.gaierror, UnicodeError, ValueError) as exc:
+        raise InputError(f"cannot resolve the address ({exc})", key="--host", value=host,
+                         expected="an address of this machine, e.g. 127.0.0.1 or 0.0.0.0"
+                         ) from None
+    errors = []
+    for family, kind, proto, _, addr in infos:
+        with socket.socket(family, kind, proto) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind(addr)
+                return
+            except OSError as exc:
+                errors.append(exc)
+    exc = errors[0] if errors else OSError("no address")
+    if getattr(exc, "errno", None) == errno.EADDRINUSE:
+        raise InputError(f"port {port} is in use", key="--port", value=port,
+                         expected="a free port, or 0 for any free port")
+    raise InputError(f"cannot listen on {host}:{port} ({exc.strerror or exc})", key="--host",
+                     value=host, expected="an address of this machine, e.g. 127.0.0.1")
 
 
-class CommandQueue:
-    """Thread-safe, coalescing by ``Command.key``."""
+def cmd_serve(args) -> int:
+    # one BLAS thread: the viewer's work is one simulation thread, and OpenBLAS's spinning
+    # threads made the wear analysis ~8x slower on a busy 2-core machine (must precede numpy)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    from combviz.errors import InputError
 
-    def __init__(self) -> None:
-        self._items: OrderedDict[str, Command] = OrderedDict()
-        self._cond = threading.Condition()
+    if not 0 <= args.port <= 65535:
+        raise InputError("not a port number", key="--port", value=args.port, expected="0-65535")
+    for key, folder in (("--sessions", args.sessions), ("--record-dir", args.record_dir)):
+        if folder is not None and os.path.exists(folder) and not os.path.isdir(folder):
+            raise InputError("is a file, not a folder", key=key, value=folder,
+                             expected="a folder (created when first written)")
+    check_bind(args.host, args.port)
+    if args.host not in LOCAL_HOSTS:
+        print(f"combviz: warning: binding to {args.host}: the app is reachable from other "
+              "machines, without any authentication; anyone who reaches it can change the "
+              "session and write session files (use --host 127.0.0.1 to keep it local)",
+              file=sys.stderr)
+    from combviz.viewer.app import serve
 
-    def put(self, cmd: Command) -> None:
-        with self._cond:
-            old = self._items.pop(cmd.key, None)
-            if old is not None and cmd.kind == "step" == old.kind:
-                cmd = replace(cmd, value=min(MAX_STEPS, int(old.value or 1) + int(cmd.value or 1)))
-            self._items[cmd.key] = cmd
-            self._cond.notify_all()
+    def ready(app) -> None:
+        print(f"combviz serve: open {app.url} in a browser (Ctrl-C to stop)", flush=True)
 
-    def drain(self) -> list[Command]:
-        with self._cond:
-            out = list(self._items.values())
-            self._items.clear()
-            return out
+    app, sim = serve(args.session, host=args.host, port=args.port, sessions_dir=args.sessions,
+                     record_dir=args.record_dir, block=True, on_ready=ready)
+    if sim.error:
+        print(f"combviz: error: the simulation thread stopped:\n{sim.error}", file=sys.stderr)
+        return 3
+    return 0
 
-    def wait(self, timeout_s: float) -> bool:
-        """Block until a command is queued (True) or ``timeout_s`` passes (False)."""
-        with self._cond:
-            if self._items:
-                return True
-            self._cond.wait(timeout_s)
-            return bool(self._items)
 
-    def has_restart(self) -> bool:
-        with self._cond:
-            return any(c.kind in RESTART_KINDS for c in self._items.values())
+NAMES = ("serve",)
 
-    def __len__(self) -> int:
-        with self._cond:
-            return len(self._items)
+
+def add_parser(subparsers, names=NAMES) -> None:
+    """Add ``serve`` (the only command of the viewer) to combviz's subparsers."""
+    if "serve" in names:
+        register(subparsers)

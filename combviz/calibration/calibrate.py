@@ -113,7 +113,7 @@ from combviz.children import pool_worker_init
 from combviz.errors import CombvizError, InputError
 from combviz.fileio import atomic_write_text
 from combviz.outdir import check_file
-from combviz.spec.load import load_session, read_toml, set_by_path
+from combviz.design.load import load_session, read_toml, set_by_path
 from combviz.studies.evaluate import group_values
 from combviz.studies.evaluate import session_with as _session_with
 from combviz.studies.study import get_by_path
@@ -414,7 +414,7 @@ def read_targets(path: Path, session_raw: dict | None = None) -> Targets:
 def _read_drawn(tables: dict, path: Path, taken: set) -> tuple[Drawn, ...]:
     """The [drawn."key"] tables: min < max (in ``unit``), a reason; not a free parameter.
     Whether each key applies to the session is checked when a member is applied
-    (studies.ensemble)."""
+    (calibration.ensemble)."""
     if not isinstance(tables, dict):
         raise InputError("expected [drawn.\"key.path\"] tables", file=str(path), key="drawn")
     out = []

@@ -59,7 +59,7 @@ def test_a_side_can_installs_at_its_clearances_in_static_equilibrium(k, monkeypa
     gyration), which the hula fingers' friction holds many times over."""
     from combviz.engine import kernel as K
     from combviz.engine.sim import Simulation
-    from combviz.spec.model import Design
+    from combviz.design.model import Design
 
     state = _installed(k, monkeypatch)
     meta = state["meta"]["installed"]

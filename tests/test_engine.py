@@ -239,7 +239,7 @@ def test_the_lean_broadphase_steps_as_pybullets_default_world(monkeypatch):
     installed state and 0.03 s of its run are the same, bit for bit, as in PyBullet's default
     world (the tree broadphase, pairs allowed: the world every run used before)."""
     from combviz.engine import world as W
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     assert W.RESET_FLAGS and W.NO_COLLISION_PAIRS
     d = load_session("sessions/ms9e_baseline.toml").design

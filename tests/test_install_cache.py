@@ -249,7 +249,7 @@ def test_a_study_worker_finds_a_design_by_its_template_without_building_it(tmp_p
     value of the template is built and installed afresh (its own state, not the first's);
     outside the block nothing is remembered by template."""
     from combviz.combustor import build
-    from combviz.spec.load import load_session
+    from combviz.design.load import load_session
 
     monkeypatch.setenv("COMBVIZ_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.delenv("COMBVIZ_NO_CACHE", raising=False)

@@ -21,7 +21,7 @@ DESIGNS = {"tight_fore": (5e-6, 0.06), "middle": (0.1e-3, 0.12), "wide_aft": (0.
 
 
 def design_raw(clearance_m: float, x_m: float) -> tuple[dict, str]:
-    from combviz.spec.load import builtin_designs, expand_template, read_design_raw, set_by_path
+    from combviz.design.load import builtin_designs, expand_template, read_design_raw, set_by_path
 
     path = builtin_designs()["ms9e"]
     raw = read_design_raw(path)

@@ -1,6 +1,6 @@
 """Unit handling: SI inside, any value may be given as a string with units.
 
-``to_si("65700 lbf/in", "N/m")`` -> 11505771.6...  A plain number is taken as already SI.
+``to_si("65700 lbf/in", "N/m")`` -> 11505833.07...  A plain number is taken as already SI.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ _ANGLE_RATE = re.compile(r"rad|rpm|rev|turn|deg|cycle", re.IGNORECASE)
 # "mil" is a thousandth of an inch to anyone who measures clearances; pint reads it as an angle
 # (the artillery mil) and then as dimensionless. Read as pint's "thou".
 _MIL = re.compile(r"(?<![A-Za-z_])mils?(?![A-Za-z_])")
-_NUM_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-z_°].*?)\s*$")
 
 
 def _cache_folder() -> Path | None:
@@ -189,14 +188,152 @@ def convert(x: float, unit: str, target: str) -> float:
     return y
 
 
+# ------------------------------------------------------------------ reading a quantity string
+# pint evaluates a string as arithmetic ("9**9**9 kg" builds a huge integer while holding the
+# GIL, for minutes; "10**400 kg" overflows), so a string is first read by this grammar and only
+# what it accepts reaches pint, as a float and a unit expression:
+#
+#   quantity := number ["/" decimal] ["/"] [unit]   number := decimal literal, finite as a float
+#                                                   (1e309: no); "1/8 in" a fraction, "10 /s"
+#   unit     := term { ("*" | "/" | " ") term }
+#   term     := atom [ "**" exponent ]     ("^" is read as "**", "·" as "*")
+#   atom     := name | "%" | "(" unit ")"  (parentheses MAX_DEPTH deep)
+#   exponent := a whole number written out, at most MAX_EXPONENT in size ("in**2", "s**-1")
+#
+# The reading is one pass over at most MAX_QUANTITY_CHARS characters, so it refuses anything
+# else in bounded time (microseconds); the names are then looked up by pint (a name it does not
+# know is refused with its message).
+MAX_QUANTITY_CHARS = 120
+MAX_EXPONENT = 6
+MAX_DEPTH = 4
+_NUMBER = re.compile(r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?")
+_NAME = re.compile(r"[A-Za-z_°µμΩÅ][A-Za-z0-9_°µμΩÅ]*")
+_EXPONENT = re.compile(r"[-+]?\d+")
+_FRACTION = re.compile(r"/\s*(\d+(?:\.\d*)?|\.\d+)(?![\d.eE*])")  # "/8" of "1/8 in"
+_EXAMPLES = "such as '0.25 mm', '65700 lbf/in', '15544 lb*in**2' or '700 degC'"
+
+
+def parse_quantity(text: str) -> tuple[float, str]:
+    """``text`` read as (number, unit expression), the unit expression normalised for pint
+    ("" when there is none).  Raises ValueError saying what is expected; never evaluates."""
+    if not isinstance(text, str):
+        raise ValueError(f"expected a quantity string, {_EXAMPLES}")
+    if len(text) > MAX_QUANTITY_CHARS:
+        raise ValueError(f"'{text[:40]}…' is {len(text)} characters long; a quantity is a number "
+                         f"and a unit, {_EXAMPLES} (at most {MAX_QUANTITY_CHARS} characters)")
+    s = text.replace("·", "*").replace("^", "**").strip()
+    m = _NUMBER.match(s)
+    if m is None:
+        raise ValueError(f"'{text}' does not start with a number; a quantity is a number and a "
+                         f"unit, {_EXAMPLES}")
+    number = float(m.group(0))
+    rest = s[m.end():].strip()
+    f = _FRACTION.match(rest)
+    if f is not None:  # "1/8 in"
+        den = float(f.group(1))
+        if den == 0.0:
+            raise ValueError(f"'{text}': the fraction divides by zero")
+        number /= den
+        rest = rest[f.end():].strip()
+    if not math.isfinite(number):
+        raise ValueError(f"'{text}': {m.group(0)} is beyond the largest number a float holds")
+    if not rest:
+        return number, ""
+    per = rest[0] == "/"  # "10 /s"
+    if rest[0] in "*+-" or rest[0].isdigit() or rest.startswith("//"):
+        raise ValueError(f"'{text}': only a number written out (or a fraction, 1/8) is read "
+                         f"before the unit, not arithmetic (write 1e9 rather than 10**9); a "
+                         f"quantity is a number and a unit, {_EXAMPLES}")
+    unit = _MIL.sub("thou", _read_unit(text, rest[1:] if per else rest))
+    return number, f"1/({unit})" if per else unit
+
+
+def _read_unit(text: str, s: str) -> str:
+    """The unit expression ``s`` checked against the grammar above and written out for pint
+    (implicit products made explicit); ValueError naming what is wrong."""
+    out: list[str] = []
+    i, n, depth = 0, len(s), 0
+    expect_term = True  # a term may start here (after an operator, "(" or at the start)
+
+    def bad(why: str) -> ValueError:
+        return ValueError(f"cannot read '{text}' as a quantity: {why}; a quantity is a number "
+                          f"and a unit, {_EXAMPLES}")
+
+    while i < n:
+        c = s[i]
+        if c.isspace():
+            i += 1
+            continue
+        if expect_term:
+            if c == "(":
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise bad(f"parentheses nested more than {MAX_DEPTH} deep")
+                out.append("(")
+                i += 1
+                continue
+            if c == "%":
+                out.append("percent")
+                i += 1
+            else:
+                m = _NAME.match(s, i)
+                if m is None:
+                    raise bad(f"'{s[i:i + 12]}' is not a unit name")
+                out.append(m.group(0))
+                i = m.end()
+            expect_term = False
+            # closing parentheses and an exponent may follow a term
+        else:
+            if c == ")":
+                if depth == 0:
+                    raise bad("a ')' without its '('")
+                depth -= 1
+                out.append(")")
+                i += 1
+                continue
+            if s.startswith("**", i):
+                i += 2
+                while i < n and s[i].isspace():
+                    i += 1
+                m = _EXPONENT.match(s, i)
+                if m is None:
+                    raise bad("an exponent is a whole number written after '**' (e.g. in**2)")
+                e = int(m.group(0)) if len(m.group(0)) <= 4 else MAX_EXPONENT + 1
+                if abs(e) > MAX_EXPONENT:
+                    raise bad(f"the exponent {m.group(0)} is larger than {MAX_EXPONENT}")
+                out.append(f"**{e}")
+                i = m.end()
+                j = i
+                while j < n and s[j].isspace():
+                    j += 1
+                if s.startswith("**", j):
+                    raise bad("an exponent of an exponent ('**' twice) is not a unit")
+                continue
+            if c in "*/":
+                out.append(c)
+                i += 1
+                expect_term = True
+                continue
+            if c == "(" or c == "%" or _NAME.match(s, i):  # "lbf in": a product
+                out.append("*")
+                expect_term = True
+                continue
+            raise bad(f"'{s[i:i + 12]}' is not a unit, an operator or an exponent")
+    if expect_term:
+        raise bad("it ends where a unit should follow")
+    if depth:
+        raise bad("a '(' without its ')'")
+    return "".join(out)
+
+
 def _pint_str_to_si(value: str, unit: str) -> float:
-    """A quantity string's magnitude in ``unit``, by pint."""
+    """A quantity string's magnitude in ``unit``: read by :func:`parse_quantity`, the unit by
+    pint."""
     ureg = registry()
-    value = _MIL.sub("thou", value)
+    number, expr = parse_quantity(value)
     try:
-        m = _NUM_UNIT.match(value)
         # "350 degC": number and unit apart, so offset units (temperatures) work
-        q = ureg.Quantity(float(m.group(1)), m.group(2)) if m else ureg.Quantity(value.strip())
+        q = ureg.Quantity(number, expr) if expr else number
     except Exception as exc:  # pint raises many kinds
         raise ValueError(f"cannot read '{value}' as a quantity ({exc})") from None
     target = _target(unit)

@@ -203,7 +203,9 @@ def test_a_refused_text_is_told_once_after_the_field_rests(ms9e, monkeypatch):
     ("stops.lateral_clearance_m[0]", "250", 250.0),
     ("stops.lateral_clearance_m[0]", " 2.5e2 ", 250.0),
     ("stops.lateral_clearance_m[0]", "0.25 mm", 250.0),  # a unit, converted to the field's
-    ("stops.lateral_clearance_m[0]", "10 mil", None),  # pint's mil is an angle: refused
+    # a thousandth of an inch, as in a design file (combviz.units reads "mil" as pint's thou;
+    # pint alone reads it as an angle): one quantity grammar for both
+    ("stops.lateral_clearance_m[0]", "10 mil", 254.0),
     ("hula.temperature_k", "1022 degF", 550.0),  # (1022 - 32) / 1.8
     ("hula.temperature_k", "550", 550.0),
 ])

@@ -304,13 +304,20 @@ def parse_typed(control: Control, text: Any) -> Any:
     if m is None:
         raise ControlError(f"{label}: {typed!r} is not a number; type a decimal number in {unit} "
                            "(e.g. 250, 2.5e2) or a value with its unit (e.g. '0.25 mm')")
-    from combviz.units import registry
+    from combviz.units import parse_quantity, registry
 
+    try:  # read by the grammar first: pint alone would evaluate "1 mm**9**9**9" (minutes)
+        number, expr = parse_quantity(typed)
+    except ValueError as exc:
+        raise ControlError(f"{label}: {typed!r} is not a number in {unit} ({exc}); type a "
+                           f"decimal number in {unit}") from None
     ureg = registry()
     target = _PINT_UNITS.get(control.unit, control.unit)
     try:
-        q = ureg.Quantity(float(m.group(1)), m.group(2).replace("·", "*").strip())
+        q = ureg.Quantity(number, expr)
         value = float(q.to(target).magnitude)
+        if not math.isfinite(value):
+            raise ValueError(value)
     except Exception:  # pint raises many kinds (undefined unit, dimensionality...)
         raise ControlError(f"{label}: {typed!r} is not a number in {unit} (nor a value with a "
                            f"unit of the same kind, e.g. '0.25 mm'); type a decimal number "

@@ -169,7 +169,9 @@ def convert(x: float, unit: str, target: str) -> float:
     global _MEMO_DIRTY
 
     def by_pint() -> float:
-        return float(registry().Quantity(float(x), unit).to(target).magnitude)
+        # a unit from a file ("degC", a table's unit) is read by the grammar too, never evaluated
+        expr = parse_quantity(f"1 {unit}")[1] if unit.strip() else ""
+        return float(registry().Quantity(float(x), expr or "dimensionless").to(target).magnitude)
 
     if _memo_path() is None:
         return by_pint()

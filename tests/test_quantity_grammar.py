@@ -276,3 +276,24 @@ def test_a_live_serve_answers_a_second_client_while_fifty_hostile_values_are_typ
     assert all("restored 250" in t for t in r["told"]), r["told"]
     assert r["failed"] == [] and len(r["answers"]) >= 5, r
     print(f"second client: {len(r['answers'])} answers, slowest {max(r['answers']):.3f} s")
+
+
+def test_a_temperature_and_a_tables_unit_are_read_by_the_grammar_too(monkeypatch):
+    """`units.convert` (a temperature string's unit, a hardness table's unit) reads the unit by
+    the same grammar: "800 degC**9**9**9" is refused at once (pint alone evaluates it)."""
+    monkeypatch.setenv("COMBVIZ_NO_CACHE", "1")
+    assert u.convert(800.0, "degC", "K") == pytest.approx(1073.15, rel=1e-12)
+    assert u.convert(1450.0, "degF", "K") == pytest.approx((1450 - 32) / 1.8 + 273.15, rel=1e-12)
+    _in_child_with_time_limit("""
+        from combviz import units as u
+        from combviz.spec.model import _temperature_k
+        for unit in ("degC**9**9**9", "degC**99", "(degC", "degC;x"):
+            try:
+                u.convert(800.0, unit, "K")
+            except ValueError as exc:
+                print("REFUSED", "cannot read" in str(exc) or "larger than" in str(exc))
+        try:
+            _temperature_k("800 degC**9**9**9")
+        except ValueError as exc:
+            print("TEMPERATURE", "is not a temperature" in str(exc))
+    """, lambda out: out.count("REFUSED True") == 4 and "TEMPERATURE True" in out, "convert")

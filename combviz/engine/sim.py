@@ -53,6 +53,10 @@ def time_step_note(worst: tuple[str, float] | None) -> tuple[bool, str]:
     if worst is None:
         return True, "no explicit springs or contacts limit the time step"
     label, w = worst
+    if not w < 2.0:  # past the explicit stability limit (or not a number): never "stable"
+        return False, (f"time step unstable: the stiffest element {label} has dt*omega = "
+                       f"{w:.3g}, at or above 2, the explicit stability limit: reduce run.dt_s "
+                       "below 2/omega (aim for 0.2/omega)")
     if w <= ACCURATE_DT_OMEGA:
         return True, (f"stiffest element {label}: dt*omega = {w:.3g} (stable below 2; at most "
                       f"{ACCURATE_DT_OMEGA:g} keeps the group figures converged in the step)")

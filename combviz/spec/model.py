@@ -23,7 +23,7 @@ import math
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
 from combviz.units import to_si
 
@@ -69,7 +69,14 @@ def _direction(v):
 
 
 Direction = Annotated[tuple[float, float, float], BeforeValidator(_direction)]
-Scalarish = float | int | str
+def _not_bool(v):
+    # TOML's true/false is not a number (pydantic would read true as 1)
+    if isinstance(v, bool):
+        raise ValueError(f"{str(v).lower()} is a boolean; expected a number or a quantity string")
+    return v
+
+
+Scalarish = Annotated[float | int | str, BeforeValidator(_not_bool)]
 
 
 class Strict(BaseModel):
@@ -134,10 +141,20 @@ def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
 # models (a combustor liner is 20 kg, a transition piece 40-100 kg), and its weight (1e7 N) is
 # the largest preload a contact accepts (Contact.preload_n); 1e300 kg only overflows the engine
 MAX_BODY_MASS_KG = 1e6
+# the lightest: a milligram, lighter than any part (a hula finger is tens of grams); below it
+# the time-step check's sqrt(k/m) overflows (a seal of 1e-320 kg ran, "dt*omega = inf")
+MIN_BODY_MASS_KG = 1e-6
+
+
+def _not_below_a_mg(m: float) -> float:
+    if m < MIN_BODY_MASS_KG:
+        raise ValueError(f"mass_kg {m:.3g} is below {MIN_BODY_MASS_KG:g} kg (a milligram), "
+                         "lighter than any part: expected a body's mass in kg")
+    return m
 
 
 class Body(Strict):
-    mass_kg: Q("kg", gt=0, le=MAX_BODY_MASS_KG)
+    mass_kg: Annotated[Q("kg", gt=0, le=MAX_BODY_MASS_KG), AfterValidator(_not_below_a_mg)]
     com_m: PointM = (0.0, 0.0, 0.0)
     inertia_kg_m2: Inertia
     inertia_axes_rpy_rad: AnglesRad = (0.0, 0.0, 0.0)
@@ -659,6 +676,15 @@ class Contact(Strict):
 # --------------------------------------------------------------------------- loads
 
 
+def _sign_of(v) -> float:
+    """The sign of a number or of a quantity string's number (its unit is the load's)."""
+    if isinstance(v, str):
+        from combviz.units import parse_quantity
+
+        return math.copysign(1.0, parse_quantity(v)[0]) if parse_quantity(v)[0] else 0.0
+    return math.copysign(1.0, float(v)) if v else 0.0
+
+
 class Harmonic(Strict):
     amplitude: Scalarish | None = None  # 0-to-peak, in the load's unit
     peak_to_peak: Scalarish | None = None
@@ -669,6 +695,11 @@ class Harmonic(Strict):
     def _check(self):
         if (self.amplitude is None) == (self.peak_to_peak is None):
             raise ValueError("give exactly one of amplitude or peak_to_peak")
+        for name in ("amplitude", "peak_to_peak"):
+            v = getattr(self, name)
+            if v is not None and _sign_of(v) < 0:
+                raise ValueError(f"{name} {v!r} is negative; expected a size >= 0 (a phase_rad "
+                                 "of pi gives the opposite sign)")
         return self
 
 
@@ -797,6 +828,19 @@ class Run(Strict):
             raise ValueError(
                 f"steady_window_s {self.steady_window_s} exceeds duration_s {self.duration_s}"
             )
+        # the loads ramp on over ramp_s and the figures are means over the steady window after
+        # it: a ramp as long as the run leaves no steady state to read (ramp_s 1000 s in a
+        # 0.6 s run gave an interval 1,850x the demo's, with exit 0)
+        if self.ramp_s >= self.duration_s:
+            raise ValueError(f"run.ramp_s = {self.ramp_s} does not fit in duration_s "
+                             f"{self.duration_s}; expected ramp_s below duration_s (the loads "
+                             "ramp on over ramp_s, the figures are read after it)")
+        if self.steady_window_s is not None and (self.ramp_s + self.steady_window_s
+                                                 > self.duration_s * (1 + 1e-12)):
+            raise ValueError(f"run.ramp_s = {self.ramp_s}: with steady_window_s "
+                             f"{self.steady_window_s} it "
+                             f"exceeds duration_s {self.duration_s}; expected the steady "
+                             "window to fit after the ramp")
         return self
 
     @property

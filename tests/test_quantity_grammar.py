@@ -286,7 +286,7 @@ def test_a_temperature_and_a_tables_unit_are_read_by_the_grammar_too(monkeypatch
     assert u.convert(1450.0, "degF", "K") == pytest.approx((1450 - 32) / 1.8 + 273.15, rel=1e-12)
     _in_child_with_time_limit("""
         from combviz import units as u
-        from combviz.spec.model import _temperature_k
+        from combviz.design.model import _temperature_k
         for unit in ("degC**9**9**9", "degC**99", "(degC", "degC;x"):
             try:
                 u.convert(800.0, unit, "K")

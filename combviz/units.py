@@ -221,12 +221,14 @@ def parse_quantity(text: str) -> tuple[float, str]:
     if not isinstance(text, str):
         raise ValueError(f"expected a quantity string, {_EXAMPLES}")
     if len(text) > MAX_QUANTITY_CHARS:
-        raise ValueError(f"'{text[:40]}…' is {len(text)} characters long; a quantity is a number "
+        raise ValueError(f"cannot read '{text[:40]}…' as a quantity: it is {len(text)} characters "
+                         f"long; a quantity is a number "
                          f"and a unit, {_EXAMPLES} (at most {MAX_QUANTITY_CHARS} characters)")
     s = text.replace("·", "*").replace("^", "**").strip()
     m = _NUMBER.match(s)
     if m is None:
-        raise ValueError(f"'{text}' does not start with a number; a quantity is a number and a "
+        raise ValueError(f"cannot read '{text}' as a quantity: it does not start with a number; a "
+                         f"quantity is a number and a "
                          f"unit, {_EXAMPLES}")
     number = float(m.group(0))
     rest = s[m.end():].strip()
@@ -234,16 +236,18 @@ def parse_quantity(text: str) -> tuple[float, str]:
     if f is not None:  # "1/8 in"
         den = float(f.group(1))
         if den == 0.0:
-            raise ValueError(f"'{text}': the fraction divides by zero")
+            raise ValueError(f"cannot read '{text}' as a quantity: the fraction divides by zero")
         number /= den
         rest = rest[f.end():].strip()
     if not math.isfinite(number):
-        raise ValueError(f"'{text}': {m.group(0)} is beyond the largest number a float holds")
+        raise ValueError(f"cannot read '{text}' as a quantity: {m.group(0)} is beyond the largest "
+                         "number a float holds")
     if not rest:
         return number, ""
     per = rest[0] == "/"  # "10 /s"
     if rest[0] in "*+-" or rest[0].isdigit() or rest.startswith("//"):
-        raise ValueError(f"'{text}': only a number written out (or a fraction, 1/8) is read "
+        raise ValueError(f"cannot read '{text}' as a quantity: only a number written out (or a "
+                         f"fraction, 1/8) is read "
                          f"before the unit, not arithmetic (write 1e9 rather than 10**9); a "
                          f"quantity is a number and a unit, {_EXAMPLES}")
     unit = _MIL.sub("thou", _read_unit(text, rest[1:] if per else rest))

@@ -716,6 +716,11 @@ CHANGED = ("([sel, before]) => { const r = document.querySelector(sel); "
            "return r && r.innerText !== before; }")
 
 
+# with the module's other tests (its xdist group, in file order): the module-scoped `live`
+# fixture keeps a Playwright running in this process from its first test to the module's end,
+# and a second sync_playwright() inside it fails ("Sync API inside the asyncio loop"); this test
+# comes before the `live` tests in the file
+@pytest.mark.xdist_group("tests/test_viewer.py")
 def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
     from PIL import Image
     from playwright.sync_api import sync_playwright
@@ -805,6 +810,11 @@ def test_browser_change_a_stop_clearance_and_watch_the_table(served, tmp_path):
     assert middle.std() > 10 and (np.abs(middle - middle[0, 0]).sum(axis=2) > 60).mean() > 0.02
 
 
+# with the module's other tests (its xdist group, in file order): the module-scoped `live`
+# fixture keeps a Playwright running in this process from its first test to the module's end,
+# and a second sync_playwright() inside it fails ("Sync API inside the asyncio loop"); this test
+# comes before the `live` tests in the file
+@pytest.mark.xdist_group("tests/test_viewer.py")
 def test_browser_hostile_typed_values_are_refused_and_the_field_restored(served):
     """What a hostile-but-fair user types into a number field: each is refused with a toast
     naming the field and what was typed, and the field shows its last good value again (a

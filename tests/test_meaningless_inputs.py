@@ -80,3 +80,28 @@ def test_below_the_limit_the_note_is_unchanged():
     assert not accurate and "It is stable (below 2)" in note
     accurate, note = time_step_note(("seal", 0.1))
     assert accurate and "dt*omega = 0.1" in note
+
+
+@pytest.mark.parametrize("depth, says", [
+    (2000, "nested too deep to read"),  # tomllib's own recursion (was exit 3, RecursionError)
+    (40, "nested more than 32 deep (at 'a[0][0]"),  # read, then refused before any recursion
+])
+def test_a_toml_file_nested_too_deep_is_one_line_exit_2(depth, says, tmp_path, run_main):
+    p = tmp_path / "deep.toml"
+    p.write_text("a = " + "[" * depth + "]" * depth + "\n")
+    r = run_main(["check", str(p)], tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, (r.returncode, r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "deep.toml" in lines[0] and says in lines[0], r.stderr
+
+
+def test_combviz_own_files_are_well_inside_the_nesting_bound():
+    import tomllib
+
+    from combviz.design.load import MAX_TOML_DEPTH, _nesting_past, repo_root
+
+    files = sorted((repo_root() / "assets").rglob("*.toml")) + sorted(
+        (repo_root() / "sessions").glob("*.toml"))
+    assert len(files) > 10
+    for f in files:
+        assert _nesting_past(tomllib.loads(f.read_text()), MAX_TOML_DEPTH // 4) is None, f

@@ -41,13 +41,43 @@ def read_toml(path: Path) -> dict[str, Any]:
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read file ({exc})", file=str(path)) from None
     try:
-        return tomllib.loads(text)
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"line (\d+)", str(exc))
         line = int(m.group(1)) if m else None
         raise InputError(
             f"not valid TOML: {exc}", file=str(path), line=line, expected="TOML syntax"
         ) from None
+    except RecursionError:  # tomllib reads nested arrays and tables recursively
+        raise InputError("arrays or tables nested too deep to read", file=str(path),
+                         expected=f"a design or session nested at most {MAX_TOML_DEPTH} deep"
+                         ) from None
+    deep = _nesting_past(raw, MAX_TOML_DEPTH)
+    if deep is not None:
+        raise InputError(f"arrays or tables nested more than {MAX_TOML_DEPTH} deep (at '{deep}')",
+                         file=str(path),
+                         expected=f"a design or session nested at most {MAX_TOML_DEPTH} deep")
+    return raw
+
+
+# the deepest nesting of tables and arrays a design or session may have: the deepest in combviz's
+# own files is 6 (sessions/ms9e_baseline.toml); later steps (validation, overrides,
+# copies) recurse too, so depth is bounded where the file is read
+MAX_TOML_DEPTH = 32
+
+
+def _nesting_past(obj, limit: int) -> str | None:
+    """The key path of the first value nested deeper than ``limit``, or None (no recursion)."""
+    stack = [(obj, 0, "")]
+    while stack:
+        v, d, where = stack.pop()
+        if d > limit:
+            return where or "(top)"
+        if isinstance(v, dict):
+            stack.extend((x, d + 1, f"{where}.{k}" if where else str(k)) for k, x in v.items())
+        elif isinstance(v, list):
+            stack.extend((x, d + 1, f"{where}[{i}]") for i, x in enumerate(v))
+    return None
 
 
 def _clean_loc(loc: tuple) -> list[str | int]:

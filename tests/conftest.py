@@ -95,6 +95,7 @@ SERIAL = (
     "tests/test_cli_help.py::test_replay_stops_on_sigint_even_when_backgrounded",
     "tests/test_record.py::test_interrupted_run_leaves_a_valid_recording",
     "tests/test_record.py::test_ctrl_c_on_the_cli_keeps_the_recording",
+    "tests/test_serve_exit.py::test_serve_stopped_by_a_signal_exits_130",
 )
 
 

@@ -1105,12 +1105,13 @@ def serve(session: str | Path | None = None, *, host: str = "127.0.0.1", port: i
         on_ready(app)
     sim.start()
     app.start()
+    app.interrupted = False
     if block:
         try:
             while sim.alive:
                 time.sleep(0.5)
-        except KeyboardInterrupt:
-            pass
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (combviz.cli turns it into this)
+            app.interrupted = True  # `combviz serve` exits 130, as every command does
         finally:
             app.stop()
             sim.stop()

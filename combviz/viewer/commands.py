@@ -89,7 +89,7 @@ def cmd_serve(args) -> int:
     if sim.error:
         print(f"combviz: error: the simulation thread stopped:\n{sim.error}", file=sys.stderr)
         return 3
-    return 0
+    return 130 if app.interrupted else 0
 
 
 NAMES = ("serve",)

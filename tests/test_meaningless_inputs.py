@@ -39,6 +39,10 @@ CASES = [
     ("negative_amplitude_with_unit", "oscillator",
      '[overrides]\n"loads.drive.harmonics" = [{ amplitude = "-10 N", frequency_hz = 12.0 }]',
      "amplitude '-10 N' is negative"),
+    ("pulsation_at_0_hz", "ms9e",
+     '[overrides]\n"operating_point.dynamic_pressure.harmonics" = '
+     '[{ peak_to_peak = "1.8 psi", frequency_hz = 0 }]',
+     "frequency_hz = 0.0: a pulsation has a frequency above 0 Hz"),
     ("denormal_mass", "oscillator", '[overrides]\n"bodies.block.mass_kg" = 1e-320',
      "mass_kg 1e-320 is below 1e-06 kg (a milligram)"),
 ]

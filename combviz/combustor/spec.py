@@ -273,6 +273,17 @@ class DynamicPressure(Strict):
     harmonics: list[Harmonic] = Field(default_factory=list)
     csv: dict | None = None
 
+    @model_validator(mode="after")
+    def _pulsating(self):
+        # the combustion dynamics: every harmonic pulsates (the acoustic model, the cycle and
+        # the steady window are per period; a 0 Hz "harmonic" divided by zero in the run)
+        for i, h in enumerate(self.harmonics):
+            if not h.frequency_hz > 0:
+                raise ValueError(f"harmonics[{i}].frequency_hz = {h.frequency_hz}: a pulsation "
+                                 "has a frequency above 0 Hz (a static pressure is not a "
+                                 "harmonic of the combustion dynamics)")
+        return self
+
 
 class Acoustics(Strict):
     """The acoustic model of the dynamic pressure along the liner + TP duct

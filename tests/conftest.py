@@ -138,6 +138,8 @@ NOT_EARLY = (
     "tests/test_campaign_inputs.py::test_hostile_input_is_one_line_exit_2_and_writes_nothing"
     "[installed-heavy-liner]",
     "tests/test_docs.py::test_tutorial_check_and_runs",
+    # the CI emulation of 43f8c28: waited 70 s for the warm-up (it installs a combustor)
+    "tests/test_spec.py::test_a_bad_item_of_a_listed_override_is_named",
 )
 SLOW_S = {  # the CI emulation of main 292a4e3 (loaded, 15-25; 3,809 s of tests): setup + call
     "tests/test_ensemble.py": 760.0,

@@ -28,6 +28,24 @@ def design_raw():
     return get
 
 
+SHORT_RUN = {"duration_s": 0.12, "ramp_s": 0.02, "steady_window_s": 0.05}
+
+
+def short_session(tmp_path: Path, run: dict | None = None) -> Path:
+    """The calibrated MS9E session as a short, uncalibrated-block-free session file
+    (``tmp_path/short.toml``: its design and overrides, no [calibration], a 0.12 s run unless
+    ``run`` is given): what the serve and viewer tests start."""
+    import tomli_w
+
+    data = tomllib.loads((REPO / "sessions" / "ms9e_baseline.toml").read_text(encoding="utf-8"))
+    data.pop("calibration", None)
+    data["name"] = "short"
+    data["run"] = dict(run or SHORT_RUN)
+    p = tmp_path / "short.toml"
+    p.write_text(tomli_w.dumps(data))
+    return p
+
+
 @pytest.fixture
 def run_main(capfd):
     """A function running ``combviz.cli.main(args)`` in folder ``cwd``, in this process, as the

@@ -86,22 +86,18 @@ def test_compiled_loop_calls_taps_and_on_sample_like_the_python_loop(monkeypatch
 
 
 def test_bullet_force_command_holds_one_entry():
-    """Why apply_wrenches sends one command per force: two entries in one command overwrite
-    each other (PyBullet 3.2.x).  If this starts failing, a newer pybullet fixed it and the
-    apply can batch."""
+    """Why apply_wrenches rewrites each entry at element 3i (capi._force_layout): through the
+    API's own layout, two entries in one command overwrite each other (PyBullet 3.2.x).  If
+    this starts failing, a newer pybullet fixed its layout (the round-trip check then finds
+    the batched layout as it is)."""
     import ctypes
 
     import pybullet as pb
 
     fn = capi.functions()
     lib = capi._STATE["lib"]
-    u64, i32 = ctypes.c_uint64, ctypes.c_int
-    init = lib.b3ApplyExternalForceCommandInit
-    init.restype, init.argtypes = u64, [u64]
-    force = lib.b3ApplyExternalForce
-    force.restype, force.argtypes = None, [u64, i32, i32, u64, u64, i32]
-    torque = lib.b3ApplyExternalTorque
-    torque.restype, torque.argtypes = None, [u64, i32, i32, u64, i32]
+    u64 = ctypes.c_uint64
+    init, force, torque = capi._force_fns()  # the bindings combviz uses
     submit = lib.b3SubmitClientCommandAndWaitStatus
     submit.restype, submit.argtypes = u64, [u64, u64]
     cid = pb.connect(pb.DIRECT)

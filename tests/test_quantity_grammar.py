@@ -214,16 +214,9 @@ def test_a_live_serve_answers_a_second_client_while_fifty_hostile_values_are_typ
     every one is refused with a toast naming the field, and a second client's page requests
     (a new connection each, as a second browser opening the page) are all answered meanwhile.
     Before the grammar, "1 kg**9**9**9" held the GIL and no connection was answered."""
-    import tomllib
+    from conftest import short_session
 
-    import tomli_w
-
-    data = tomllib.loads((REPO / "sessions" / "ms9e_baseline.toml").read_text())
-    data.pop("calibration", None)
-    data["name"] = "short"
-    data["run"] = {"duration_s": 0.12, "ramp_s": 0.02, "steady_window_s": 0.05}
-    session = tmp_path / "short.toml"
-    session.write_text(tomli_w.dumps(data))
+    session = short_session(tmp_path)
     texts = [t.replace("\\x00", "\x00").replace("\\n", "\n") for t, _ in HOSTILE]
     out = _in_child_with_time_limit(f"""
         import json, threading, time, urllib.request

@@ -8,12 +8,11 @@ import socket
 import subprocess
 import sys
 import time
-import tomllib
 import urllib.request
 
 import pytest
-import tomli_w
-from test_cli_help import REPO, _env, _read_until, _stop
+from conftest import short_session
+from test_cli_help import _env, _read_until, _stop
 
 
 def _free_port() -> int:
@@ -24,12 +23,7 @@ def _free_port() -> int:
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["sigint", "sigterm"])
 def test_serve_stopped_by_a_signal_exits_130(tmp_path, sig):
-    data = tomllib.loads((REPO / "sessions" / "ms9e_baseline.toml").read_text())
-    data.pop("calibration", None)
-    data["name"] = "short"
-    data["run"] = {"duration_s": 0.12, "ramp_s": 0.02, "steady_window_s": 0.05}
-    session = tmp_path / "short.toml"
-    session.write_text(tomli_w.dumps(data))
+    session = short_session(tmp_path)
     port = _free_port()
     p = subprocess.Popen([sys.executable, "-m", "combviz.cli", "serve", str(session), "--port",
                           str(port), "--sessions", str(tmp_path / "s")],

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import tomli_w
+from conftest import short_session
 
 from combviz.combustor.spec import CombustorSpec
 from combviz.errors import InputError
@@ -518,13 +518,7 @@ def test_saved_session_reproduces_the_viewers_design(tmp_path):
 
 
 def _short_session(tmp_path):
-    data = tomllib.loads(BASELINE.read_text())
-    data.pop("calibration", None)
-    data["name"] = "short"
-    data["run"] = {"duration_s": 0.12, "ramp_s": 0.02, "steady_window_s": 0.05}
-    p = tmp_path / "short.toml"
-    p.write_text(tomli_w.dumps(data))
-    return p
+    return short_session(tmp_path)
 
 
 def _wait(cond, timeout_s=60.0):

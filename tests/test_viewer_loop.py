@@ -241,20 +241,15 @@ def test_a_change_while_a_change_computes_supersedes_it(tmp_path):
     run publishes no steady figures, and the steady figures that come are the second value's
     (its design, and its figures differ from the first change's provisional ones)."""
     import time
-    import tomllib
-
-    import tomli_w
 
     from combviz.design.load import load_session
     from combviz.viewer import controls as ctl
     from combviz.viewer.simthread import SimThread
 
-    data = tomllib.loads((REPO / "sessions" / "ms9e_baseline.toml").read_text(encoding="utf-8"))
-    data.pop("calibration", None)
-    data["name"] = "short"  # the built-in ms9e design with the session's overrides
-    data["run"] = {"duration_s": 0.3, "ramp_s": 0.02, "steady_window_s": 0.05}
-    p = tmp_path / "short.toml"
-    p.write_text(tomli_w.dumps(data))
+    from conftest import short_session
+
+    # the built-in ms9e design with the session's overrides
+    p = short_session(tmp_path, {"duration_s": 0.3, "ramp_s": 0.02, "steady_window_s": 0.05})
     st = SimThread(load_session(p), sessions_dir=tmp_path / "s", record_dir=tmp_path / "r")
     designs = []
     orig = st._new_sim

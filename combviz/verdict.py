@@ -186,8 +186,8 @@ def flags(summary: dict) -> list[dict]:
     if inst and not inst.get("settle_converged", True):
         out.append(_flag("not_settled",
                          "installed state not settled (residual "
-                         f"{_num(inst.get('residual_ratio')) or float('nan'):.1e} of a body's "
-                         "weight; stop shims "
+                         f"{_num(inst.get('residual_ratio')) or float('nan'):.1e} of {RESIDUAL_SCALE}"
+                         "; stop shims "
                          + ("converged" if inst.get("converged", True) else "not converged")
                          + "): the run does not start at rest"))
     elif inst and not inst.get("converged", True):  # at rest, but not at the declared clearances
@@ -196,8 +196,8 @@ def flags(summary: dict) -> list[dict]:
                          f"{1e6 * (_num(inst.get('worst_error_m')) or float('nan')):.3f} µm from "
                          f"its clearance after {inst.get('iterations')} iterations; the bodies "
                          "settled, residual "
-                         f"{_num(inst.get('residual_ratio')) or float('nan'):.1e} of a body's "
-                         "weight): the stops are not installed as declared"))
+                         f"{_num(inst.get('residual_ratio')) or float('nan'):.1e} of "
+                         f"{RESIDUAL_SCALE}): the stops are not installed as declared"))
     service = _service_hours(summary)
     for cname, c in (summary.get("components") or {}).items():
         lf = life(c)
@@ -263,6 +263,10 @@ def calibration_quality(cal: dict | None) -> str | None:
 
 
 # --------------------------------------------------------------------------- verdict
+
+
+# what a settle's residual_ratio is a fraction of (engine.sim.Simulation.settle)
+RESIDUAL_SCALE = "a body's weight or the largest static load, whichever is larger"
 
 
 def verdict(summary: dict) -> dict:

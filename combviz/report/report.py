@@ -264,13 +264,15 @@ def _design_section(summary: dict) -> list[str]:
 
 def _installed_section(summary: dict) -> list[str]:
     """The static equilibrium the run started from (combviz/combustor/install.py)."""
+    from combviz import verdict as vd
+
     inst = summary.get("installed_state")
     if not inst:
         return []
     out = ["## Installed state", "",
            "The run starts at rest from the static equilibrium under gravity and the static loads "
            f"(damped relaxation, {inst.get('settle_steps', DASH)} steps; largest residual force "
-           f"{inst.get('residual_ratio', 0):.1e} of a body's weight"
+           f"{inst.get('residual_ratio', 0):.1e} of {vd.RESIDUAL_SCALE}"
            + ("" if inst.get("converged") else "; **the stop-gap shims did not converge**")
            + ("" if inst.get("settle_converged", True) else
               "; **the relaxation did not reach its tolerance: the start is not at rest**") + ").",

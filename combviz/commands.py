@@ -46,16 +46,47 @@ class Progress:
         sys.stderr.flush()
 
 
-def _out_dir(args, sess) -> Path:
-    """The run's folder: --out, else runs/<the session's name as a safe slug>; checked (a file,
-    or a folder combviz did not write, is refused before anything runs), and combviz's stale
-    debris of killed runs beside it removed."""
-    from combviz.outdir import check_dir, clean_debris, default_dir
+def session_out_dir(sess) -> Path:
+    """A session's run folder without --out: its ``output_dir`` (a relative one read from the
+    session file's folder, as the session's other paths are), else runs/<the session's name
+    as a safe slug> (relative to the current folder)."""
+    from combviz.outdir import default_dir
 
-    out = Path(args.out) if args.out else default_dir(sess.name, file=sess.path or
-                                                       sess.design_path)
-    out = check_dir(out, "run")
-    clean_debris(out.parent if str(out.parent) else Path("."))
+    where = sess.path or sess.design_path
+    od = sess.session.output_dir
+    if od is not None:
+        if not str(od).strip():
+            raise InputError("output_dir is empty", file=str(where), key="output_dir",
+                             value=od, expected="a folder path, e.g. 'runs/proj_a'")
+        path = Path(od).expanduser()
+        if not path.is_absolute() and sess.path is not None:
+            path = Path(sess.path).parent / path
+        return path
+    return default_dir(sess.name, file=where)
+
+
+def session_owner(sess) -> dict:
+    """Whose a run folder is (combviz.outdir.session_owner): the session file, or the design
+    file run directly."""
+    from combviz.outdir import session_owner as owner
+
+    return owner(sess.path or sess.design_path, sess.name)
+
+
+def _out_dir(args, sess) -> Path:
+    """The run's folder: --out, else the session's (:func:`session_out_dir`); checked (a
+    file, a folder combviz did not write, another session's folder without --force, or a
+    user's file at a name the run writes is refused before anything runs), and combviz's
+    stale debris of killed runs inside it removed."""
+    from combviz.outdir import check_dir, clean_debris
+    from combviz.outputs import RUN_FILES
+
+    out = Path(args.out) if args.out else session_out_dir(sess)
+    key = "--out" if args.out else ("output_dir" if sess.session.output_dir is not None
+                                    else "name")
+    out = check_dir(out, "run", key=key, owner=session_owner(sess), force=args.force,
+                    writes=RUN_FILES, file=None if args.out else (sess.path or sess.design_path))
+    clean_debris(out, "run")
     return out
 
 
@@ -76,23 +107,36 @@ def cmd_run(args) -> int:
           f"({len(sess.design.bodies)} bodies, {len(sess.design.contacts)} contacts), "
           f"{'until steady, at most ' if run.stop_when_steady else ''}{run.duration_s:g} s "
           f"at dt {run.dt_s:g} s", file=sys.stderr)
+    from combviz.outdir import Stage
+
     sim = Simulation(sess.design, dt_s=run.dt_s, design_file=str(sess.design_path))
     rec = None
+    stage = None
     try:
-        if not args.no_record:  # DIR/recording.rrd, streamed beside DIR, moved in before commit
+        # the files are assembled in DIR/.combviz-partial-PID-*/ (the recording streamed
+        # there from the start) and moved into DIR at the end
+        stage = Stage(out, "run", owner=session_owner(sess))
+        if not args.no_record:
             from combviz.record import start_recording
 
             rec = start_recording(sim, out, sess, rate_hz=args.record_rate,
-                                  magnification=args.magnification)
+                                  magnification=args.magnification,
+                                  path=stage.tmp / "recording.rrd")
         with rec.attach(sim) if rec else contextlib.nullcontext():
             res = sim.run(run, progress=Progress("simulating", enabled=not args.quiet))
         extra = _run_ensemble(args, ens, res) if ens is not None and not res.interrupted else None
         summ = write_outputs(res, out, session_name=sess.name, design_file=str(sess.design_path),
-                             add_files=rec.add_files(res) if rec else None, extra=extra)
+                             add_files=rec.add_files(res) if rec else None, extra=extra,
+                             stage=stage)
+    except BaseException:
+        if rec is not None:  # a run that failed: no hidden half recording is left behind
+            with contextlib.suppress(Exception):
+                rec.abort()
+        if stage is not None:
+            stage.abort()
+        raise
     finally:
         sim.close()
-        if rec is not None and (kept := rec.abort()) is not None:  # a run that failed:
-            kept.unlink(missing_ok=True)  # no hidden half recording is left behind
     st = summ["steady"]
     perf = summ["performance"]
     files = sorted(p.name for p in out.iterdir() if p.suffix != ".png" and p.name[0] != ".")
@@ -211,7 +255,7 @@ def _run_ensemble(args, ens, res) -> dict | None:
 
 
 def _run_session(path: str, out: Path, *, quiet: bool, folder: str,
-                 figures: bool = False) -> tuple[dict, object, dict | None]:
+                 figures: bool = False, force: bool = False) -> tuple[dict, object, dict | None]:
     """Run and write one session of a comparison (to ``out/folder``); with ``figures`` also the
     run's study figures (``evaluate.point_figures``, as an ensemble member's are computed)."""
     from combviz.engine.sim import Simulation
@@ -229,7 +273,8 @@ def _run_session(path: str, out: Path, *, quiet: bool, folder: str,
         raise KeyboardInterrupt
     claim_dir(out, "compare")
     summ = write_outputs(res, out / folder, session_name=sess.name,
-                         design_file=str(sess.design_path))
+                         design_file=str(sess.design_path), owner=session_owner(sess),
+                         force=force)
     if not figures:
         return summ, sess, None
     from combviz.outputs import wear_result
@@ -253,10 +298,14 @@ def cmd_compare(args) -> int:
                          key="name", value=sb.name, expected="two different sessions")
     out = Path(args.out) if args.out else default_dir(fa, fb, fmt="compare_{}_vs_{}")
     out = check_dir(out, "compare")
-    for f in (fa, fb):  # the runs inside: combviz runs, or new
-        check_dir(out / f, "run", key=None)
-    clean_debris(out)
-    clean_debris(out.parent if str(out.parent) else Path("."))
+    from combviz.outputs import RUN_FILES
+
+    for f, s in ((fa, sa), (fb, sb)):  # the runs inside: combviz runs of these sessions, or new
+        check_dir(out / f, "run", key=None, owner=session_owner(s), force=args.force,
+                  writes=RUN_FILES)
+    clean_debris(out, "compare")
+    for f in (fa, fb):
+        clean_debris(out / f, "run")
     ensembles = None
     if args.ensemble:  # both must take the same ensemble: members are paired across A and B
         from combviz.calibration.ensemble import compare_ensembles
@@ -264,9 +313,9 @@ def cmd_compare(args) -> int:
         ensembles = compare_ensembles(args.session_a, args.session_b)
     want = ensembles is not None
     summ_a, _, best_a = _run_session(args.session_a, out, quiet=args.quiet, folder=fa,
-                                     figures=want)
+                                     figures=want, force=args.force)
     summ_b, _, best_b = _run_session(args.session_b, out, quiet=args.quiet, folder=fb,
-                                     figures=want)
+                                     figures=want, force=args.force)
     a = report_summary(summ_a, sa.design)
     b = report_summary(summ_b, sb.design)
     block = None
@@ -333,11 +382,19 @@ def cmd_bench_workflows(args) -> int:
     return print_result(result, as_json=args.json == "-")
 
 
+def force_arg(p) -> None:
+    p.add_argument("--force", action="store_true",
+                   help="write into a run folder that belongs to another session (its marker "
+                        "names another session file): that session's files there are "
+                        "replaced (a user's files are still kept)")
+
+
 def _add_run(sub) -> None:
     r = sub.add_parser("run", help="simulate a session and write its results")
     r.add_argument("session", help="session file (sessions/*.toml) or a design file")
     r.add_argument("--out", help="output folder (default runs/<session name>)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    force_arg(r)
     r.add_argument("--no-record", action="store_true", help="do not write DIR/recording.rrd")
     r.add_argument("--record-rate", type=float, default=None, metavar="HZ",
                    help="log every sample at this rate (default: one mean per load cycle of the "
@@ -359,6 +416,7 @@ def _add_compare(sub) -> None:
     cp.add_argument("session_b")
     cp.add_argument("--out", help="output folder (default runs/compare_A_vs_B)")
     cp.add_argument("--quiet", action="store_true")
+    force_arg(cp)
     ensemble_args(cp, "evaluate each calibration-ensemble member on both sessions and report "
                        "the band of its paired change")
     cp.set_defaults(func=cmd_compare)

@@ -1,8 +1,12 @@
 """Write a run's results: summary.json, contacts.csv, timeseries.npz (and, when the design
 has wear maps, wear_maps.npz) — atomically.
 
-The output folder is assembled under a temporary name beside the target and renamed into
-place at the end, so a folder named like the target is always complete.
+The files are assembled in a hidden folder inside the output folder and moved into place
+(``combviz.outdir.Stage``): a rerun replaces only the files combviz wrote there, summary.json
+last.  An interrupted run (the first Ctrl-C) puts its summary.json, contacts.csv and
+timeseries.npz in place first, then the rest (wear maps, report, recording) one by one; a
+second Ctrl-C keeps what is in place, the summary's ``incomplete`` and the marker's
+``missing`` naming what is not.
 
 Group figures (L, V, L·V) come from ``combviz.figures`` (per junction), the one reduction the
 report, the CLI table, the viewer's table and chart and the studies show.
@@ -24,10 +28,11 @@ Compatibility (issue 13; no key was renamed or removed):
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
-import shutil
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -37,7 +42,7 @@ from combviz import figures as fg
 from combviz.engine.sim import ACCURATE_DT_OMEGA, Results, time_step_note
 from combviz.fileio import atomic_write, atomic_write_text, json_safe
 from combviz.motion import group_rubbing_motion
-from combviz.outdir import check_dir, commit_dir, partial_dir
+from combviz.outdir import Stage, check_dir
 from combviz.wear.fretting import contact_fretting, group_fretting
 
 
@@ -171,12 +176,15 @@ def table_groups(res: Results, wear=None) -> dict[str, dict]:
     return out
 
 
-def summary(res: Results, *, session_name: str = "", design_file: str = "", wear=None) -> dict:
+def summary(res: Results, *, session_name: str = "", design_file: str = "", wear=None,
+            wear_pending: bool = False) -> dict:
     """summary.json content.  With wear specs in the design (``wear``: a WearResult, computed
     here when not given), "groups" holds the wear group entries (and "contact_groups" the
     plain per-contact group means), plus "inspection_interval_h", "interval_set_by",
-    "components", "junctions", "wear_model", "wear_maps" (map metadata)."""
-    if wear is None and has_window(res):  # no window (stopped before it): no wear either
+    "components", "junctions", "wear_model", "wear_maps" (map metadata).  ``wear_pending``:
+    without the wear even when the design has wear specs (an interrupted run's first summary,
+    written before its wear analysis)."""
+    if wear is None and has_window(res) and not wear_pending:  # no window: no wear either
         wear = wear_result(res)
     rows = contact_rows(res, wear)
     sim_s = res.steps * res.dt_s
@@ -281,9 +289,16 @@ def savez_fast(fh, **arrays) -> None:
                 np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
-def save_timeseries(res: Results, path: Path) -> None:
+def savez_stored(fh, **arrays) -> None:
+    """``numpy.savez``: the same .npz as :func:`savez_fast`, its members not compressed."""
+    np.savez(fh, **arrays)
+
+
+def save_timeseries(res: Results, path: Path, *, stored: bool = False) -> None:
+    """timeseries.npz; ``stored``: without compression (an interrupted run writes it at once:
+    the MS9E's 16 s of samples took 13 s at level 1, 1.6 s stored; the same arrays)."""
     with open(path, "wb") as fh:
-        savez_fast(
+        (savez_stored if stored else savez_fast)(
             fh,
             t_s=res.t_s,
             body_names=np.array(res.body_names),
@@ -316,66 +331,227 @@ def no_window_note(res: Results) -> str:
             "(no window means, no wear)")
 
 
+# the files of a run folder whose names are fixed: a user's file at one of them is refused
+# before the run starts (combviz.outdir.check_dir's ``writes``)
+RUN_FILES = ("summary.json", "contacts.csv", "timeseries.npz", "wear_maps.npz", "recording.rrd",
+             "report.md", "report.html")
+
+
+@contextlib.contextmanager
+def deferred_interrupts():
+    """Hold SIGINT and SIGTERM back for the block (the main thread only): a Ctrl-C during it
+    is delivered right after, so the files the block writes and commits are never cut off."""
+    import signal
+    import threading
+
+    if not hasattr(signal, "pthread_sigmask") or \
+            threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def write_outputs(res: Results, out_dir: Path, *, session_name: str = "", design_file: str = "",
                   outputs: list[str] | None = None, extra: dict | None = None,
-                  add_files: Callable[[Path, object, dict], None] | None = None) -> dict:
-    """Write the outputs into ``out_dir`` atomically (replacing an older combviz run there;
-    anything else at ``out_dir`` is refused with an InputError, untouched).
+                  add_files: Callable[[Path, object, dict], None] | None = None,
+                  owner: dict | None = None, force: bool = False, stage: Stage | None = None,
+                  say: Callable[[str], None] | None = None) -> dict:
+    """Write the outputs into ``out_dir`` (replacing the files an older combviz run wrote
+    there, keeping anything else; a folder that is not combviz's, or another session's
+    (``owner``, unless ``force``), is refused with an InputError, untouched).
 
-    The folder is assembled beside the target (``combviz.outdir.partial_dir``, its
-    ``.combviz-run`` marker written first) and renamed into place at the end, so a folder named
-    like the target is always complete.  ``add_files(folder, wear, summary)``, when given, is
-    called with the folder being assembled, the WearResult (or None) and the summary dict
+    The files are assembled in ``stage`` (a ``combviz.outdir.Stage`` of ``out_dir``, made here
+    when not given) and moved into place.  ``add_files(folder, wear, summary)``, when given,
+    is called with the folder being assembled, the WearResult (or None) and the summary dict
     before summary.json is written: it may add files to the folder (the run's recording) and
-    keys to the summary."""
+    keys to the summary.  A run that was interrupted (``res.interrupted``) puts its
+    summary.json, contacts.csv and timeseries.npz in place first (a Ctrl-C held back until
+    they are), says so (``say``, default stderr), then writes the rest one by one."""
     out_dir = Path(out_dir)
     outputs = outputs or list(res.run.outputs)
-    out_dir = check_dir(out_dir, "run", key=None)
-    tmp = partial_dir(out_dir, "run")
+    if stage is None:
+        out_dir = check_dir(out_dir, "run", key=None, owner=owner, force=force,
+                            writes=RUN_FILES)
+        stage = Stage(out_dir, "run", owner=owner)
     try:
         # the fretting figures are computed once per Results (remembered on it:
         # combviz.wear.fretting.contact_fretting)
-        summ = _write_files(res, tmp, outputs, session_name=session_name,
-                            design_file=design_file, extra=extra, add_files=add_files)
-        commit_dir(tmp, out_dir, "run")
+        summ = _write_files(res, stage, outputs, session_name=session_name,
+                            design_file=design_file, extra=extra, add_files=add_files,
+                            say=say or (lambda m: print(m, file=sys.stderr, flush=True)))
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        stage.abort()
         raise
+    stage.close()
     return summ
 
 
-def _write_files(res: Results, tmp: Path, outputs: list[str], *, session_name: str,
+def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: str,
                  design_file: str, extra: dict | None,
-                 add_files: Callable[[Path, object, dict], None] | None) -> dict:
-    """The files of ``write_outputs`` written into the folder being assembled, summary.json
+                 add_files: Callable[[Path, object, dict], None] | None,
+                 say: Callable[[str], None]) -> dict:
+    """The files of ``write_outputs``: written into ``st.tmp`` and committed, summary.json
     last; returns the summary."""
+    tmp = st.tmp
     window = has_window(res)
-    wear = wear_result(res) if window else None
-    summ = summary(res, session_name=session_name, design_file=design_file, wear=wear)
-    if extra:
-        summ.update(json_safe(extra))
-    rows = contact_rows(res, wear)
-    if not window:
-        _blank_means(summ, rows, no_window_note(res))
-    if extra or not window:  # the verdict reads the band and the steady check
-        with_verdict(summ)
-    if "contacts" in outputs:
-        atomic_write_text(tmp / "contacts.csv", contacts_csv(rows))
-    if "timeseries" in outputs:
-        atomic_write(tmp / "timeseries.npz", lambda p: save_timeseries(res, Path(p)))
-    if wear is not None and wear.maps:
-        from combviz.wear import write_maps
+    # the first Ctrl-C (it stopped the run, or it came while a finished run is written): the
+    # summary and the time series are committed at once (Ctrl-C held back meanwhile), the
+    # summary before the wear analysis (20 s for 16 s of the MS9E), then the rest one by one
+    first = res.interrupted
+    ctrl_c_while_writing = False
 
-        atomic_write(tmp / "wear_maps.npz", lambda p: write_maps(wear, Path(p)))
-    if window and "report" in outputs:  # every design (its own: the generic sections)
+    def figures(wear, pending: bool) -> tuple[dict, list[dict]]:
+        summ = summary(res, session_name=session_name, design_file=design_file, wear=wear,
+                       wear_pending=wear is None and pending)
+        if extra:
+            summ.update(json_safe(extra))
+        rows = contact_rows(res, wear)
+        if not window:
+            _blank_means(summ, rows, no_window_note(res))
+        if extra or not window:  # the verdict reads the band and the steady check
+            with_verdict(summ)
+        return summ, rows
+
+    def core(pending: bool):
+        wear = wear_result(res) if window and not pending else None
+        summ, rows = figures(wear, pending)
+        if "contacts" in outputs:
+            atomic_write_text(tmp / "contacts.csv", contacts_csv(rows))
+        if "timeseries" in outputs and not (tmp / "timeseries.npz").exists():
+            atomic_write(tmp / "timeseries.npz",
+                         lambda p: save_timeseries(res, Path(p), stored=pending))
+        return wear, summ
+
+    pending = False
+    if first:
+        pending = window and has_wear(res)
+        with deferred_interrupts():
+            wear, summ = core(pending)
+    else:
+        try:
+            wear, summ = core(False)
+        except KeyboardInterrupt:  # a first Ctrl-C while a finished run is written
+            first = ctrl_c_while_writing = True
+            pending = window and has_wear(res)
+            with deferred_interrupts():
+                wear, summ = core(pending)
+    core_files = [n for n in ("contacts.csv", "timeseries.npz") if (tmp / n).exists()]
+
+    def maps():
+        if wear is not None and wear.maps:
+            from combviz.wear import write_maps
+
+            atomic_write(tmp / "wear_maps.npz", lambda p: write_maps(wear, Path(p)))
+
+    def full_wear():  # the wear analysis: the interval, contacts.csv's wear columns, the maps
+        nonlocal wear
+        wear = wear_result(res)
+        full, rows = figures(wear, False)
+        summ.clear()
+        summ.update(full)
+        if "contacts" in outputs:
+            atomic_write_text(tmp / "contacts.csv", contacts_csv(rows))
+        maps()
+
+    def report():
         from combviz.run_report import write_run_report
 
         write_run_report(tmp, res, wear, summ)
+
+    steps: list[tuple[str, Callable[[], None]]] = []  # the rest, in this order
+    if pending:
+        steps.append(("wear", full_wear))
+    elif wear is not None and wear.maps:
+        steps.append(("wear_maps.npz", maps))
+    if window and "report" in outputs:  # every design (its own: the generic sections)
+        steps.append(("report", report))
     if add_files is not None:
-        add_files(tmp, wear, summ)
-    # summary last: its presence marks a complete folder
-    atomic_write_text(tmp / "summary.json", json.dumps(summ, indent=2) + "\n")
+        steps.append(("recording.rrd", lambda: add_files(tmp, wear, summ)))
+
+    def write_summary(data: dict, missing: list[str]) -> None:
+        data = dict(data)
+        if missing:
+            data["incomplete"] = {
+                "missing": missing,
+                "note": "interrupted while the outputs were written: these are not in the "
+                        "folder (wear: the wear figures, the inspection interval and "
+                        "contacts.csv's wear columns; report: report.md, report.html and its "
+                        "figures)"}
+        atomic_write_text(tmp / "summary.json", json.dumps(data, indent=2) + "\n")
+
+    def step_files(name: str) -> list[str]:
+        # the files in the folder being assembled (what is committed is moved out of it; the
+        # recording streams there from the start: it is the recording step's)
+        return sorted(p.name for p in tmp.iterdir() if not p.name.startswith(".")
+                      and p.name != "summary.json"
+                      and (p.name != "recording.rrd" or name == "recording.rrd"))
+
+    def commit_core(k: int, done: list[str]) -> None:
+        left = [n for n, _ in steps[k:]]
+        with deferred_interrupts():
+            write_summary(summ, left)
+            st.commit(core_files + done + ["summary.json"], missing=left)
+        say(f"combviz: interrupted: {st.out}/summary.json"
+            + "".join(f", {n}" for n in core_files + done) + " written"
+            + (" (without the wear yet)" if pending and k == 0 else "")
+            + (f"; now writing {', '.join(left)} (Ctrl-C again stops this and keeps what is "
+               "written)" if left else ""))
+
+    done: list[str] = []  # the files of the steps completed (not committed yet)
+    k = 0
+    try:
+        if first:
+            commit_core(0, [])
+        while k < len(steps):
+            name, step = steps[k]
+            if first:
+                say(f"combviz: writing {name} ({k + 1}/{len(steps)})")
+            try:
+                step()
+            except KeyboardInterrupt:
+                if first:
+                    raise
+                # the first Ctrl-C, while a finished run is written: what is complete is
+                # committed at once, then this step again and the rest
+                first = ctrl_c_while_writing = True
+                commit_core(k, done)
+                done = []
+                if name != "recording.rrd":  # this step's half: written again
+                    for n in step_files(name):
+                        _remove_quietly(tmp / n)
+                continue
+            new = step_files(name)
+            k += 1
+            if first:  # each step committed as it ends, the summary saying what is left
+                left = [n for n, _ in steps[k:]]
+                with deferred_interrupts():
+                    write_summary(summ, left)
+                    st.commit(new + ["summary.json"], missing=left)
+            else:
+                done = new
+        # summary last: its presence marks a complete folder
+        with deferred_interrupts() if first else contextlib.nullcontext():
+            write_summary(summ, [])
+            st.commit(None if not first else ["summary.json"])
+    except KeyboardInterrupt:
+        # a second Ctrl-C while the rest is written: what is committed is kept, the summary
+        # and the marker name what is missing
+        left = [n for n, _ in steps[k:]]
+        say(f"combviz: interrupted again while writing: {st.out}/ keeps what is written; "
+            f"missing: {', '.join(left) or 'nothing'}")
+        raise
+    if ctrl_c_while_writing:  # everything is written; the Ctrl-C still stops the command
+        raise KeyboardInterrupt
     return summ
+
+
+def _remove_quietly(p: Path) -> None:
+    with contextlib.suppress(OSError):
+        p.unlink()
 
 
 def _blank_means(summ: dict, rows: list[dict], note: str) -> None:

@@ -15,7 +15,6 @@ half-written.  Folder::
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -33,7 +32,8 @@ def run_correlate(session: str | Path, measured: str | Path, out: str | Path | N
                   options: Options | None = None, record: bool = True, quiet: bool = True,
                   say=None) -> dict:
     from combviz.engine.sim import Simulation, design_cycle_s
-    from combviz.outdir import check_dir, clean_debris, commit_dir, default_dir, partial_dir
+    from combviz.outdir import (abort_partial, check_dir, clean_debris, commit_dir,
+                                default_dir, partial_dir)
     from combviz.outputs import write_outputs
     from combviz.design.load import load_session
 
@@ -61,7 +61,7 @@ def run_correlate(session: str | Path, measured: str | Path, out: str | Path | N
     out = Path(out) if out else default_dir(f"correlate_{sess.name}",
                                             file=sess.path or sess.design_path)
     out = check_dir(out, KIND)
-    clean_debris(out.parent if str(out.parent) else Path("."))
+    clean_debris(out, KIND)
     run = sess.run
     # the model sampled at least as finely as the measurement (interpolating a coarse model
     # record onto the measured instants loses its upper harmonics); a combviz recording's
@@ -77,10 +77,12 @@ def run_correlate(session: str | Path, measured: str | Path, out: str | Path | N
     rec = None
     tmp = None
     try:
+        tmp = partial_dir(out, KIND)  # assembled inside DIR (combviz.outdir.Stage)
         if record:
             from combviz.record import start_recording
 
-            rec = start_recording(sim, out, sess)  # streamed beside DIR, moved into DIR/model/
+            # streamed into the assembly folder, moved into DIR/model/
+            rec = start_recording(sim, out, sess, path=tmp / ".model-recording.rrd")
         t_run = time.perf_counter()
         import contextlib
 
@@ -94,8 +96,6 @@ def run_correlate(session: str | Path, measured: str | Path, out: str | Path | N
         c = correlate_signals(res.t_s, model, (float(res.window_start_s), t_end), meas.t_s,
                               meas.channels, cycle_s=float(res.cycle_s or cyc),
                               file=str(meas.path), options=opt)
-        tmp = partial_dir(out, KIND)
-
         def add(folder: Path, wear, summ: dict) -> None:
             from combviz.record.measured import log_correlation
 
@@ -127,7 +127,7 @@ def run_correlate(session: str | Path, measured: str | Path, out: str | Path | N
         if rec is not None and (kept := rec.abort()) is not None:
             kept.unlink(missing_ok=True)
         if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
+            abort_partial(tmp)
         raise
     finally:
         sim.close()

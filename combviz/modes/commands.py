@@ -37,7 +37,7 @@ def cmd_modes(args) -> int:
     out = Path(args.out) if args.out else default_dir(f"{sess.name}_modes",
                                                        file=sess.path or sess.design_path)
     out = check_dir(out, "modes")
-    clean_debris(out.parent if str(out.parent) else Path("."))
+    clean_debris(out, "modes")
     print(f"combviz: {sess.name}: modes of design '{sess.design.name or sess.design_path.stem}' "
           f"below {args.max_hz:g} Hz", file=sys.stderr)
     sim = Simulation(sess.design, dt_s=sess.run.dt_s, design_file=str(sess.design_path))

@@ -202,7 +202,7 @@ def record_modes(res, path: Path, sim, *, properties: dict | None = None,
 def write_modes(res, out_dir: Path, *, session: str, design_file: str, sim=None,
                 wall_s: float = 0.0, record: bool = True) -> list[str]:
     """Assemble the output folder beside ``out_dir`` and put it in place; returns the files."""
-    from combviz.outdir import commit_dir, partial_dir
+    from combviz.outdir import abort_partial, commit_dir, partial_dir
 
     tmp = partial_dir(out_dir, "modes")
     try:
@@ -215,8 +215,6 @@ def write_modes(res, out_dir: Path, *, session: str, design_file: str, sim=None,
                          properties={"session": session, "design_file": design_file})
         commit_dir(tmp, out_dir, "modes")
     except BaseException:
-        import shutil
-
-        shutil.rmtree(tmp, ignore_errors=True)
+        abort_partial(tmp)
         raise
     return sorted(p.name for p in Path(out_dir).iterdir() if not p.name.startswith("."))

@@ -735,13 +735,16 @@ class Recorder:
                                           if isinstance(x, bool | int | float | str)})
 
 
-def start_recording(sim, out_dir: Path, sess, *, rate_hz: float | None = None, **kw) -> Recorder:
-    """The recorder ``combviz run`` uses: streams to :func:`temp_recording_path` (beside the
-    output folder), with the session's names as properties."""
+def start_recording(sim, out_dir: Path, sess, *, rate_hz: float | None = None,
+                    path: Path | None = None, **kw) -> Recorder:
+    """The recorder ``combviz run`` uses: streams to ``path`` (the run's assembly folder inside
+    the output folder; default :func:`temp_recording_path`), with the session's names as
+    properties."""
     props = {"session": sess.name, "design": sess.design.name,
              "design_file": str(sess.design_path),
              "session_file": str(sess.path) if sess.path else None}
-    return Recorder.for_simulation(temp_recording_path(out_dir), sim, raw_design=sess.raw_design,
+    return Recorder.for_simulation(path or temp_recording_path(out_dir), sim,
+                                   raw_design=sess.raw_design,
                                    rate_hz=rate_hz, recording_name=f"combviz {sess.name}",
                                    properties=props, **kw)
 

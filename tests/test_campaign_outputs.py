@@ -335,17 +335,23 @@ def test_campaign_case(case, tmp_path, run_main):
 
 
 def test_a_combviz_run_folder_is_replaced_and_a_user_folder_never(tmp_path):
-    """The rule itself: the same --out twice replaces combviz's folder (no debris); a user's
+    """The rule itself: the same --out twice replaces combviz's files there (no debris), and
+    (issue 25) keeps a file the user added; another session's folder needs --force; a user's
     folder beside it, even one holding a summary.json of its own, is refused untouched."""
     ws = make_workspace(tmp_path)
     assert combviz(ws, "run", "osc.toml", "--no-record", "--quiet", "--out", "r").returncode == 0
     first = json.loads((ws / "r" / ".combviz-run").read_text())
     assert first["kind"] == "run" and first["pid"] > 0
     (ws / "r" / "stale.txt").write_text("from the first run\n")
-    assert combviz(ws, "run", "osc2.toml", "--no-record", "--quiet", "--out", "r").returncode == 0
+    r = combviz(ws, "run", "osc2.toml", "--no-record", "--quiet", "--out", "r")
+    assert r.returncode == 2 and "osc.toml" in r.stderr  # osc's folder: --force to take it
+    assert combviz(ws, "run", "osc2.toml", "--no-record", "--quiet", "--out", "r",
+                   "--force").returncode == 0
     assert json.loads((ws / "r" / "summary.json").read_text())["session"] == "osc2"
-    assert not (ws / "r" / "stale.txt").exists()  # the whole folder was replaced
+    assert (ws / "r" / "stale.txt").read_text() == "from the first run\n"  # the user's: kept
     assert sorted(p.name for p in ws.iterdir() if p.name.startswith(".")) == []
+    assert sorted(p.name for p in (ws / "r").iterdir() if p.name.startswith(".")) == [
+        ".combviz-run"]
     (ws / "mine").mkdir()
     (ws / "mine" / "summary.json").write_text("{}")
     r = combviz(ws, "run", "osc.toml", "--no-record", "--out", "mine")
@@ -430,53 +436,63 @@ def test_ctrl_c_before_the_steady_window_says_so(tmp_path):
 
 def test_sigkill_keeps_the_earlier_output_and_the_next_run_cleans_its_debris(tmp_path):
     """SIGKILL mid-run with a good output in place: the good output survives byte for byte;
-    the streamed recording is left as .NAME.recording-PID.rrd and the next run removes it
-    (and says so), but not a look-alike that is not combviz's."""
+    the streamed recording is left in the run's assembly folder inside it
+    (.combviz-partial-PID-*, issue 25) and the next run into that folder removes it (and says
+    so), but not a look-alike that is not combviz's, nor anything beside the folder."""
     ws = make_workspace(tmp_path)
     _long_contact_session(ws)
     assert combviz(ws, "run", "osc.toml", "--no-record", "--quiet", "--out", "lo").returncode == 0
-    good = snapshot(ws / "lo")
-    p = _popen(ws, "run", "long.toml", "--out", "lo", "--quiet")
+
+    def ours():
+        return {k: v for k, v in snapshot(ws / "lo").items()
+                if ".combviz-partial-" not in k and not k.endswith(".combviz-run")}
+
+    good = ours()
+    p = _popen(ws, "run", "long.toml", "--out", "lo", "--quiet", "--force")
     try:
-        assert _wait_for(lambda: any(f.stat().st_size > 0 for f in ws.glob(".lo.recording-*")))
+        assert _wait_for(lambda: any(f.stat().st_size > 0 for f in
+                                     (ws / "lo").glob(".combviz-partial-*/recording.rrd")))
         os.killpg(p.pid, signal.SIGKILL)
         p.communicate(timeout=60)
     finally:
         _reap(p)
-    assert snapshot(ws / "lo") == good
-    debris = list(ws.glob(".lo.recording-*.rrd"))
-    assert [d.name for d in debris] == [f".lo.recording-{p.pid}.rrd"]
+    assert ours() == good
+    debris = list((ws / "lo").glob(".combviz-partial-*"))
+    assert [d.name.split("-")[2] for d in debris] == [str(p.pid)]
     # look-alikes of a dead PID that combviz did not write: kept
-    (ws / ".lo.partial-999999-abcd").mkdir()
-    (ws / ".lo.partial-999999-abcd" / "thesis.txt").write_text(THESIS)
+    (ws / "lo" / ".combviz-partial-999999-abcd").mkdir()
+    (ws / "lo" / ".combviz-partial-999999-abcd" / "thesis.txt").write_text(THESIS)
     (ws / ".lo.recording-999999.rrd").write_text("not a recording\n")
-    r = combviz(ws, "run", "osc2.toml", "--no-record", "--quiet", "--out", "other")
+    r = combviz(ws, "run", "osc.toml", "--no-record", "--quiet", "--out", "other")
+    assert r.returncode == 0 and debris[0].exists()  # another folder: not touched
+    r = combviz(ws, "run", "osc.toml", "--no-record", "--quiet", "--out", "lo")
     assert r.returncode == 0, r.stderr
     assert "cleaned up after an earlier killed run" in r.stderr and debris[0].name in r.stderr
     assert not debris[0].exists()
-    assert (ws / ".lo.partial-999999-abcd" / "thesis.txt").read_text() == THESIS
+    assert (ws / "lo" / ".combviz-partial-999999-abcd" / "thesis.txt").read_text() == THESIS
     assert (ws / ".lo.recording-999999.rrd").exists()
-    assert snapshot(ws / "lo") == good
 
 
-def test_a_killed_assembly_and_a_killed_replace_are_cleaned_up(tmp_path):
+def test_a_killed_assembly_is_cleaned_up(tmp_path):
     """A process SIGKILLed while it assembles a folder (combviz.outdir.partial_dir) leaves
-    .NAME.partial-PID-*; one killed between the two renames of a replace leaves the old folder
-    as .NAME.old-PID with no NAME: the next run removes the first and moves the second back."""
+    .combviz-partial-PID-* inside it: the next run into that folder removes it; the folder's
+    good files are untouched meanwhile."""
     ws = make_workspace(tmp_path)
     assert combviz(ws, "run", "osc.toml", "--no-record", "--quiet", "--out", "keep").returncode == 0
     good = snapshot(ws / "keep")
     code = ("import os, signal; from pathlib import Path; from combviz import outdir;"
-            "t = outdir.partial_dir(Path('half'), 'run'); (t / 'summary.json').write_text('{');"
-            "os.replace('keep', f'.keep.old-{os.getpid()}'); os.kill(os.getpid(), signal.SIGKILL)")
+            "t = outdir.partial_dir(Path('keep'), 'run'); (t / 'summary.json').write_text('{');"
+            "os.kill(os.getpid(), signal.SIGKILL)")
     k = subprocess.run([sys.executable, "-c", code], cwd=ws, env={**os.environ,
                                                                  "PYTHONPATH": str(REPO)})
     assert k.returncode == -signal.SIGKILL
-    assert not (ws / "keep").exists() and list(ws.glob(".half.partial-*"))
-    r = combviz(ws, "run", "osc2.toml", "--no-record", "--quiet", "--out", "fresh")
+    half = list((ws / "keep").glob(".combviz-partial-*"))
+    assert len(half) == 1 and json.loads((ws / "keep" / "summary.json").read_text())
+    assert {k: v for k, v in snapshot(ws / "keep").items() if ".combviz-partial-" not in k} \
+        == good
+    r = combviz(ws, "run", "osc.toml", "--no-record", "--quiet", "--out", "keep")
     assert r.returncode == 0, r.stderr
-    assert not list(ws.glob(".half.partial-*")) and not list(ws.glob(".keep.old-*"))
-    assert snapshot(ws / "keep") == good and "moved .keep.old-" in r.stderr
+    assert not half[0].exists() and half[0].name in r.stderr
 
 
 def test_a_diverged_run_leaves_no_hidden_recording(tmp_path):
@@ -661,3 +677,4 @@ def test_sigterm_stops_a_run_like_ctrl_c(tmp_path):
     assert "Traceback" not in err and "no steady window" in out
     assert (ws / "lo" / "recording.rrd").exists()
     assert not [x for x in ws.iterdir() if x.name.startswith(".lo.")]
+    assert not list((ws / "lo").glob(".combviz-partial-*"))

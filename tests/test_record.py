@@ -234,6 +234,7 @@ def test_run_writes_a_recording_with_every_contact(recorded):
     out, summ, rrd = recorded
     assert (out / "recording.rrd").is_file() and summ["recording"]["file"] == "recording.rrd"
     assert not list(out.parent.glob(".out.recording-*"))  # the stream file was moved in
+    assert not list(out.glob(".combviz-partial-*"))  # (streamed inside the folder: issue 25)
     fingers = [f"/contacts/hula/finger_{k:02d}" for k in range(1, 45)]
     want = fingers + ["/contacts/nozzle/collar_fwd", "/contacts/nozzle/collar_aft",
                       "/contacts/stops/stop_1_aft_face", "/contacts/floating_seal/outer_seal_tp_1",
@@ -442,7 +443,8 @@ def test_ctrl_c_on_the_cli_keeps_the_recording(tmp_path):
         # are a few hundred kB, a block of 1024 samples of 70 contacts a few MB)
         t_end = time.monotonic() + 60
         while time.monotonic() < t_end and p.poll() is None:
-            files = list(tmp_path.glob(".out.recording-*.rrd"))
+            # streamed in the run's assembly folder inside its output folder (issue 25)
+            files = list(out.glob(".combviz-partial-*/recording.rrd"))
             if files and files[0].stat().st_size > 1.5e6:
                 break
             time.sleep(0.1)

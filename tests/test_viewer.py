@@ -480,8 +480,11 @@ def test_session_names_never_leave_the_sessions_folder(tmp_path, bad):
 
 
 def test_save_session_is_atomic_refuses_to_overwrite_and_lists(tmp_path):
-    p = ss.save_session(tmp_path, "my_design", "design = 'ms9e'\n")
-    assert p == tmp_path.resolve() / "my_design.toml" and p.read_text() == "design = 'ms9e'\n"
+    # (issue 25: "overwrite" replaces only a session the browser saved: its first line)
+    head = ss.SAVED_HEAD + " from ms9e\n"
+    p = ss.save_session(tmp_path, "my_design", head + "design = 'ms9e'\n")
+    assert p == tmp_path.resolve() / "my_design.toml" and \
+        p.read_text() == head + "design = 'ms9e'\n"
     with pytest.raises(InputError, match="exists"):
         ss.save_session(tmp_path, "my_design", "x = 1\n")
     ss.save_session(tmp_path, "my_design.toml", "design = 'ms9e_u'\n", overwrite=True)

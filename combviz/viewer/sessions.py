@@ -82,15 +82,48 @@ def session_text(*, name: str, design: str, overrides: dict[str, Any], run: dict
     return head + tomli_w.dumps(data)
 
 
+# the first line of a session the browser saved (simthread's note): only such a file is
+# replaced by a later save with "overwrite" ticked
+SAVED_HEAD = "# Saved by `combviz serve`"
+
+
 def save_session(sessions_dir: Path, name: str, text: str, *, overwrite: bool = False) -> Path:
     """Write ``text`` atomically to sessions_dir/<name>.toml; refuses to replace an existing
-    file unless ``overwrite``."""
+    file unless ``overwrite``, and even then one the browser did not write (its first line is
+    not :data:`SAVED_HEAD`: a hand-written or calibrated session, a link) or one holding a
+    ``[calibration]`` block (read-only here)."""
     p = session_path(sessions_dir, name)
-    if p.exists() and not overwrite:
-        raise InputError("a session of that name exists (tick 'overwrite' to replace it)",
-                         file=str(p))
+    link = Path(sessions_dir).resolve() / f"{check_name(name)}.toml"
+    if link.is_symlink():
+        raise InputError("a session of that name is a symbolic link: it is not replaced",
+                         file=str(link), expected="another name")
+    if p.exists():
+        if not overwrite:
+            raise InputError("a session of that name exists (tick 'overwrite' to replace it)",
+                             file=str(p))
+        try:
+            old = p.read_text(encoding="utf-8", errors="replace")
+        except OSError as exc:
+            raise InputError(f"cannot read the session there: {exc.strerror or exc}",
+                             file=str(p)) from None
+        if _calibrated(old):
+            raise InputError("a calibrated session (it has a [calibration] block) is read-only "
+                             "here: it is not replaced", file=str(p),
+                             expected="another name")
+        if not old.startswith(SAVED_HEAD):
+            raise InputError("this session was not saved from the browser: it is not replaced",
+                             file=str(p), expected="another name")
     atomic_write_text(p, text)
     return p
+
+
+def _calibrated(text: str) -> bool:
+    import tomllib
+
+    try:
+        return "calibration" in tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return bool(re.search(r"(?m)^\s*\[\s*calibration\b", text))
 
 
 def session_overrides(loaded) -> dict[str, Any]:

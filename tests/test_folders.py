@@ -192,9 +192,10 @@ def test_debris_cleanup_touches_only_its_own_debris_in_the_output_folder(tmp_pat
     (user / f".r.recording-{dead}.rrd").write_bytes(b"RRF2" + b"\0" * 16)
     _fake_partial(user, f".combviz-partial-{dead}-abcd", **mark)  # in the parent: not ours
     (user / "thesis.txt").write_text(PRECIOUS)
+    theirs = _tree(user)
     assert _run(run_main, ws, "osc.toml", "--out", "user/r").returncode == 0
     out = user / "r"
-    theirs = {k: v for k, v in _tree(user).items() if not k.startswith("r")}
+    assert {k: v for k, v in _tree(user).items() if not k.startswith("r")} == theirs
     gone = _fake_partial(out, f".combviz-partial-{dead}-gone", **mark)
     kept = [_fake_partial(out, f".combviz-partial-{dead}-nomark"),
             _fake_partial(out, f".combviz-partial-{dead}-sweep", **{**mark, "kind": "sweep"}),

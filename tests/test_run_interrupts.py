@@ -1,0 +1,83 @@
+"""Issue 25, item 3 (the run side): interrupts on ``run`` never lose computed work.
+
+A real child process (``python -m combviz.cli run``) and real SIGINTs on a short run of the
+liner_tp_demo (60 contacts with wear specs; its steady window starts at 0.5 s, so an
+interruption a few seconds in has window means and wear to compute): the first SIGINT puts
+summary.json, contacts.csv and timeseries.npz in place at once and says so; a second SIGINT
+while the rest (wear, report, recording) is written keeps what is in place, the summary and
+the marker naming what is missing, exit 130."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _read_until(stream, word: str, timeout: float = 180.0) -> str:
+    buf = ""
+    t_end = time.monotonic() + timeout
+    while word not in buf and time.monotonic() < t_end:
+        c = stream.read(1)
+        if not c:
+            break
+        buf += c
+    return buf
+
+
+def test_a_second_ctrl_c_while_the_rest_is_written_keeps_the_summary(tmp_path):
+    (tmp_path / "lt.toml").write_text(
+        'name = "lt"\ndesign = "liner_tp_demo"\n[run]\nduration_s = 100.0\nramp_s = 0.05\n'
+        "steady_window_s = 99.5\n")
+    out = tmp_path / "lt_out"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"}
+    p = subprocess.Popen([sys.executable, "-m", "combviz.cli", "run", "lt.toml", "--out",
+                          str(out)], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        err = _read_until(p.stderr, "simulating")
+        # past the window's start (0.5 s of simulated time at about 1x real time, loaded)
+        time.sleep(4.0)
+        os.killpg(p.pid, signal.SIGINT)
+        t_first = time.monotonic()
+        err += _read_until(p.stderr, "combviz: writing ")
+        # the issue's "within 2 s", as a generous bound: the summary is in place
+        assert (out / "summary.json").is_file(), err
+        assert time.monotonic() - t_first < 10.0, err
+        first = json.loads((out / "summary.json").read_text())
+        assert first["interrupted"] is True and first["incomplete"]["missing"], first.keys()
+        assert "interrupted: " in err and "summary.json" in err and "timeseries.npz" in err
+        os.killpg(p.pid, signal.SIGINT)  # the second, while the rest is written
+        more_out, more_err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait(timeout=60)
+    err += more_err
+    assert p.returncode == 130, err
+    assert "Traceback" not in err + more_out
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["interrupted"] is True and summ["settings"]["steps"] > 0
+    missing = summ["incomplete"]["missing"]
+    assert missing and set(missing) <= {"wear", "report", "recording.rrd"}
+    files = sorted(x.name for x in out.iterdir() if not x.name.startswith("."))
+    assert {"summary.json", "contacts.csv", "timeseries.npz"} <= set(files)
+    mark = json.loads((out / ".combviz-run").read_text())
+    assert mark["files"] == files and mark["missing"] == missing
+    if "report" in missing:
+        assert "report.md" not in files
+    if "recording.rrd" in missing:
+        assert "recording.rrd" not in files
+    assert "interrupted again while writing" in err
+    assert not list(out.glob(".combviz-partial-*"))  # nothing half-written left
+    # the time series is there and whole (numpy reads every array of the steps written)
+    import numpy as np
+
+    with np.load(out / "timeseries.npz") as ts:
+        assert len(ts["t_s"]) > 0 and ts["load_n"].shape[0] == len(ts["t_s"])

@@ -139,7 +139,11 @@ def cmd_run(args) -> int:
         sim.close()
     st = summ["steady"]
     perf = summ["performance"]
-    files = sorted(p.name for p in out.iterdir() if p.suffix != ".png" and p.name[0] != ".")
+    from combviz.outdir import read_marker
+
+    # the files this run wrote (the marker's list: a user's files in the folder are not)
+    files = sorted(n for n in (read_marker(out) or {}).get("files") or []
+                   if not n.endswith(".png"))
     files = [f"{n} {summ['recording']['size_mb']:.2f} MB" if n == "recording.rrd" and (
         summ.get("recording") or {}).get("size_mb") is not None else n for n in files]
     lines = [

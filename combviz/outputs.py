@@ -70,11 +70,14 @@ WEAR_COLUMNS = [
 ]
 
 
-def contact_rows(res: Results, wear=None) -> list[dict]:
+def contact_rows(res: Results, wear=None, *, quick: bool = False) -> list[dict]:
     """One row per contact: window means, plus the wear columns when ``wear`` (a WearResult)
     is given and not empty."""
     m = res.means()
-    frets = contact_fretting(res)
+    # quick: without the fretting figures (an interrupted run's first summary: they take
+    # seconds over a long window)
+    frets = ([{"slip_share": None, "fretting_energy_per_cycle_j": None}] * len(res.contact_names)
+             if quick else contact_fretting(res))
     rows = []
     wrows = None
     if wear is not None and not wear.empty:
@@ -152,12 +155,12 @@ FIGURE_KEYS = ("mean_load_n", "mean_rubbing_velocity_m_s", "mean_lv_w", "mean_sl
                "averaged_over")
 
 
-def table_groups(res: Results, wear=None) -> dict[str, dict]:
+def table_groups(res: Results, wear=None, *, quick: bool = False) -> dict[str, dict]:
     """The groups of every output (summary "groups", the report, the CLI table, the viewer's
     table, the studies): L, V, L·V per junction from ``combviz.figures.group_values``, and, for
     wearing groups, the wear entries of the wear analysis beside them (None for the others)."""
     plain = fg.group_values(res)
-    for g, f in group_fretting(res).items():  # slip share and fretting energy, every group
+    for g, f in ({} if quick else group_fretting(res)).items():  # slip share, fretting
         if g in plain:
             plain[g].update(f)
     if wear is None or wear.empty:
@@ -182,11 +185,11 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
     here when not given), "groups" holds the wear group entries (and "contact_groups" the
     plain per-contact group means), plus "inspection_interval_h", "interval_set_by",
     "components", "junctions", "wear_model", "wear_maps" (map metadata).  ``wear_pending``:
-    without the wear even when the design has wear specs (an interrupted run's first summary,
-    written before its wear analysis)."""
+    without the wear (even when the design has wear specs), the slip shares, fretting energies
+    and rubbing motion (null): an interrupted run's first summary, written at once."""
     if wear is None and has_window(res) and not wear_pending:  # no window: no wear either
         wear = wear_result(res)
-    rows = contact_rows(res, wear)
+    rows = contact_rows(res, wear, quick=wear_pending)
     sim_s = res.steps * res.dt_s
     accel = {}
     m = res.window_mask()
@@ -222,11 +225,11 @@ def summary(res: Results, *, session_name: str = "", design_file: str = "", wear
                       "dt_omega": worst[1] if worst else None,
                       "accurate": accurate, "accurate_dt_omega_max": ACCURATE_DT_OMEGA,
                       "note": step_note},
-        "groups": table_groups(res, None),
+        "groups": table_groups(res, None, quick=wear_pending),
         "contacts": {r["contact"]: {k: v for k, v in r.items() if k != "contact"} for r in rows},
         "bodies": bodies,
         "accelerometers": accel,
-        "rubbing_motion": group_rubbing_motion(res),
+        "rubbing_motion": None if wear_pending else group_rubbing_motion(res),
     }
     if res.design.meta.get("overrides_from"):  # the files the session's values came from
         out["overrides_from"] = res.design.meta["overrides_from"]
@@ -409,7 +412,7 @@ def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: s
                        wear_pending=wear is None and pending)
         if extra:
             summ.update(json_safe(extra))
-        rows = contact_rows(res, wear)
+        rows = contact_rows(res, wear, quick=wear is None and pending)
         if not window:
             _blank_means(summ, rows, no_window_note(res))
         if extra or not window:  # the verdict reads the band and the steady check
@@ -428,7 +431,7 @@ def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: s
 
     pending = False
     if first:
-        pending = window and has_wear(res)
+        pending = window
         with deferred_interrupts():
             wear, summ = core(pending)
     else:
@@ -436,7 +439,7 @@ def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: s
             wear, summ = core(False)
         except KeyboardInterrupt:  # a first Ctrl-C while a finished run is written
             first = ctrl_c_while_writing = True
-            pending = window and has_wear(res)
+            pending = window
             with deferred_interrupts():
                 wear, summ = core(pending)
     core_files = [n for n in ("contacts.csv", "timeseries.npz") if (tmp / n).exists()]
@@ -447,7 +450,8 @@ def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: s
 
             atomic_write(tmp / "wear_maps.npz", lambda p: write_maps(wear, Path(p)))
 
-    def full_wear():  # the wear analysis: the interval, contacts.csv's wear columns, the maps
+    def full_wear():  # the wear analysis (the interval, contacts.csv's wear columns, the
+        # maps), the fretting figures and the rubbing motion
         nonlocal wear
         wear = wear_result(res)
         full, rows = figures(wear, False)
@@ -478,9 +482,9 @@ def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: s
             data["incomplete"] = {
                 "missing": missing,
                 "note": "interrupted while the outputs were written: these are not in the "
-                        "folder (wear: the wear figures, the inspection interval and "
-                        "contacts.csv's wear columns; report: report.md, report.html and its "
-                        "figures)"}
+                        "folder (wear: the wear figures, the inspection interval, "
+                        "contacts.csv's wear columns, the slip shares, fretting energies and "
+                        "rubbing motion; report: report.md, report.html and its figures)"}
         atomic_write_text(tmp / "summary.json", json.dumps(data, indent=2) + "\n")
 
     def step_files(name: str) -> list[str]:

@@ -108,10 +108,12 @@ def cmd_run(args) -> int:
           f"{'until steady, at most ' if run.stop_when_steady else ''}{run.duration_s:g} s "
           f"at dt {run.dt_s:g} s", file=sys.stderr)
     from combviz.outdir import Stage
+    from combviz.outputs import InterruptGuard
 
     sim = Simulation(sess.design, dt_s=run.dt_s, design_file=str(sess.design_path))
     rec = None
     stage = None
+    guard = InterruptGuard()
     try:
         # the files are assembled in DIR/.combviz-partial-PID-*/ (the recording streamed
         # there from the start) and moved into DIR at the end
@@ -122,12 +124,18 @@ def cmd_run(args) -> int:
             rec = start_recording(sim, out, sess, rate_hz=args.record_rate,
                                   magnification=args.magnification,
                                   path=stage.tmp / "recording.rrd")
-        with rec.attach(sim) if rec else contextlib.nullcontext():
-            res = sim.run(run, progress=Progress("simulating", enabled=not args.quiet))
-        extra = _run_ensemble(args, ens, res) if ens is not None and not res.interrupted else None
-        summ = write_outputs(res, out, session_name=sess.name, design_file=str(sess.design_path),
-                             add_files=rec.add_files(res) if rec else None, extra=extra,
-                             stage=stage)
+        with guard:  # a second Ctrl-C soon after the first waits for the core files
+            with rec.attach(sim) if rec else contextlib.nullcontext():
+                res = sim.run(run, progress=Progress("simulating", enabled=not args.quiet))
+            if not res.interrupted:
+                guard.release()
+                guard.__exit__(None, None, None)
+            extra = (_run_ensemble(args, ens, res) if ens is not None and not res.interrupted
+                     else None)
+            summ = write_outputs(res, out, session_name=sess.name,
+                                 design_file=str(sess.design_path),
+                                 add_files=rec.add_files(res) if rec else None, extra=extra,
+                                 stage=stage, interrupts=guard if res.interrupted else None)
     except BaseException:
         if rec is not None:  # a run that failed: no hidden half recording is left behind
             with contextlib.suppress(Exception):

@@ -340,29 +340,115 @@ RUN_FILES = ("summary.json", "contacts.csv", "timeseries.npz", "wear_maps.npz", 
              "report.md", "report.html")
 
 
-@contextlib.contextmanager
-def deferred_interrupts():
-    """Hold SIGINT and SIGTERM back for the block (the main thread only): a Ctrl-C during it
-    is delivered right after, so the files the block writes and commits are never cut off."""
+class _Held:
+    """SIGINT and SIGTERM held back (:func:`deferred_interrupts`, :class:`InterruptGuard`):
+    how deep, what was caught meanwhile, the handlers to put back."""
+
+    depth = 0
+    caught: list[int] = []
+    old: dict = {}
+    by_guard = False
+
+
+def _note(signum, frame) -> None:
+    _Held.caught.append(signum)
+
+
+def _hold() -> None:
     import signal
+
+    if _Held.depth == 0:
+        _Held.old = {sig: signal.signal(sig, _note) for sig in (signal.SIGINT, signal.SIGTERM)}
+        _Held.caught = []
+    _Held.depth += 1
+
+
+def _unhold() -> bool:
+    """One level less; at the outermost, the handlers put back.  True when a signal came
+    meanwhile (the caller raises KeyboardInterrupt)."""
+    import signal
+
+    _Held.depth -= 1
+    if _Held.depth > 0:
+        return False
+    for sig, h in _Held.old.items():
+        signal.signal(sig, h if h is not None else signal.SIG_DFL)
+    caught, _Held.caught = bool(_Held.caught), []
+    return caught
+
+
+def _main_thread() -> bool:
     import threading
 
-    if not hasattr(signal, "pthread_sigmask") or \
-            threading.current_thread() is not threading.main_thread():
+    return threading.current_thread() is threading.main_thread()
+
+
+@contextlib.contextmanager
+def deferred_interrupts():
+    """Hold SIGINT and SIGTERM back for the block (in the main thread: elsewhere a no-op): a
+    Ctrl-C during it is noted and raised as KeyboardInterrupt when the outermost such block
+    ends, so the files the block writes and commits are never cut off.  (Python-level
+    handlers, not a signal mask: the signal may be delivered to any of the process's
+    threads.)"""
+    if not _main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    _hold()
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        caught = _unhold()
+    if caught:
+        raise KeyboardInterrupt
+
+
+class InterruptGuard:
+    """``with InterruptGuard():`` around a run and its writing (``combviz run``): the first
+    SIGINT or SIGTERM raises KeyboardInterrupt (the simulation stops on it) and holds any
+    further one back until :func:`write_outputs` has committed the summary and the time
+    series (:meth:`release`), so a quick second Ctrl-C cannot cut them off."""
+
+    def __enter__(self):
+        import signal
+
+        self.old = {}
+        if _main_thread():
+            self.old = {sig: signal.signal(sig, self._first)
+                        for sig in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def _first(self, signum, frame):
+        _hold()
+        _Held.by_guard = True
+        raise KeyboardInterrupt
+
+    def release(self) -> None:
+        """Stop holding back (once the core files are in place): a Ctrl-C that came
+        meanwhile is raised now."""
+        if _Held.by_guard:
+            _Held.by_guard = False
+            if _unhold():
+                raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        import signal
+
+        if _Held.by_guard:  # not released (a failure): put everything back, raise nothing
+            _Held.by_guard = False
+            _Held.depth = 1
+            _unhold()
+        for sig, h in self.old.items():
+            signal.signal(sig, h if h is not None else signal.SIG_DFL)
+        self.old = {}
+        return False
 
 
 def write_outputs(res: Results, out_dir: Path, *, session_name: str = "", design_file: str = "",
                   outputs: list[str] | None = None, extra: dict | None = None,
                   add_files: Callable[[Path, object, dict], None] | None = None,
                   owner: dict | None = None, force: bool = False, stage: Stage | None = None,
-                  say: Callable[[str], None] | None = None) -> dict:
+                  say: Callable[[str], None] | None = None,
+                  interrupts: InterruptGuard | None = None) -> dict:
     """Write the outputs into ``out_dir`` (replacing the files an older combviz run wrote
     there, keeping anything else; a folder that is not combviz's, or another session's
     (``owner``, unless ``force``), is refused with an InputError, untouched).
@@ -385,7 +471,8 @@ def write_outputs(res: Results, out_dir: Path, *, session_name: str = "", design
         # combviz.wear.fretting.contact_fretting)
         summ = _write_files(res, stage, outputs, session_name=session_name,
                             design_file=design_file, extra=extra, add_files=add_files,
-                            say=say or (lambda m: print(m, file=sys.stderr, flush=True)))
+                            say=say or (lambda m: print(m, file=sys.stderr, flush=True)),
+                            interrupts=interrupts)
     except BaseException:
         stage.abort()
         raise
@@ -396,7 +483,7 @@ def write_outputs(res: Results, out_dir: Path, *, session_name: str = "", design
 def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: str,
                  design_file: str, extra: dict | None,
                  add_files: Callable[[Path, object, dict], None] | None,
-                 say: Callable[[str], None]) -> dict:
+                 say: Callable[[str], None], interrupts: InterruptGuard | None = None) -> dict:
     """The files of ``write_outputs``: written into ``st.tmp`` and committed, summary.json
     last; returns the summary."""
     tmp = st.tmp
@@ -510,6 +597,8 @@ def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: s
     try:
         if first:
             commit_core(0, [])
+        if interrupts is not None:  # a Ctrl-C held back since the first: raised now
+            interrupts.release()
         while k < len(steps):
             name, step = steps[k]
             if first:

@@ -81,3 +81,36 @@ def test_a_second_ctrl_c_while_the_rest_is_written_keeps_the_summary(tmp_path):
 
     with np.load(out / "timeseries.npz") as ts:
         assert len(ts["t_s"]) > 0 and ts["load_n"].shape[0] == len(ts["t_s"])
+
+
+def test_a_second_ctrl_c_right_after_the_first_still_keeps_the_summary(tmp_path):
+    """Two SIGINTs 0.2 s apart (a double Ctrl-C): the second is held back until the summary
+    and the time series are in place, then stops the rest; nothing else is lost."""
+    (tmp_path / "lt.toml").write_text(
+        'name = "lt"\ndesign = "liner_tp_demo"\n[run]\nduration_s = 100.0\nramp_s = 0.05\n'
+        "steady_window_s = 99.5\n")
+    out = tmp_path / "lt_out"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"}
+    p = subprocess.Popen([sys.executable, "-m", "combviz.cli", "run", "lt.toml", "--out",
+                          str(out), "--no-record"], cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    try:
+        err = _read_until(p.stderr, "simulating")
+        time.sleep(3.0)
+        os.killpg(p.pid, signal.SIGINT)
+        time.sleep(0.2)
+        os.killpg(p.pid, signal.SIGINT)
+        more_out, more_err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait(timeout=60)
+    err += more_err
+    assert p.returncode == 130, err
+    assert "Traceback" not in err + more_out
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["interrupted"] is True and summ["incomplete"]["missing"]
+    files = sorted(x.name for x in out.iterdir() if not x.name.startswith("."))
+    assert {"summary.json", "contacts.csv", "timeseries.npz"} <= set(files)
+    assert json.loads((out / ".combviz-run").read_text())["files"] == files

@@ -517,18 +517,31 @@ def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: s
         return wear, summ
 
     pending = False
+    held = False  # Ctrl-C held back from here until the core files are committed
     if first:
         pending = window
-        with deferred_interrupts():
+        if _main_thread():
+            _hold()
+            held = True
+        try:
             wear, summ = core(pending)
+        except BaseException:
+            _unhold()
+            raise
     else:
         try:
             wear, summ = core(False)
         except KeyboardInterrupt:  # a first Ctrl-C while a finished run is written
             first = ctrl_c_while_writing = True
             pending = window
-            with deferred_interrupts():
+            if _main_thread():
+                _hold()
+                held = True
+            try:
                 wear, summ = core(pending)
+            except BaseException:
+                _unhold()
+                raise
     core_files = [n for n in ("contacts.csv", "timeseries.npz") if (tmp / n).exists()]
 
     def maps():
@@ -595,9 +608,15 @@ def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: s
     done: list[str] = []  # the files of the steps completed (not committed yet)
     k = 0
     try:
-        if first:
-            commit_core(0, [])
-        if interrupts is not None:  # a Ctrl-C held back since the first: raised now
+        try:
+            if first:
+                commit_core(0, [])
+        finally:
+            if held:  # a Ctrl-C held back while the core was written: raised now
+                held = False
+                if _unhold():
+                    raise KeyboardInterrupt
+        if interrupts is not None:  # one held back since the first Ctrl-C: raised now
             interrupts.release()
         while k < len(steps):
             name, step = steps[k]

@@ -83,12 +83,14 @@ def test_a_second_ctrl_c_while_the_rest_is_written_keeps_the_summary(tmp_path):
         assert len(ts["t_s"]) > 0 and ts["load_n"].shape[0] == len(ts["t_s"])
 
 
-def test_a_second_ctrl_c_right_after_the_first_still_keeps_the_summary(tmp_path):
-    """Two SIGINTs 0.2 s apart (a double Ctrl-C): the second is held back until the summary
-    and the time series are in place, then stops the rest; nothing else is lost."""
+def test_a_second_ctrl_c_while_the_summary_is_written_waits_for_it(tmp_path):
+    """A second SIGINT while the first's summary and time series are being written (seen as
+    its files appear in the assembly folder) is held back until they are committed, then stops the rest: nothing is lost.
+    (Two SIGINTs sent closer together reach Python as one while a numba block runs.)
+    30 s preallocated at 2 kHz: 0.8 GB, a tenth of it used."""
     (tmp_path / "lt.toml").write_text(
-        'name = "lt"\ndesign = "liner_tp_demo"\n[run]\nduration_s = 100.0\nramp_s = 0.05\n'
-        "steady_window_s = 99.5\n")
+        'name = "lt"\ndesign = "liner_tp_demo"\n[run]\nduration_s = 30.0\nramp_s = 0.05\n'
+        "steady_window_s = 29.5\nsample_rate_hz = 2000.0\n")
     out = tmp_path / "lt_out"
     env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"}
     p = subprocess.Popen([sys.executable, "-m", "combviz.cli", "run", "lt.toml", "--out",
@@ -99,7 +101,12 @@ def test_a_second_ctrl_c_right_after_the_first_still_keeps_the_summary(tmp_path)
         err = _read_until(p.stderr, "simulating")
         time.sleep(3.0)
         os.killpg(p.pid, signal.SIGINT)
-        time.sleep(0.2)
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end and p.poll() is None and not (
+                list(out.glob(".combviz-partial-*/contacts.csv"))
+                or list(out.glob(".combviz-partial-*/.timeseries.npz.*"))
+                or (out / "summary.json").exists()):
+            time.sleep(0.005)
         os.killpg(p.pid, signal.SIGINT)
         more_out, more_err = p.communicate(timeout=120)
     finally:
@@ -110,7 +117,8 @@ def test_a_second_ctrl_c_right_after_the_first_still_keeps_the_summary(tmp_path)
     assert p.returncode == 130, err
     assert "Traceback" not in err + more_out
     summ = json.loads((out / "summary.json").read_text())
-    assert summ["interrupted"] is True and summ["incomplete"]["missing"]
+    assert summ["interrupted"] is True and summ["incomplete"]["missing"], err
     files = sorted(x.name for x in out.iterdir() if not x.name.startswith("."))
     assert {"summary.json", "contacts.csv", "timeseries.npz"} <= set(files)
     assert json.loads((out / ".combviz-run").read_text())["files"] == files
+    assert "interrupted again while writing" in err

@@ -85,7 +85,8 @@ def test_a_second_ctrl_c_while_the_rest_is_written_keeps_the_summary(tmp_path):
 
 def test_a_second_ctrl_c_while_the_summary_is_written_waits_for_it(tmp_path):
     """A second SIGINT while the first's summary and time series are being written (seen as
-    its files appear in the assembly folder) is held back until they are committed, then stops the rest: nothing is lost.
+    its files appear in the assembly folder) is held back until they are committed, then
+    stops the rest: nothing is lost.
     (Two SIGINTs sent closer together reach Python as one while a numba block runs.)
     30 s preallocated at 2 kHz: 0.8 GB, a tenth of it used."""
     (tmp_path / "lt.toml").write_text(

@@ -896,7 +896,7 @@ def prepare(session_a: str | Path, session_b: str | Path,
 def run_attribute(session_a: str | Path, session_b: str | Path, out_dir: str | Path | None = None,
                   *, groups: list[str] | None = None, scheduler: str | None = None,
                   workers: int | None = None, resume: bool = False, quiet: bool = False,
-                  split_acoustics: bool = False) -> dict:
+                  split_acoustics: bool = False, fresh: bool = False) -> dict:
     from combviz.fileio import atomic_save_figure, atomic_write_text
     from combviz.studies.tables import write_csv, write_json
 
@@ -907,9 +907,12 @@ def run_attribute(session_a: str | Path, session_b: str | Path, out_dir: str | P
     out = Path(out_dir) if out_dir else default_dir(
         sa.name, sb.name, fmt="attribute_{}_vs_{}", file=f"{session_a} / {session_b}")
     out = check_dir(out, "attribute")
+    from combviz.studies.store import check_rerun
+
+    check_rerun(out / "results.jsonl", resume=resume, fresh=fresh)
     with study_dir(out, "attribute"):
         records, stats = evaluate_jobs(prep["jobs"], out / "results.jsonl", scheduler=scheduler,
-                                       workers=workers, resume=resume,
+                                       workers=workers, resume=resume, fresh=fresh,
                                        label=f"attribute {sa.name} vs {sb.name}", quiet=quiet)
     figs = {r["point"]: r["result"] for r in records}
     missing = [p.label for p in prep["points"] if p.label not in figs]

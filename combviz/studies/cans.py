@@ -274,7 +274,7 @@ def _import_plots() -> None:  # pragma: no mutate block
 
 def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | None = None,
              workers: int | None = None, resume: bool = False, quiet: bool = False,
-             run: dict | None = None) -> dict:  # pragma: no mutate block
+             run: dict | None = None, fresh: bool = False) -> dict:  # pragma: no mutate block
     import threading
 
     from combviz.fileio import atomic_write, atomic_write_text
@@ -282,13 +282,17 @@ def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | 
 
     session_path = Path(session_path)
     out = check_dir(out_dir, "cans")
+    from combviz.studies.store import check_rerun
+
+    check_rerun(out / "results.jsonl", resume=resume, fresh=fresh)
     jobs, cans, service_h = can_jobs(session_path, run=run)
     # the ring figure's imports (matplotlib, about 1 s) while the cans compute, not after
     plots_import = threading.Thread(target=_import_plots, daemon=True)
     plots_import.start()
     with study_dir(out, "cans"):
         records, stats = evaluate_jobs(jobs, out / "results.jsonl", scheduler=scheduler,
-                                       workers=workers, resume=resume, label="cans",
+                                       workers=workers, resume=resume, fresh=fresh,
+                                       label="cans",
                                        quiet=quiet)
     plots_import.join()
     from combviz.studies.plots import can_ring

@@ -41,8 +41,15 @@ def _common(p: argparse.ArgumentParser, *, out_help: str) -> None:
                         "and stopped here)")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="workers of the local cluster (default: one per core, at most 2)")
-    p.add_argument("--resume", action="store_true",
-                   help="keep the results in the output folder and run only the points not done")
+    again = p.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="keep the results in the output folder and run only the points not "
+                            "done (lines that are not results are moved to "
+                            "results.quarantine-<UTC>.jsonl)")
+    again.add_argument("--fresh", action="store_true",
+                       help="start over in an output folder that holds results: the old "
+                            "results.jsonl is kept aside as results.replaced-<UTC>.jsonl "
+                            "(without --resume or --fresh such a folder is refused)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -91,7 +98,7 @@ def cmd_cans(args) -> int:
         sess = load_session(args.session, install=False)
         out = default_dir(sess.name, file=sess.path or sess.design_path, fmt="{}_cans")
     rep = run_cans(args.session, out, scheduler=args.scheduler, workers=args.workers,
-                   resume=args.resume, quiet=args.quiet)
+                   resume=args.resume, quiet=args.quiet, fresh=args.fresh)
     print(_done_line(rep, f"{rep['cans']} can positions"))
     print(f"  {'can':>3} {'clock':>5} {'hula mm':>8} {'hula h':>9} {'hula':>7} {'seal mm':>8} "
           f"{'seal h':>9} {'seal':>7} {'nozzle mm':>9} {'nozzle h':>9} {'nozzle':>7} "
@@ -129,7 +136,7 @@ def cmd_sweep(args) -> int:
     from combviz.studies.sweep import run_sweep
 
     rep = run_sweep(args.study, args.out, scheduler=args.scheduler, workers=args.workers,
-                    resume=args.resume, quiet=args.quiet)
+                    resume=args.resume, quiet=args.quiet, fresh=args.fresh)
     print(_done_line(rep, f"sweep of {rep['points']} points ({rep['design']})"))
     b = rep.get("best_interval")
     if b:
@@ -153,7 +160,8 @@ def cmd_optimize(args) -> int:
     from combviz.studies.optimize import run_optimize
 
     rep = run_optimize(args.study, args.out, scheduler=args.scheduler, workers=args.workers,
-                       resume=args.resume, quiet=args.quiet, session_out=args.session_out)
+                       resume=args.resume, quiet=args.quiet, fresh=args.fresh,
+                       session_out=args.session_out)
     o = rep["objective"]
     print(f"{o['sense']} {o['quantity']}: {rep['evaluations']} designs ({rep['computed']} run, "
           f"{rep['skipped']} resumed, {rep['failed']} failed) in {rep['wall_s']:.1f} s; "
@@ -184,7 +192,7 @@ def cmd_uq(args) -> int:
     from combviz.studies.uq import run_uq
 
     rep = run_uq(args.study, args.out, scheduler=args.scheduler, workers=args.workers,
-                 resume=args.resume, quiet=args.quiet)
+                 resume=args.resume, quiet=args.quiet, fresh=args.fresh)
     print(f"{rep['samples']} samples: {rep['ran']} ran, {rep['failed']} failed "
           f"({rep['computed']} computed, {rep['skipped']} resumed) in {rep['wall_s']:.1f} s")
     print(f"  {'component':<34} {'P(limit < ' + _h(rep['interval_h']) + ' h)':>20} {'95 % CI':>13}"
@@ -209,7 +217,7 @@ def cmd_frequency_sweep(args) -> int:
                               points=args.points, refine=args.refine, band_pct=args.band,
                               cycles=args.cycles, harmonics=args.harmonics,
                               scheduler=args.scheduler, workers=args.workers,
-                              resume=args.resume, quiet=args.quiet,
+                              resume=args.resume, quiet=args.quiet, fresh=args.fresh,
                               modes=None if args.no_modes else "installed")
     print(_done_line(rep, f"frequency sweep of {rep['points']} frequencies "
                           f"({rep['from_hz']:g}-{rep['to_hz']:g} Hz)"))
@@ -346,7 +354,7 @@ def cmd_attribute(args) -> int:
     rep = run_attribute(args.session_a, args.session_b, args.out, groups=args.group,
                         split_acoustics=args.split_acoustics,
                         scheduler=args.scheduler, workers=args.workers, resume=args.resume,
-                        quiet=args.quiet)
+                        quiet=args.quiet, fresh=args.fresh)
     print(_done_line(rep, f"attribution {rep['a']['label']} -> {rep['b']['label']}: "
                           f"{len(rep['changes'])} changes, {rep['points']} points"))
     for n in rep["run_notes"]:

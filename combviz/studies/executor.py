@@ -297,11 +297,14 @@ def run_points(client, jobs: list[Job], store: ResultStore, *, label: str = "stu
 
 
 def evaluate_jobs(jobs: list[Job], store_path, *, scheduler: str | None = None,
-                  workers: int | None = None, resume: bool = False, label: str = "study",
+                  workers: int | None = None, resume: bool = False, fresh: bool = False,
+                  label: str = "study",
                   quiet: bool = False) -> tuple[list[dict], RunStats]:
     """Open the store and a client, run every job not done, close both.  Returns the records of
-    ``jobs`` (in job order; a point not done, after an interrupt, is missing) and the counts."""
-    with ResultStore(store_path, resume=resume) as store:
+    ``jobs`` (in job order; a point not done, after an interrupt, is missing) and the counts.
+    ``resume`` / ``fresh``: what to do with results already there (``ResultStore``)."""
+    required = tuple(jobs[0].extra) if jobs else ()
+    with ResultStore(store_path, resume=resume, fresh=fresh, required=required) as store:
         pending = [j for j in jobs if j.point.id not in store]
         if pending:
             with study_client(scheduler, workers, quiet=quiet) as client:

@@ -52,6 +52,12 @@ class FrequencySweep:
         if isinstance(points, bool) or not isinstance(points, int) or points < 2:
             raise InputError("a sweep needs at least 2 points", key="--points", value=points,
                              expected="a whole number >= 2")
+        from combviz.studies.study import MAX_POINTS
+
+        if points > MAX_POINTS:  # before a frequency is made (docs/studies.md, Sizing)
+            raise InputError(f"the sweep would have {points:,} points, more than the limit of "
+                             f"{MAX_POINTS:,} (docs/studies.md, Sizing)", key="--points",
+                             value=points, expected=f"at most {MAX_POINTS:,} points")
         if isinstance(refine, bool) or not isinstance(refine, int) or not 0 <= refine <= 8:
             raise InputError("expected a whole number of refinement rounds from 0 to 8",
                              key="--refine", value=refine)
@@ -159,7 +165,7 @@ def run_frequency_sweep(session_path: str | Path, out_dir: str | Path | None = N
                         cycles: int | None = None, harmonics: str = "scale",
                         scheduler: str | None = None, workers: int | None = None,
                         resume: bool = False, quiet: bool = False, modes=None,
-                        client=None) -> dict:
+                        client=None, fresh: bool = False) -> dict:
     """Run the sweep and write its outputs to ``out_dir`` (default runs/<session>_fsweep).
     ``client``: an existing distributed.Client to use (else one from ``study_client``).
     ``modes``: optional modes to mark (see ``mode_marks``), or "installed": the installed
@@ -168,20 +174,23 @@ def run_frequency_sweep(session_path: str | Path, out_dir: str | Path | None = N
 
     from combviz.outdir import check_dir, default_dir, study_dir
     from combviz.studies.executor import RunStats, run_points, study_client
-    from combviz.studies.store import ResultStore
+    from combviz.studies.store import ResultStore, check_rerun
 
     sw = FrequencySweep(session_path, f_from=f_from, f_to=f_to, points=points, refine=refine,
                         band_pct=band_pct, cycles=cycles, harmonics=harmonics)
+    out = Path(out_dir) if out_dir else default_dir(sw.name, file=sw.file, fmt="{}_fsweep")
+    out = check_dir(out, KIND)
+    check_rerun(out / "results.jsonl", resume=resume, fresh=fresh)  # before the modes' work
     modes_note = None
     if isinstance(modes, str) and modes == "installed":
         modes, modes_note = installed_modes(sw, quiet=quiet)
     sw.modes_note = modes_note
-    out = Path(out_dir) if out_dir else default_dir(sw.name, file=sw.file, fmt="{}_fsweep")
-    out = check_dir(out, KIND)
     total = RunStats()
     t0 = time.perf_counter()
     jobs_all = []
-    with study_dir(out, KIND), ResultStore(out / "results.jsonl", resume=resume) as store:
+    with study_dir(out, KIND), ResultStore(out / "results.jsonl", resume=resume,
+                                                    fresh=fresh,
+                                                    required=("round",)) as store:
         freqs = initial_frequencies(sw.f_from, sw.f_to, sw.points, sw.f0)
         ctx = contextlib.nullcontext(client) if client is not None else None
         cl = None

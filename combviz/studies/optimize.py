@@ -27,8 +27,16 @@ from combviz.fileio import atomic_write_text
 from combviz.outdir import check_dir, check_file, default_dir, safe_name, study_dir
 from combviz.design.load import builtin_designs
 from combviz.studies.executor import Job, RunStats, run_points, study_client
-from combviz.studies.store import ResultStore
-from combviz.studies.study import Point, Study, check_quantity, load_study, point_id, quantity
+from combviz.studies.store import ResultStore, check_rerun
+from combviz.studies.study import (
+    Point,
+    Study,
+    check_quantity,
+    check_size,
+    load_study,
+    point_id,
+    quantity,
+)
 from combviz.studies.tables import flat_rows, write_csv, write_json, write_parquet
 
 _INFEASIBLE = 1e15  # added to the violation of an infeasible design: worse than any feasible
@@ -51,6 +59,10 @@ def check_optimize(study: Study) -> None:  # pragma: no mutate block
         if p.lo is None or p.hi is None:
             raise InputError("an optimized parameter needs min and max", file=str(study.path),
                              key=f'parameters."{p.name}"')
+    opt = study.optimizer  # sized before the optimizer starts (docs/studies.md, Sizing)
+    evaluations = 1 + opt.popsize * len(study.parameters) * (opt.maxiter + 1)
+    check_size(evaluations, file=study.path, key="optimizer.maxiter", how="evaluations",
+               **study.sizing)
 
 
 def violation(study: Study, figs: dict) -> float | None:
@@ -130,7 +142,7 @@ def write_best_session(study: Study, best: dict, base: dict,
 
 def run_optimize(study_path: str | Path, out_dir: str | Path | None = None, *,
                  scheduler: str | None = None, workers: int | None = None, resume: bool = False,
-                 quiet: bool = False,
+                 quiet: bool = False, fresh: bool = False,
                  session_out: str | Path | None = None) -> dict:  # pragma: no mutate block
     from scipy.optimize import differential_evolution
 
@@ -141,6 +153,7 @@ def run_optimize(study_path: str | Path, out_dir: str | Path | None = None, *,
     check_optimize(study)
     out = Path(out_dir) if out_dir else default_dir(study.name, file=study.path)
     out = check_dir(out, "optimize")
+    check_rerun(out / "results.jsonl", resume=resume, fresh=fresh)
     session_out = (Path(session_out) if session_out
                    else out / f"{safe_name(study.name, file=study.path)}_best.toml")
     check_file(session_out, key="--session-out", ours=BEST_HEADER)
@@ -151,7 +164,8 @@ def run_optimize(study_path: str | Path, out_dir: str | Path | None = None, *,
     total = RunStats()
     opt = study.optimizer
 
-    with study_dir(out, "optimize"), ResultStore(out / "results.jsonl", resume=resume) as store, \
+    with study_dir(out, "optimize"), ResultStore(out / "results.jsonl", resume=resume,
+                                                   fresh=fresh) as store, \
             study_client(scheduler, workers, quiet=quiet) as client:
 
         def evaluate(values_list: list[dict], label: str) -> list[dict]:

@@ -70,6 +70,78 @@ from combviz.units import to_si
 
 Number = float | str
 
+# ---------------------------------------------------------------------- sizing (issue 25)
+# A study is sized from its file before anything is built: the file's bytes before it is
+# parsed, the points from the parsed TOML before a level is converted, then the work (points x
+# steps x contacts) and the memory of the parent process (every point's task is held twice,
+# pickled, by the Dask client and the scheduler, and its record once) from the first point.
+MAX_STUDY_BYTES = 1_000_000  # a study file (the shipped ones are under 2 kB)
+MAX_POINTS = 100_000  # points (grid: the product of the level counts; lhs, mc: n; optimize:
+#                       1 + popsize x parameters x (maxiter + 1) evaluations)
+MAX_CONTACT_STEPS = 1e12  # points x time steps of a point x contacts of the design
+MAX_MEMORY_BYTES = 4e9  # points x (2 x the pickled task + RECORD_BYTES)
+RECORD_BYTES = 8_000  # a stored record (the MS9E's is about 5 kB) with its Python objects
+
+
+def _count(x) -> int | None:
+    return x if isinstance(x, int) and not isinstance(x, bool) and x >= 0 else None
+
+
+def raw_points(raw: dict) -> tuple[int, str]:
+    """(points, the key that sets them) of a parsed study file, from its level counts or n
+    alone (nothing converted or materialized); shapes pydantic will refuse count as 1."""
+    params = raw.get("parameters") if isinstance(raw.get("parameters"), dict) else {}
+    for name, spec in params.items():
+        levels = spec.get("levels") if isinstance(spec, dict) else None
+        if isinstance(levels, list) and len(levels) > MAX_POINTS:
+            return len(levels), f'parameters."{name}".levels'
+    design = raw.get("design", "grid")
+    if design in ("lhs", "mc"):
+        return _count(raw.get("n")) or 1, "n"
+    total, most, key = 1, 0, "parameters"
+    for name, spec in params.items():
+        if not isinstance(spec, dict):
+            continue
+        levels = spec.get("levels")
+        k = len(levels) if isinstance(levels, list) else (_count(spec.get("n_levels")) or 1)
+        total *= max(k, 1)
+        if k > most:
+            most, key = k, f'parameters."{name}".' + (
+                "levels" if isinstance(levels, list) else "n_levels")
+    return total, key
+
+
+def _size_error(file, what: str, key: str, expected: str) -> InputError:
+    return InputError(what, file=str(file), key=key, expected=expected)
+
+
+def check_points(points: int, key: str, *, file, how: str = "points") -> None:
+    if points > MAX_POINTS:
+        raise _size_error(file, f"the study has {points:,} {how}, more than the limit of "
+                                f"{MAX_POINTS:,} (docs/studies.md, Sizing)", key,
+                          f"at most {MAX_POINTS:,} {how}: change {key}")
+
+
+def check_size(points: int, *, steps: int, contacts: int, task_bytes: int, file,
+               key: str, how: str = "points") -> dict:
+    """Refuse a study whose points, work or memory exceed the limits; returns the estimate."""
+    check_points(points, key, file=file, how=how)
+    work = float(points) * steps * contacts
+    mem = float(points) * (2 * task_bytes + RECORD_BYTES)
+    est = {"points": points, "steps_per_point": steps, "contacts": contacts,
+           "contact_steps": work, "memory_bytes": mem}
+    line = (f"{points:,} {how} x {steps:,} steps x {contacts} contacts = {work:.3g} "
+            f"contact-steps, about {mem / 1e9:.2g} GB held by the study's process")
+    if work > MAX_CONTACT_STEPS:
+        raise _size_error(file, f"the study is too large: {line}; the limit is "
+                                f"{MAX_CONTACT_STEPS:.0e} contact-steps (docs/studies.md, Sizing)",
+                          key, f"fewer {how} ({key}) or a shorter run (run.duration_s)")
+    if mem > MAX_MEMORY_BYTES:
+        raise _size_error(file, f"the study is too large: {line}; the limit is "
+                                f"{MAX_MEMORY_BYTES / 1e9:.0f} GB (docs/studies.md, Sizing)",
+                          key, f"fewer {how} ({key})")
+    return est
+
 # unit of a key from its name's suffix (the README convention), longest suffix first
 _SUFFIX_UNITS = [
     ("_n_s_per_m", "N*s/m"), ("_n_m_per_rad", "N*m/rad"), ("_n_per_m", "N/m"),
@@ -212,6 +284,7 @@ class Study:
     interval_h: float
     token: str = ""
     spec: StudySpec | None = field(default=None, repr=False)
+    sizing: dict = field(default_factory=dict)  # steps, contacts, task_bytes (check_size)
 
     # ------------------------------------------------------------------ points
     def overrides_of(self, values: dict[str, float]) -> dict:
@@ -410,7 +483,17 @@ def _parameter(name: str, spec: ParameterSpec, *, file: Path, design_raw: dict,
 def load_study(path: str | Path) -> Study:
     """Read and check a study file: every problem is one InputError naming the file and key."""
     path = Path(path)
+    try:
+        size = path.stat().st_size if path.is_file() else None
+    except OSError:
+        size = None
+    if size is not None and size > MAX_STUDY_BYTES:  # before it is parsed
+        raise InputError(f"is {size:,} bytes, too large for a study file", file=str(path),
+                         expected=f"a study file of at most {MAX_STUDY_BYTES:,} bytes (give "
+                                  "levels as min, max and n_levels, or an lhs design)")
     raw = read_toml(path)
+    n_raw, n_key = raw_points(raw)
+    check_points(n_raw, n_key, file=path)  # before any level is converted or a point made
     try:
         spec = StudySpec.model_validate(raw)
     except ValidationError as exc:
@@ -430,7 +513,8 @@ def load_study(path: str | Path) -> Study:
     if spec.run:
         task_base.setdefault("run", {}).update(spec.run)
     try:  # the study's run settings and fixed overrides must give a valid session
-        session_from_raw(task_base, spec.overrides, None, label=str(path), install=False)
+        point_sess = session_from_raw(task_base, spec.overrides, None, label=str(path),
+                                      install=False)
     except InputError as exc:
         raise InputError(exc.detail, file=str(path), key=exc.key, value=exc.value,
                          expected=exc.expected) from None
@@ -442,7 +526,14 @@ def load_study(path: str | Path) -> Study:
     token = hashlib.sha1(json.dumps([sraw, spec.run, spec.overrides, [p.keys for p in params]],
                                     sort_keys=True, default=str).encode()).hexdigest()[:12]
     interval = spec.interval_h if spec.interval_h is not None else float(sess.run.service_h)
-    return Study(path=path, name=spec.name or path.stem, description=spec.description,
+    import pickle
+
+    task = {"session": sraw, "overrides": dict(spec.overrides), "run": dict(spec.run)}
+    sizing = {"steps": max(1, math.ceil(point_sess.run.duration_s / point_sess.run.dt_s)),
+              "contacts": max(1, len(point_sess.design.contacts)),
+              "task_bytes": len(pickle.dumps(task))}
+    check_size(n_raw, file=path, key=n_key, **sizing)
+    return Study(sizing=sizing, path=path, name=spec.name or path.stem, description=spec.description,
                  session_path=spath, session_raw=sraw, design=spec.design, n=spec.n,
                  seed=spec.seed, run=dict(spec.run), overrides=dict(spec.overrides),
                  parameters=params, objective=spec.objective, constraints=list(spec.constraints),

@@ -227,9 +227,13 @@ def test_resume_skips_done_points_and_repairs_a_torn_line(tmp_path, cluster):
     # nothing left to do: no cluster needed at all
     rep = run_sweep(study, out, scheduler="tcp://127.0.0.1:1", quiet=True, resume=True)
     assert rep["skipped"] == 4 and rep["computed"] == 0
-    # without --resume the study starts over
-    rep = run_sweep(study, out, scheduler=cluster.address, quiet=True)
+    # without --resume the study starts over: with --fresh (issue 25: without either flag a
+    # folder holding results is refused, tests/test_study_folders.py), the old file kept aside
+    before = store.read_bytes()
+    rep = run_sweep(study, out, scheduler=cluster.address, quiet=True, fresh=True)
     assert rep["computed"] == 4 and len(read_records(store)) == 4
+    (aside,) = out.glob("results.replaced-*.jsonl")
+    assert aside.read_bytes() == before
 
 
 def test_failed_point_is_recorded_and_the_sweep_goes_on(tmp_path, cluster):

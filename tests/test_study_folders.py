@@ -215,18 +215,21 @@ def test_resume_keeps_every_valid_record_and_quarantines_the_bad_lines(finished,
            b"[" * 100_000 + b"\n",  # nested past the JSON reader's recursion
            b'{"id": "p00009-x", "index": 9, "params": {}, "result": "not a table"}\n',
            good[2][:40]]  # a torn last line: no end of line
+    typed = json.loads(good[0])  # a record whose figure is not a number stopped the tables
+    typed["result"]["wall_s"] = "abc"
+    bad.insert(5, json.dumps(typed).encode() + b"\n")
     (out / "results.jsonl").write_bytes(
-        good[0] + bad[0] + bad[1] + good[1] + bad[2] + bad[3] + bad[4] + good[2] + bad[5]
-        + bad[6])
+        good[0] + bad[0] + bad[1] + good[1] + bad[2] + bad[3] + bad[4] + bad[5] + good[2]
+        + bad[6] + bad[7])
     r = run_main(["sweep", "st.toml", "--out", "res", "--resume", "--quiet"], cwd=d)
     assert r.returncode == 0, r.stderr
     assert "0 computed, 3 resumed from earlier" in r.stdout
     line = _one_line(r.stderr)
     (q,) = out.glob("results.quarantine-*.jsonl")
     assert q.read_bytes() == b"".join(bad)
-    assert "7 bad lines" in line and q.name in line and "3 results kept" in line
+    assert "8 bad lines" in line and q.name in line and "3 results kept" in line
     for words in ("not JSON: lines 2, 7", "not UTF-8: line 3", "not a result record: lines 5, "
-                  "6, 9", "cut short (no end of line): line 10"):
+                  "6, 8, 10", "cut short (no end of line): line 11"):
         assert words in line, line
     assert (out / "results.jsonl").read_bytes() == b"".join(good)
     assert len((out / "sweep.csv").read_text().splitlines()) == 4

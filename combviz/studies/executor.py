@@ -303,7 +303,7 @@ def evaluate_jobs(jobs: list[Job], store_path, *, scheduler: str | None = None,
     """Open the store and a client, run every job not done, close both.  Returns the records of
     ``jobs`` (in job order; a point not done, after an interrupt, is missing) and the counts.
     ``resume`` / ``fresh``: what to do with results already there (``ResultStore``)."""
-    required = tuple(jobs[0].extra) if jobs else ()
+    required = dict(jobs[0].extra) if jobs else {}  # every record carries these
     with ResultStore(store_path, resume=resume, fresh=fresh, required=required) as store:
         pending = [j for j in jobs if j.point.id not in store]
         if pending:

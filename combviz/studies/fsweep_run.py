@@ -190,7 +190,9 @@ def run_frequency_sweep(session_path: str | Path, out_dir: str | Path | None = N
     jobs_all = []
     with study_dir(out, KIND), ResultStore(out / "results.jsonl", resume=resume,
                                                     fresh=fresh,
-                                                    required=("round",)) as store:
+                                                    required={"round": 0,
+                                                              "highest_harmonic_hz": 1.0}
+                                                    ) as store:
         freqs = initial_frequencies(sw.f_from, sw.f_to, sw.points, sw.f0)
         ctx = contextlib.nullcontext(client) if client is not None else None
         cl = None

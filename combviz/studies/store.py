@@ -129,31 +129,84 @@ def check_rerun(path: str | Path, *, resume: bool = False, fresh: bool = False) 
                          expected=FLAGS_HELP)
 
 
-def _is_record(rec, required: tuple[str, ...]) -> bool:
-    """The shape combviz writes: {"id": str, "index": int, "params": {str: number},
-    ..., "result": {...}} (groups and components, when present, tables of tables)."""
+_GROUP_NUMBERS = ("lv_w", "load_n", "slip_velocity_m_s", "rubbing_velocity_m_s",
+                  "wear_rate_mm3_per_h", "wear_depth_mm", "max_wear_depth_mm", "limit_mm",
+                  "hours_to_limit", "life_h", "worn_through_at_h")
+_COMPONENT_NUMBERS = ("hours_to_limit", "life_h", "wear_depth_mm", "limit_mm",
+                      "worst_junction_wear_depth_mm", "worst_junction_hours_to_limit",
+                      "part_size_mm", "worn_through_at_h", "hours_to_wear_through")
+
+
+def _num(x) -> bool:
+    return x is None or (isinstance(x, int | float) and not isinstance(x, bool))
+
+
+def _text(x) -> bool:
+    return x is None or isinstance(x, str)
+
+
+def _table(x) -> bool:
+    return x is None or isinstance(x, dict)
+
+
+def _same_kind(x, like) -> bool:
+    """``x`` of the kind of ``like`` (a job's own value of that field): a number, a text, a
+    flag; None where the job's own may be None."""
+    if x is None:
+        return like is None or isinstance(like, str)
+    if isinstance(like, bool):
+        return isinstance(x, bool)
+    if isinstance(like, int | float):
+        return _num(x)
+    if isinstance(like, str) or like is None:
+        return isinstance(x, str)
+    return True
+
+
+def _is_record(rec, required: dict) -> bool:
+    """The shape and the types combviz writes: {"id": str, "index": int, "params": {str:
+    number}, the command's own fields (``required``: name -> a value of the kind it holds),
+    "result": {...}} with every figure the tables and reports read a number (or None), every
+    label a text: anything else would stop the tables later (exit 3)."""
     if not isinstance(rec, dict):
         return False
     pid, idx, params, res = (rec.get(k) for k in ("id", "index", "params", "result"))
     if not (isinstance(pid, str) and pid and isinstance(idx, int) and not isinstance(idx, bool)
             and isinstance(params, dict) and isinstance(res, dict)):
         return False
-    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in params.values()):
+    if not all(v is not None and _num(v) for v in params.values()):
         return False
-    if not all(k in rec for k in required):
+    if not all(k in rec and _same_kind(rec[k], like) for k, like in required.items()):
         return False
-    err = res.get("error")
-    if err is not None and not isinstance(err, str):
+    if not (all(_num(res.get(k)) for k in ("inspection_interval_h", "wall_s", "cpu_s",
+                                           "worker_pid"))
+            and all(_text(res.get(k)) for k in ("error", "host", "depth_basis"))
+            and all(_table(res.get(k)) for k in ("set_by", "steady", "verdict", "intervals"))):
         return False
-    for k in ("groups", "components"):
-        v = res.get(k)
-        if v is not None and not (isinstance(v, dict)
-                                  and all(isinstance(x, dict) for x in v.values())):
+    sb, st, v = res.get("set_by") or {}, res.get("steady") or {}, res.get("verdict") or {}
+    if not (all(_text(sb.get(k)) for k in ("group", "component", "junction"))
+            and st.get("steady") in (None, True, False) and _num(st.get("max_change"))
+            and _text(v.get("line")) and v.get("valid") in (None, True, False)
+            and all(v.get(k) is None or isinstance(v.get(k), list) for k in ("flags",
+                                                                             "invalid"))):
+        return False
+    if not all(isinstance(f, dict) and isinstance(f.get("code"), str) and _text(f.get("where"))
+               for f in v.get("flags") or ()):
+        return False
+    for key, numbers in (("groups", _GROUP_NUMBERS), ("components", _COMPONENT_NUMBERS)):
+        tables = res.get(key)
+        if tables is None:
+            continue
+        if not isinstance(tables, dict) or not all(
+                isinstance(t, dict) and all(_num(t.get(q)) for q in numbers)
+                for t in tables.values()):
             return False
-    return all(res.get(k) is None or isinstance(res.get(k), dict) for k in ("set_by", "verdict"))
+    intervals = res.get("intervals") or {}
+    return all(isinstance(t, dict) and _num(t.get("hours")) and _text(t.get("component"))
+               for t in intervals.values())
 
 
-def _parse(line: bytes, required: tuple[str, ...]) -> tuple[dict | None, str]:
+def _parse(line: bytes, required: dict) -> tuple[dict | None, str]:
     try:
         text = line.decode("utf-8")
     except UnicodeDecodeError:
@@ -172,12 +225,13 @@ class ResultStore:
 
     ``resume``: keep the valid records of the file there (bad lines quarantined); ``fresh``:
     move an existing file aside and start empty; neither: a file holding results is refused.
-    ``required``: keys every kept record must have besides those (a can's "position")."""
+    ``required``: fields every kept record must have besides those, each with a value of the
+    kind it holds (a can's ``{"position": 1, "clock": "12:00"}``: a job's ``extra``)."""
 
     def __init__(self, path: str | Path, *, resume: bool = False, fresh: bool = False,
-                 required: tuple[str, ...] = (), say=None):
+                 required: dict | None = None, say=None):
         self.path = Path(path)
-        self.required = tuple(required)
+        self.required = dict(required or {})
         self.say = say or (lambda s: print(s, file=sys.stderr))
         self.records: dict[str, dict] = {}
         self.duplicates = 0

@@ -273,6 +273,13 @@ def test_resume_never_follows_a_symlinked_results_file(finished, run_main, tmp_p
     os.mkfifo(out / "results.jsonl")
     r = run_main(["sweep", "st.toml", "--out", "lnk", "--resume", "--quiet"], cwd=d)
     assert r.returncode == 2 and "not a regular file" in _one_line(r.stderr)
+    (out / "results.jsonl").unlink()
+    with open(out / "results.jsonl", "wb") as fh:  # 5 GB of nothing (sparse): not read
+        fh.truncate(5 * 10**9)
+    r = run_main(["sweep", "st.toml", "--out", "lnk", "--resume", "--quiet"], cwd=d)
+    assert r.returncode == 2 and "too large" in _one_line(r.stderr)
+    assert (out / "results.jsonl").stat().st_size == 5 * 10**9
+    assert not list(out.glob("results.quarantine-*"))
 
 
 # ------------------------------------------------------------------ sizing
@@ -313,9 +320,9 @@ def test_a_study_is_sized_from_its_file_before_anything_is_built(tmp_path):
     (d / "levels6.toml").write_text(
         'session = "osc.toml"\n[parameters."joints.rail.stiffness"]\nunit = "N/m"\nlevels = ['
         + ", ".join(str(9000 + i % 2000) for i in range(10**6)) + "]\n")
-    (d / "levels_small.toml").write_text(  # 200,001 levels in 400 kB
+    (d / "levels_small.toml").write_text(  # 110,001 levels in 220 kB
         'session = "osc.toml"\n[parameters."joints.rail.stiffness"]\nunit = "N/m"\nlevels = ['
-        + ",".join("9" for _ in range(200_001)) + "]\n")
+        + ",".join("9" for _ in range(110_001)) + "]\n")
     (d / "optbig.toml").write_text(
         'session = "osc.toml"\n[parameters."joints.rail.stiffness"]\nunit = "N/m"\n'
         'min = 9000\nmax = 11000\n[parameters."joints.rail.damping"]\nunit = "N*s/m"\n'
@@ -332,8 +339,8 @@ def test_a_study_is_sized_from_its_file_before_anything_is_built(tmp_path):
                                 "min = 9000\nmax = 11000\n")
     cases = [  # (args, words the refusal must hold)
         (["sweep", "grid7.toml"], ["10,000,000 points", "100,000", "n_levels"]),
-        (["sweep", "levels6.toml"], ["too large for a study file", "1,000,000 bytes"]),
-        (["sweep", "levels_small.toml"], ["200,001 points", "levels"]),
+        (["sweep", "levels6.toml"], ["too large for a study file", "250,000 bytes"]),
+        (["sweep", "levels_small.toml"], ["110,001 points", "levels"]),
         (["optimize", "optbig.toml"], ["200,201 evaluations", "optimizer.maxiter"]),
         (["sweep", "work.toml"], ["100,000 points x 36,000,000 steps", "contact-steps",
                                   "run.duration_s", "'n'"]),

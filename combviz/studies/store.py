@@ -41,6 +41,11 @@ FLAGS_HELP = ("--resume (keep them and run only the points not done) or --fresh 
               "the old file is kept aside as results.replaced-<UTC>.jsonl)")
 
 
+# a results file larger than this is no study's (100,000 points of a few kB each): refused, not
+# read into memory
+MAX_RESULTS_BYTES = 4 * 10**9
+
+
 def _stamp() -> str:
     return time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
 
@@ -284,6 +289,13 @@ class ResultStore:
             return
         fd = _open_nofollow(self.path, os.O_RDONLY)
         with os.fdopen(fd, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > MAX_RESULTS_BYTES:
+                raise InputError(f"is {size / 1e9:.1f} GB: too large for a study's results "
+                                 "(not read)", file=str(self.path),
+                                 expected=f"a results file of at most "
+                                          f"{MAX_RESULTS_BYTES / 1e9:.0f} GB combviz wrote, or "
+                                          "--fresh (it is kept aside)")
             data = fh.read()
         pieces = data.split(b"\n")
         torn = pieces[-1] != b""  # no end of line after the last one

@@ -75,7 +75,7 @@ Number = float | str
 # parsed, the points from the parsed TOML before a level is converted, then the work (points x
 # steps x contacts) and the memory of the parent process (every point's task is held twice,
 # pickled, by the Dask client and the scheduler, and its record once) from the first point.
-MAX_STUDY_BYTES = 1_000_000  # a study file (the shipped ones are under 2 kB)
+MAX_STUDY_BYTES = 250_000  # a study file (the shipped ones are under 2 kB; read in < 1 s)
 MAX_POINTS = 100_000  # points (grid: the product of the level counts; lhs, mc: n; optimize:
 #                       1 + popsize x parameters x (maxiter + 1) evaluations)
 MAX_CONTACT_STEPS = 1e12  # points x time steps of a point x contacts of the design
@@ -533,7 +533,8 @@ def load_study(path: str | Path) -> Study:
               "contacts": max(1, len(point_sess.design.contacts)),
               "task_bytes": len(pickle.dumps(task))}
     check_size(n_raw, file=path, key=n_key, **sizing)
-    return Study(sizing=sizing, path=path, name=spec.name or path.stem, description=spec.description,
+    return Study(sizing=sizing, path=path, name=spec.name or path.stem,
+                 description=spec.description,
                  session_path=spath, session_raw=sraw, design=spec.design, n=spec.n,
                  seed=spec.seed, run=dict(spec.run), overrides=dict(spec.overrides),
                  parameters=params, objective=spec.objective, constraints=list(spec.constraints),

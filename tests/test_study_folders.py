@@ -218,18 +218,21 @@ def test_resume_keeps_every_valid_record_and_quarantines_the_bad_lines(finished,
     typed = json.loads(good[0])  # a record whose figure is not a number stopped the tables
     typed["result"]["wall_s"] = "abc"
     bad.insert(5, json.dumps(typed).encode() + b"\n")
+    extra = json.loads(good[1])  # a field combviz never writes (it would become a column)
+    extra["mine"] = [1, "a"]
+    bad.insert(6, json.dumps(extra).encode() + b"\n")
     (out / "results.jsonl").write_bytes(
-        good[0] + bad[0] + bad[1] + good[1] + bad[2] + bad[3] + bad[4] + bad[5] + good[2]
-        + bad[6] + bad[7])
+        good[0] + bad[0] + bad[1] + good[1] + bad[2] + bad[3] + bad[4] + bad[5] + bad[6]
+        + good[2] + bad[7] + bad[8])
     r = run_main(["sweep", "st.toml", "--out", "res", "--resume", "--quiet"], cwd=d)
     assert r.returncode == 0, r.stderr
     assert "0 computed, 3 resumed from earlier" in r.stdout
     line = _one_line(r.stderr)
     (q,) = out.glob("results.quarantine-*.jsonl")
     assert q.read_bytes() == b"".join(bad)
-    assert "8 bad lines" in line and q.name in line and "3 results kept" in line
+    assert "9 bad lines" in line and q.name in line and "3 results kept" in line
     for words in ("not JSON: lines 2, 7", "not UTF-8: line 3", "not a result record: lines 5, "
-                  "6, 8, 10", "cut short (no end of line): line 11"):
+                  "6, 8, 9, 11", "cut short (no end of line): line 12"):
         assert words in line, line
     assert (out / "results.jsonl").read_bytes() == b"".join(good)
     assert len((out / "sweep.csv").read_text().splitlines()) == 4

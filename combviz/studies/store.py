@@ -43,7 +43,7 @@ FLAGS_HELP = ("--resume (keep them and run only the points not done) or --fresh 
 
 # a results file larger than this is no study's (100,000 points of a few kB each): refused, not
 # read into memory
-MAX_RESULTS_BYTES = 4 * 10**9
+MAX_RESULTS_BYTES = 2 * 10**9
 
 
 def _stamp() -> str:
@@ -182,6 +182,8 @@ def _is_record(rec, required: dict) -> bool:
     if not all(v is not None and _num(v) for v in params.values()):
         return False
     if not all(k in rec and _same_kind(rec[k], like) for k, like in required.items()):
+        return False
+    if set(rec) - {"id", "index", "params", "result", *required}:  # a field combviz never writes
         return False
     if not (all(_num(res.get(k)) for k in ("inspection_interval_h", "wall_s", "cpu_s",
                                            "worker_pid"))

@@ -314,7 +314,8 @@ def test_a_study_is_sized_from_its_file_before_anything_is_built(tmp_path):
     10^6 explicit levels 752 MB.  Each is refused (exit 2, the estimate and the key to change)
     in under a second (asserted as < 10 s) with the child's peak memory bounded; so are too many
     optimizer evaluations, too much work (points x steps x contacts), too much memory held (a
-    large session), too many frequencies, and levels past the limit in a small file."""
+    large session), too many frequencies or benchmark points, and levels past the limit in a
+    small file."""
     d = tmp_path
     _write_inputs(d)
     grid = "".join(f'[parameters."p{i}"]\nkeys = ["joints.rail.stiffness"]\nunit = "N/m"\n'
@@ -350,8 +351,11 @@ def test_a_study_is_sized_from_its_file_before_anything_is_built(tmp_path):
         (["uq", "work.toml"], ["contact-steps"]),
         (["sweep", "mem.toml"], ["GB", "limit is 4 GB", "'n'"]),
         (["frequency-sweep", "osc.toml", "--points", "10000000"], ["10,000,000", "--points"]),
+        (["bench-studies", "--lhs", "st.toml", "--points", "10000000"], ["10,000,000",
+                                                                        "--points"]),
     ]
-    argv = [[*a, "--out", f"sz{i}", "--quiet"] for i, (a, _) in enumerate(cases)]
+    argv = [[*a, "--out", f"sz{i}", "--quiet"] if a[0] != "bench-studies" else a
+            for i, (a, _) in enumerate(cases)]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     r = subprocess.run([sys.executable, "-c", SIZING_CHILD, json.dumps(argv)], cwd=d, env=env,
                        capture_output=True, text=True, timeout=120, preexec_fn=_limit_memory)

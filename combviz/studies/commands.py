@@ -242,8 +242,14 @@ def cmd_frequency_sweep(args) -> int:
 
 
 def cmd_bench_studies(args) -> int:
+    from combviz.errors import InputError
     from combviz.studies.bench import bench_lhs, bench_studies
+    from combviz.studies.study import MAX_POINTS
 
+    if args.points > MAX_POINTS:  # sized before a point is made (docs/studies.md, Sizing)
+        raise InputError(f"{args.points:,} points is more than the limit of {MAX_POINTS:,} "
+                         "(docs/studies.md, Sizing)", key="--points", value=args.points,
+                         expected=f"at most {MAX_POINTS:,} points")
     if args.lhs is not None:
         rep = bench_lhs(args.lhs or None, points=args.points, workers=max(args.workers_list),
                         quiet=not args.progress)

@@ -280,8 +280,13 @@ class ResultStore:
             return
         n = count_lines(self.path)
         side = _side_name(self.path, "replaced")
-        os.link(self.path, side)  # fails, rather than replaces, if the name is taken
-        os.unlink(self.path)
+        try:
+            os.link(self.path, side)  # fails, rather than replaces, if the name is taken
+            os.unlink(self.path)
+        except FileExistsError:
+            raise
+        except OSError:  # a file system without hard links: the name is new (under the lock)
+            os.rename(self.path, side)
         self.replaced = side
         self.say(f"combviz: --fresh: the earlier {n} result line{'' if n == 1 else 's'} of "
                  f"{self.path} are kept in {side}")

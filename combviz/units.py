@@ -56,7 +56,12 @@ def to_si(value: object, unit: str) -> float:
     if isinstance(value, bool):
         raise ValueError(f"expected a number or a quantity string in {unit or 'no unit'}")
     if isinstance(value, int | float):
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # a TOML integer of hundreds of digits (was exit 3)
+            raise ValueError(f"an integer of {len(str(abs(value)))} digits is beyond the largest "
+                             f"number (about 1.8e308); expected a number in "
+                             f"{unit or 'no unit'}") from None
         if not math.isfinite(x):
             raise ValueError(f"{value!r} is not a finite number; expected a number in "
                              f"{unit or 'no unit'}")

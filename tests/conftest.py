@@ -1,4 +1,5 @@
 import copy
+import json
 import os
 import shutil
 import subprocess
@@ -172,6 +173,7 @@ SLOW_S = {  # the CI emulation of main 292a4e3 (loaded, 15-25; 3,809 s of tests)
     "tests/test_viewer.py": 250.0,
     "tests/test_study_speed.py::test_a_cans_row_from_the_ring_equals_that_can_run_alone": 190.0,
     "serial": 150.0,
+    "campaign": 90.0,  # tests/test_campaign.py (one group: its serve and sweep are shared)
     "tests/test_viewer.py::test_browser_change_a_stop_clearance_and_watch_the_table": 140.0,
     "tests/test_worn_through.py::test_the_ms9eu_outputs_show_no_depth_beyond_a_part": 131.0,
     "tests/test_studies.py::test_bench_studies_runs_every_point_on_both_clusters": 128.0,
@@ -297,7 +299,40 @@ def pytest_report_header(config):
     return []
 
 
+# the hostile campaign's totals (tests/test_campaign.py records each case's class as the user
+# property "campaign"; under xdist the reports carry it to this, the controlling process)
+_campaign: dict[str, dict] = {}
+
+
+def pytest_runtest_logreport(report):
+    if report.when == "call":
+        for name, value in report.user_properties:
+            if name == "campaign":
+                row = json.loads(value)
+                _campaign[row["id"]] = row
+
+
+def campaign_totals(rows) -> str:
+    """One line: cases, clean refusals, accepted, interrupted and each failure class (the
+    failures of PENDING cases counted apart)."""
+    from collections import Counter
+
+    done = Counter(r["class"] for r in rows if not r["pending"])
+    pend = Counter(r["class"] for r in rows if r["pending"])
+    fails = ("hang", "traceback", "data loss", "wrong-accepted", "wrong-refused",
+             "unclear refusal", "half-written")
+    line = (f"hostile campaign: {len(rows)} cases, {done['clean refusal']} clean refusals, "
+            f"{done['accepted']} accepted, {done['interrupted']} interrupted; "
+            + ", ".join(f"{done[f]} {f}" for f in fails))
+    if pend:
+        line += (f"; pending (xfail) {sum(pend.values())}: "
+                 + ", ".join(f"{n} {c}" for c, n in sorted(pend.items())))
+    return line
+
+
 def pytest_terminal_summary(terminalreporter):
+    if _campaign:
+        terminalreporter.write_line(campaign_totals(list(_campaign.values())))
     for line in _warmed:
         terminalreporter.write_line(line)
     if "folder" in _warmup and (_warmup["folder"] / "waits").exists():

@@ -16,19 +16,19 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from combviz.design.model import Harmonic, Inertia, Q, Run, Strict, _vec3
+from combviz.design.model import Harmonic, Inertia, Int, Q, Run, Strict, _vec3
 
 Vec2M = tuple[Q("m"), Q("m")]
 Vec2Rad = tuple[Q("rad"), Q("rad")]
 
 
 class Installation(Strict):
-    can_position: int = Field(1, ge=1, description="1 = 12 o'clock, clockwise looking downstream")
+    can_position: Int = Field(1, ge=1, description="1 = 12 o'clock, clockwise looking downstream")
     # "installed": the run starts from the static equilibrium under gravity and the static loads,
     # with the misalignment offsets and stop clearances as installed (combustor.install);
     # "assembly": from the weightless assembly position (gravity and loads ramp on)
     start: Literal["installed", "assembly"] = "installed"
-    cans: int = Field(14, ge=1, le=64)
+    cans: Int = Field(14, ge=1, le=64)
     cant_rad: Q("rad", ge=0, le=1.2) = 0.2269
     gravity_m_s2: Q("m/s**2", ge=0) = 9.80665
     note: str = ""
@@ -96,7 +96,7 @@ class TransitionPiece(MovingPart):
     # the TP as a bent, flexible duct (combustor/build.py, _tp_geometry): its centreline a circular
     # arc of length length_m turning by the cant angle, cut into ``segments`` rigid bodies of equal
     # length and mass joined by beam bushings (laws/beam.py) of the duct's section
-    segments: int = Field(2, ge=1, le=4)
+    segments: Int = Field(2, ge=1, le=4)
     wall_thickness_m: Q("m", gt=0, le=0.01) = 1.6e-3
     youngs_modulus_pa: Q("Pa", gt=0) = 1.6e11
     poisson_ratio: float = Field(0.3, gt=0, lt=0.5)
@@ -114,7 +114,7 @@ class Friction(Strict):
 
 
 class Stops(Strict):
-    count: int = Field(3, ge=1, le=12)
+    count: Int = Field(3, ge=1, le=12)
     x_m: Q("m") = 0.10
     start_angle_rad: Q("rad") = 0.0
     bracket_height_m: Q("m", ge=0) = 0.02
@@ -185,7 +185,7 @@ class Hula(Strict):
     ``finger_length_m``, crown height finger_height_m + sphere_radius_m, width pitch - slot at the
     bore radius, ``strip_thickness_m``, ``strip_youngs_modulus_pa`` at temperature, and
     ``support`` (how its far end is held)."""
-    fingers: int = Field(44, ge=3, le=200)
+    fingers: Int = Field(44, ge=3, le=200)
     x_from_liner_aft_m: Q("m", ge=0) = 0.04
     finger_height_m: Q("m", ge=0) = 0.005
     sphere_radius_m: Q("m", gt=0) = 0.005
@@ -223,7 +223,7 @@ class FloatingSeal(MovingPart):
 class FloatingSeals(Strict):
     inner: FloatingSeal
     outer: FloatingSeal
-    sub_contacts: int = Field(3, ge=1, le=12)
+    sub_contacts: Int = Field(3, ge=1, le=12)
     contact_length_m: Q("m", gt=0) = 0.1905
     contact_width_m: Q("m", gt=0) = 0.00508
     edge_radius_m: Q("m", gt=0) = 0.0015

@@ -52,6 +52,9 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise InputError("arrays or tables nested too deep to read", file=str(path),
                          expected=f"a design or session nested at most {MAX_TOML_DEPTH} deep"
                          ) from None
+    except ValueError as exc:  # an integer of more than 4300 digits (int()'s limit)
+        raise InputError(f"not valid TOML: {exc}", file=str(path),
+                         expected="numbers of at most 308 digits") from None
     deep = _nesting_past(raw, MAX_TOML_DEPTH)
     if deep is not None:
         raise InputError(f"arrays or tables nested more than {MAX_TOML_DEPTH} deep (at '{deep}')",
@@ -580,7 +583,12 @@ def _included_path(path: Path, inc: str) -> Path:
         cand = p
     else:
         base = path.parent.resolve()
-        cand = (base / p).resolve()
+        try:
+            cand = (base / p).resolve()
+        except (RuntimeError, OSError) as exc:  # a symbolic link to itself (a loop)
+            raise InputError(f"cannot follow the path ({exc})",
+                             expected="a session file, not a loop of symbolic links", **key
+                             ) from None
         if not cand.is_relative_to(base):
             raise InputError("the path leaves this session's folder",
                              expected="a session file in this session's folder or below it, or "

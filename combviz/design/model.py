@@ -73,10 +73,15 @@ def _not_bool(v):
     # TOML's true/false is not a number (pydantic would read true as 1)
     if isinstance(v, bool):
         raise ValueError(f"{str(v).lower()} is a boolean; expected a number or a quantity string")
+    if isinstance(v, int) and abs(v) > 2**1023:  # a TOML integer of hundreds of digits
+        raise ValueError(f"an integer of {len(str(abs(v)))} digits is beyond the largest number "
+                         "(about 1.8e308); expected a number or a quantity string")
     return v
 
 
 Scalarish = Annotated[float | int | str, BeforeValidator(_not_bool)]
+# a count (of cans, stops, cycles ...): true is no count either (pydantic would read it as 1)
+Int = Annotated[int, BeforeValidator(_not_bool)]
 
 
 class Strict(BaseModel):
@@ -707,8 +712,8 @@ class CsvSignal(Strict):
     """A measured time series: column ``time_column`` in seconds, ``value_column`` in ``unit``."""
 
     file: str
-    time_column: int = Field(0, ge=0)
-    value_column: int = Field(1, ge=0)
+    time_column: Int = Field(0, ge=0)
+    value_column: Int = Field(1, ge=0)
     unit: str = ""
     periodic: bool = True
     scale: float = 1.0
@@ -803,7 +808,7 @@ class Run(Strict):
     # of steady_block_cycles cycles past the ramp, two successive block-to-block changes of
     # every contact's mean L*V and L within stop_tolerance end it (window: the last 2 blocks)
     stop_when_steady: bool = False
-    steady_block_cycles: int = Field(8, ge=1, le=1000)
+    steady_block_cycles: Int = Field(8, ge=1, le=1000)
     stop_tolerance: float = Field(0.005, gt=0, lt=1)
     sample_rate_hz: Q("Hz", gt=0) | None = None
     service_hours: Q("hour", gt=0) = 8000.0  # hours (a number is hours; "1 year" converts)
@@ -900,7 +905,7 @@ class Pattern(Strict):
     start_rad + 2 pi (i - 1) / count about ``axis`` through ``origin_m``: every point and
     direction of the contact turns with it."""
 
-    count: int = Field(ge=1, le=1000)
+    count: Int = Field(ge=1, le=1000)
     axis: Direction
     origin_m: PointM = (0.0, 0.0, 0.0)
     start_rad: Q("rad") = 0.0

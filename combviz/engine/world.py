@@ -647,7 +647,7 @@ def _read_csv(sig, key: str, unit: str) -> tuple[np.ndarray, np.ndarray]:
                 if not line.strip() or line.lstrip().startswith("#"):
                     continue
                 try:
-                    rows.append((float(cells[sig.time_column]), float(cells[sig.value_column])))
+                    row = (float(cells[sig.time_column]), float(cells[sig.value_column]))
                 except (ValueError, IndexError):
                     if rows:
                         raise InputError(
@@ -655,6 +655,14 @@ def _read_csv(sig, key: str, unit: str) -> tuple[np.ndarray, np.ndarray]:
                             file=str(path), line=n, key=f"{key}.csv",
                         ) from None
                     continue  # header
+                if not (math.isfinite(row[0]) and math.isfinite(row[1])):  # nan, inf, 1e309
+                    raise InputError(f"line {n} holds {line.strip()[:40]!r}, not finite numbers",
+                                     file=str(path), line=n, key=f"{key}.csv",
+                                     expected="finite numbers of time (s) and value")
+                rows.append(row)
+    except UnicodeDecodeError as exc:
+        raise InputError(f"cannot read CSV ({exc})", file=str(path), key=f"{key}.csv.file",
+                         expected="a UTF-8 text file") from None
     except OSError as exc:
         raise InputError(f"cannot read CSV ({exc})", file=str(path), key=f"{key}.csv.file") from None
     if len(rows) < 2:

@@ -65,7 +65,46 @@ import tomli_w
 REPO = Path(__file__).resolve().parents[1]
 DESIGNS = REPO / "assets" / "designs"
 
-PENDING: dict[str, str] = {}
+_NAMES_DESIGN = "item 6 (sizing): the refusal names the built-in ms9e.toml, not the session's override"
+PENDING: dict[str, str] = {
+    # a material name the session overrides is refused naming assets/designs/ms9e.toml and a
+    # contact key the user never wrote
+    "override-ms9e-collar.material-unicode": _NAMES_DESIGN,
+    "override-ms9e-collar.material-long": _NAMES_DESIGN,
+    "override-ms9e-collar.material-long-unit": _NAMES_DESIGN,
+    "override-ms9e-hula.material-empty": _NAMES_DESIGN,
+    "override-ms9e-hula.material-wrong-unit": _NAMES_DESIGN,
+    "override-ms9e-floating_seals.material-pow-tower": _NAMES_DESIGN,
+    "size-grid-1e7-points": "item 4 (studies): a 10^7-point grid is built before it is sized",
+    "size-levels-1e6": "item 4 (studies): 10^6 explicit levels are built before they are sized",
+    "size-bodies-1e5": "item 4 (sizing): a 100k-body design sticks in the PyBullet build",
+    "size-csv-dev-zero": "item 4 (sizing): a load CSV of /dev/zero is read until MemoryError",
+    "size-csv-fifo": "item 4 (sizing): a load CSV that is a FIFO blocks for ever",
+    "out-rerun-keeps-what-the-user-added": "item 2 (folders): a rerun deletes the user's files",
+    "out-slug-collision": "item 2 (folders): 'my run' and 'my_run' share runs/my_run/",
+    "out-output-dir-is-read": "item 2 (folders): output_dir is never read",
+    "out-debris-lookalikes-beside-the-output":
+        "item 2 (folders): the debris cleanup works in the parent of --out",
+    "out-debris-lookalikes-and-a-rerun":
+        "item 2 (folders): the debris cleanup works in the parent of --out",
+    "study-rerun-into-a-finished-folder":
+        "item 3 (studies): a rerun without --resume deletes results.jsonl",
+    "study-resume-with-a-garbage-line":
+        "item 3 (studies): --resume truncates results.jsonl at its first bad line",
+    "study-resume-with-a-non-utf8-line":
+        "item 6 (studies): --resume on a non-UTF-8 record",
+    "study-resume-results-link-outside":
+        "item 2 (folders; the --resume path is studies'): --resume writes through a "
+        "symlinked results.jsonl",
+    "signal-run-second-sigint-while-writing":
+        "item 3 (folders): a second Ctrl-C while the run writes leaves no folder",
+    "serve-ws-binary-garbage": "item 6 (sizing): a malformed websocket message, a traceback",
+    "serve-ws-text-garbage": "item 6 (sizing): a malformed websocket message, a traceback",
+    "serve-ws-msgpack-not-a-message":
+        "item 6 (sizing): a malformed websocket message, a traceback",
+    "serve-ws-msgpack-bad-type": "item 6 (sizing): a malformed websocket message, a traceback",
+    "serve-ws-huge-frame": "item 6 (sizing): a malformed websocket message, a traceback",
+}
 
 # every case of this module runs on one xdist worker (the serve child and the finished sweep
 # are shared, module-scoped), in the order generated
@@ -1213,7 +1252,7 @@ def _params():
 
 
 @pytest.mark.parametrize("case", list(_params()))
-def test_case(case: Case, request, tmp_path, run_main, record_property):
+def test_case(case: Case, request, tmp_path, run_main):
     ws = tmp_path
     if case.family == "serve":
         o = serve_outcome(case, request.getfixturevalue("live_serve"))
@@ -1230,9 +1269,11 @@ def test_case(case: Case, request, tmp_path, run_main, record_property):
     if case.after is not None and case.family != "serve":
         case = Case(**{**case.__dict__, "after": case.after(ws)})
     klass, why = classify(case, o, before, after)
-    record_property("campaign", json.dumps({"id": case.id, "family": case.family,
-                                            "class": klass, "seconds": round(o.seconds, 3),
-                                            "pending": case.id in PENDING}))
+    # the case's class, for the totals line (conftest.py; the report carries it to the
+    # controlling process under xdist)
+    request.node.user_properties.append(("campaign", json.dumps(
+        {"id": case.id, "family": case.family, "class": klass, "why": why[:300],
+         "seconds": round(o.seconds, 3), "pending": case.id in PENDING})))
     assert klass in GOOD, f"{case.id}: {klass}: {why}"
 
 

@@ -675,6 +675,11 @@ def load_session(path: str | Path, *, install: bool = True) -> LoadedSession:
             line=_line_in(path, ["design"]),
             expected=f"a built-in design {sorted(builtin_designs())} or a path relative to the "
                      "session")
+    if not dpath.is_file():  # "" (the session's own folder), a folder, a device
+        raise InputError(
+            "names a folder or a device, not a design file", file=str(path), key="design",
+            value=sess.design, line=_line_in(path, ["design"]),
+            expected=f"a built-in design {sorted(builtin_designs())} or a design file")
     rawd = copy.deepcopy(read_design_raw(dpath))
     overrides, origins, chain = resolve_overrides(path, sess)
     for key, value in overrides.items():

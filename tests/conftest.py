@@ -173,7 +173,7 @@ SLOW_S = {  # the CI emulation of main 292a4e3 (loaded, 15-25; 3,809 s of tests)
     "tests/test_viewer.py": 250.0,
     "tests/test_study_speed.py::test_a_cans_row_from_the_ring_equals_that_can_run_alone": 190.0,
     "serial": 150.0,
-    "campaign": 90.0,  # tests/test_campaign.py (one group: its serve and sweep are shared)
+    "tests/test_campaign.py": 120.0,  # one group (its serve and sweep are shared)
     "tests/test_viewer.py::test_browser_change_a_stop_clearance_and_watch_the_table": 140.0,
     "tests/test_worn_through.py::test_the_ms9eu_outputs_show_no_depth_beyond_a_part": 131.0,
     "tests/test_studies.py::test_bench_studies_runs_every_point_on_both_clusters": 128.0,

@@ -108,7 +108,7 @@ PENDING: dict[str, str] = {
 
 # every case of this module runs on one xdist worker (the serve child and the finished sweep
 # are shared, module-scoped), in the order generated
-pytestmark = pytest.mark.xdist_group("campaign")
+pytestmark = pytest.mark.xdist_group("tests/test_campaign.py")
 
 THESIS = "four years of work\n"
 IN_PROCESS_LIMIT_S = 10.0  # a check that refuses takes ~0.02 s; anything past 10 s is a hang

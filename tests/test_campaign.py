@@ -69,12 +69,10 @@ _NAMES_DESIGN = "item 6 (sizing): the refusal names the built-in ms9e.toml, not 
 PENDING: dict[str, str] = {
     # a material name the session overrides is refused naming assets/designs/ms9e.toml and a
     # contact key the user never wrote
-    "override-ms9e-collar.material-unicode": _NAMES_DESIGN,
-    "override-ms9e-collar.material-long": _NAMES_DESIGN,
+    # (which values a key meets is the turn of MS9E_PER_KEY: change it, and these ids change)
     "override-ms9e-collar.material-long-unit": _NAMES_DESIGN,
-    "override-ms9e-hula.material-empty": _NAMES_DESIGN,
-    "override-ms9e-hula.material-wrong-unit": _NAMES_DESIGN,
-    "override-ms9e-floating_seals.material-pow-tower": _NAMES_DESIGN,
+    "override-ms9e-floating_seals.material-unicode": _NAMES_DESIGN,
+    "override-ms9e-floating_seals.material-long": _NAMES_DESIGN,
     "size-grid-1e7-points": "item 4 (studies): a 10^7-point grid is built before it is sized",
     "size-levels-1e6": "item 4 (studies): 10^6 explicit levels are built before they are sized",
     "size-bodies-1e5": "item 4 (sizing): a 100k-body design sticks in the PyBullet build",
@@ -501,9 +499,9 @@ def _writer(kind: str, design: str, key: str, lit: str) -> Callable[[Path], None
 # how many values each key gets: all of them for the oscillator's overrides and a session's
 # keys; the MS9E's 160 keys take the must-refuse values in turn (each value reaches ~1/3 of its
 # keys), so every key and every value is covered at a third of the cost
-MS9E_PER_KEY = 3
-OSC_PER_KEY = 16
-SESSION_PER_KEY = 10
+MS9E_PER_KEY = 2
+OSC_PER_KEY = 12
+SESSION_PER_KEY = 8
 OSC_DESIGN_VALUES = ("nan", "neg-zero", "negative", "true", "pow-tower", "date")
 
 

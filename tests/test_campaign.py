@@ -51,7 +51,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import textwrap
 import threading
 import time
 import tomllib
@@ -65,7 +64,8 @@ import tomli_w
 REPO = Path(__file__).resolve().parents[1]
 DESIGNS = REPO / "assets" / "designs"
 
-_NAMES_DESIGN = "item 6 (sizing): the refusal names the built-in ms9e.toml, not the session's override"
+_NAMES_DESIGN = ("item 6 (sizing): the refusal names the built-in ms9e.toml, not the "
+                 "session's override")
 PENDING: dict[str, str] = {
     # a material name the session overrides is refused naming assets/designs/ms9e.toml and a
     # contact key the user never wrote

@@ -915,7 +915,8 @@ def signalled(args: list[str], wait_for: str, signals: list[tuple[float, int]],
             for delay, sig in signals:
                 time.sleep(delay)
                 if p.poll() is None:
-                    (os.killpg if group else os.kill)(p.pid, sig)
+                    with contextlib.suppress(ProcessLookupError):  # ended meanwhile
+                        (os.killpg if group else os.kill)(p.pid, sig)
             try:
                 out, err = p.communicate(timeout=CHILD_LIMIT_S)
             except subprocess.TimeoutExpired:

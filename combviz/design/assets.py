@@ -7,6 +7,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from combviz.fileio import MAX_TOML_BYTES, input_file_problem
+
 
 def repo_root() -> Path:
     return Path(__file__).resolve().parents[2]
@@ -34,7 +36,11 @@ def available_tables() -> list[str]:
 def find_table(name: str) -> Path:
     """The file of hardness table ``name`` (a stem in assets/materials/ or a path)."""
     p = Path(name)
-    if p.suffix == ".toml" and p.is_file():
+    if p.suffix == ".toml" and os.path.lexists(p):
+        # stat first: a folder, a device, a FIFO or an oversized file is never opened
+        problem = input_file_problem(p, max_bytes=MAX_TOML_BYTES)
+        if problem is not None:
+            raise ValueError(f"hardness table '{name}' {problem}; expected a TOML table file")
         return p
     cand = materials_dir() / f"{name}.toml"
     if cand.is_file():

@@ -16,27 +16,30 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from combviz.design.assets import assets_dir, builtin_designs, repo_root  # noqa: F401
 from combviz.design.model import Design, Run, Strict
+from combviz import fileio
+from combviz.design import sizing
 from combviz.errors import InputError
 
 
 # the largest input file read: designs and sessions are kilobytes, a calibrated session with
-# its ensemble some tens of kilobytes
-MAX_TOML_BYTES = 16 * 10**6
+# its ensemble some tens of kilobytes (a study may list many levels: the general limit)
+MAX_TOML_BYTES = fileio.MAX_TOML_BYTES
+# a design or a session: the largest combviz ships is 28 kB and a design of MAX_BODIES bodies
+# takes some 200 kB, so a design file of many megabytes is refused before it is parsed
+# (tomllib takes seconds for 8 MB: a 100,000-body design)
+MAX_DESIGN_BYTES = 2 * 10**6
 
 
-def read_toml(path: Path) -> dict[str, Any]:
+def read_toml(path: Path, *, max_bytes: int = MAX_TOML_BYTES) -> dict[str, Any]:
     path = Path(path)
-    if not path.exists():
-        raise InputError("file not found", file=str(path), expected="an existing TOML file")
-    if path.is_dir():
-        raise InputError("is a folder", file=str(path), expected="a TOML file")
+    # stat first (combviz.fileio): a folder, a device or a pipe (/dev/zero would be read
+    # forever, a FIFO blocks its reader) or an oversized file is refused before it is opened
+    problem = fileio.input_file_problem(path, max_bytes=max_bytes)
+    if problem is not None:
+        what = "TOML file" if max_bytes == MAX_TOML_BYTES else "design or session file"
+        raise InputError(problem, file=str(path),
+                         expected=f"an existing {what} of at most {max_bytes / 10**6:g} MB")
     try:
-        if not path.is_file():  # a device or a pipe (/dev/zero would be read forever)
-            raise InputError("is not a regular file", file=str(path), expected="a TOML file")
-        if path.stat().st_size > MAX_TOML_BYTES:
-            raise InputError(f"is {path.stat().st_size / 1e6:.0f} MB, too large for an input file",
-                             file=str(path),
-                             expected=f"a TOML file of at most {MAX_TOML_BYTES // 10**6} MB")
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read file ({exc})", file=str(path)) from None
@@ -397,8 +400,10 @@ def load_design_dict(raw: dict[str, Any], *, file: Path,
             return Design.model_validate(hit)
     spec_raw = raw
     raw = expand_template(raw, file=file, origins=origins)
+    _check_size(sizing.check_counts(raw), file=file, origins=origins, generated=generated)
     try:
         design = Design.model_validate(raw)
+        _check_size(_run_size(raw, design), file=file, origins=origins, generated=generated)
         if install and generated and raw.get("meta", {}).get("start") == "installed":
             from combviz.combustor.install_cache import cached_install
 
@@ -419,6 +424,36 @@ def load_design_dict(raw: dict[str, Any], *, file: Path,
                              file=err.file, key=err.key, value=err.value, expected=err.expected,
                              line=err.line)
         raise err from None
+
+
+def _run_size(raw: dict, design: Design) -> sizing.Over | None:
+    """The run's size (sizing.check_run) at the sample rate engine.sim uses: ``sample_rate_hz``,
+    else 20 samples per cycle of the highest load harmonic (2 kHz without), at most 1/dt."""
+    run = design.run
+    freqs = [h[1] for ld in design.loads.values() for h in ld.harmonics_si()
+             if h[1] > 0 and h[0] != 0]
+    rate = run.sample_rate_hz or min(20.0 * max(freqs) if freqs else 2000.0, 1.0 / run.dt_s)
+    return sizing.check_run(sizing.counts(raw), n_loads=len(design.loads),
+                            n_accels=len(design.accelerometers), duration_s=run.duration_s,
+                            dt_s=run.dt_s, sample_rate_hz=rate)
+
+
+def _check_size(over: sizing.Over | None, *, file: Path,
+                origins: dict[str, tuple[Path, list]] | None, generated: bool) -> None:
+    """A design past a limit of combviz.design.sizing, refused before it is built: the key
+    to change named where it was written (a session's override or [run], else the design)."""
+    if over is None:
+        return
+    where, shown = Path(file), over.key.split(".")
+    for ok in sorted(origins or {}, key=len, reverse=True):
+        if ok == over.key or over.key.startswith(ok + "."):
+            where, written = (origins or {})[ok]
+            shown = list(written)
+            break
+    detail = over.what + (" (in the design generated from this file)"
+                          if generated and where == Path(file) else "")
+    raise InputError(detail, file=str(where), key=_written(shown), expected=over.expected,
+                     line=_line_in(where, shown))
 
 
 def resolve_design_path(name_or_path: str, *, relative_to: Path | None = None) -> Path:
@@ -447,7 +482,7 @@ def deep_merge(base: dict, top: dict) -> dict:
 def read_design_raw(path: Path, _seen: tuple = ()) -> dict[str, Any]:
     """A design file's raw dict, with ``extends = "base"`` resolved (the file's tables merged
     over the base design's, so a derived design states only what it changes)."""
-    raw = read_toml(path)
+    raw = read_toml(path, max_bytes=MAX_DESIGN_BYTES)
     base_name = raw.get("extends")
     if base_name is None:
         _resolve_csv_paths(raw, path.parent)
@@ -617,7 +652,7 @@ def overrides_from_sessions(path: Path, sess: Session, _stack: tuple[Path, ...] 
             chain = " -> ".join(_short(p) for p in (*stack, ipath.resolve()))
             raise InputError(f"overrides_from nests deeper than {MAX_OVERRIDES_DEPTH} sessions: "
                              f"{chain}", expected="a shorter chain of sessions", **key)
-        raw = read_toml(ipath)
+        raw = read_toml(ipath, max_bytes=MAX_DESIGN_BYTES)
         if "bodies" in raw or "template" in raw:
             raise InputError("names a design file, not a session",
                              expected="a session file (design = ..., overrides = ...)", **key)
@@ -651,7 +686,7 @@ def load_session(path: str | Path, *, install: bool = True) -> LoadedSession:
     """Load a session (or, if the file is a design, a session of that design with defaults).
     ``install=False``: validate only, without settling a combustor to its installed state."""
     path = Path(path)
-    raw = read_toml(path)
+    raw = read_toml(path, max_bytes=MAX_DESIGN_BYTES)
     if "bodies" in raw or "template" in raw:  # a design file given directly
         design, rawd, dpath = load_design(path, install=install)
         return LoadedSession(path=None, design_path=dpath, design=design, raw_design=rawd,

@@ -13,7 +13,8 @@ import numpy as np
 from combviz.engine import capi
 from combviz.engine import kernel as K
 from combviz.engine.steady import group_block_change, steady_check
-from combviz.engine.world import World, build_world, matrix_to_quat, pb, quat_to_matrix
+from combviz.engine.world import (World, build_world, matrix_to_quat, pb, quat_to_matrix,
+                                  signals_end_at_once)
 from combviz.errors import InputError, SimulationError
 from combviz.laws import registry
 from combviz.design.model import Design, Run
@@ -189,6 +190,22 @@ class Simulation:
         self.design = design
         self.dt_s = float(dt_s if dt_s is not None else design.run.dt_s)
         self.design_file = design_file
+        # the build and the first measurement of the mobility (a PyBullet step per velocity
+        # row) write nothing: a signal there ends the process at once (signals_end_at_once)
+        with signals_end_at_once():
+            self._build(design, design_file)
+        # the compiled loop over PyBullet's C API (None: the Python path, see capi_reason)
+        self.taps: list[tuple[int, Callable[[], None]]] = []  # (stride, fn): recorders
+        self._c: tuple | None = None
+        self.capi_reason: str | None = None
+        self._setup_capi()
+        self._warm_up()
+        self.installed: dict | None = None
+        if design.settle.enabled:
+            self.installed = self.settle()
+            self.measure_mobility()  # at the installed state the run starts from
+
+    def _build(self, design: Design, design_file: str) -> None:
         self.world: World = build_world(design, dt_s=self.dt_s, design_file=design_file)
         w = self.world
         a = w.arrays
@@ -265,16 +282,6 @@ class Simulation:
         self.read_states()
         self.jd[:, K.JD_ANCHOR] = self.jd[:, K.JD_Q]
         self.measure_mobility()
-        # the compiled loop over PyBullet's C API (None: the Python path, see capi_reason)
-        self.taps: list[tuple[int, Callable[[], None]]] = []  # (stride, fn): recorders
-        self._c: tuple | None = None
-        self.capi_reason: str | None = None
-        self._setup_capi()
-        self._warm_up()
-        self.installed: dict | None = None
-        if design.settle.enabled:
-            self.installed = self.settle()
-            self.measure_mobility()  # at the installed state the run starts from
 
     def _setup_capi(self) -> None:
         """Plans for the compiled loop: which body/link fills which slot, where each joint

@@ -11,7 +11,9 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import signal
 import sys
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,12 +42,38 @@ def quiet_c_output():
             os.close(fd)
 
 
+@contextlib.contextmanager
+def signals_end_at_once():
+    """SIGINT and SIGTERM at their default action (the process ends at once) while PyBullet
+    builds a world and measures it.  A Python signal handler (combviz.cli turns both into
+    KeyboardInterrupt) runs only between two calls into C: a design whose build sat for
+    minutes inside one PyBullet call ignored SIGTERM until SIGKILL.  The code inside writes
+    nothing, so ending there loses nothing (a run's folder and recording are started after
+    the world is built).  Only in the main thread (signal dispositions are set there; a
+    viewer's or a worker's thread builds with the process's own handling); a signal the
+    process ignores stays ignored; the handlers are put back on the way out."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            h = signal.getsignal(sig)
+            if h is not signal.SIG_IGN and h is not None:
+                old[sig] = signal.signal(sig, signal.SIG_DFL)
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
 with quiet_c_output():
     import pybullet as pb
     from pybullet_utils import bullet_client
 
 from combviz.engine import kernel as K
 from combviz.errors import InputError
+from combviz.fileio import MAX_CSV_BYTES, input_file_problem
 from combviz.laws import registry
 from combviz.laws.normal import (
     contact_mindlin_coefficient,
@@ -198,14 +226,15 @@ def _local_dir(info: BodyInfo | None, d) -> np.ndarray:
 
 def build_world(design: Design, *, dt_s: float, design_file: str | Path = "<design>") -> World:
     """Create the PyBullet client, bodies and joints, and pack the kernel arrays."""
-    with quiet_c_output():
-        client = bullet_client.BulletClient(connection_mode=pb.DIRECT)
-    try:
-        return _build(design, dt_s, client, str(design_file))
-    except BaseException:
-        client.disconnect()
-        client._client = -1
-        raise
+    with signals_end_at_once():
+        with quiet_c_output():
+            client = bullet_client.BulletClient(connection_mode=pb.DIRECT)
+        try:
+            return _build(design, dt_s, client, str(design_file))
+        except BaseException:
+            client.disconnect()
+            client._client = -1
+            raise
 
 
 # PyBullet's world, read when a world is built (module constants, so a measurement can build
@@ -636,9 +665,14 @@ def _check_stable(label: str, k: float, m: float, dt_s: float, dfile: str) -> No
 
 def _read_csv(sig, key: str, unit: str) -> tuple[np.ndarray, np.ndarray]:
     path = Path(sig.file)
-    if not path.exists():
-        raise InputError("CSV file not found", file=str(path), key=f"{key}.csv.file",
-                         expected="a CSV file of time (s) and value columns")
+    # stat first: a folder, a device (/dev/zero is read forever), a FIFO (its reader blocks)
+    # or a file over MAX_CSV_BYTES is refused before it is opened
+    problem = input_file_problem(path, max_bytes=MAX_CSV_BYTES)
+    if problem is not None:
+        raise InputError(problem if problem != "file not found" else "CSV file not found",
+                         file=str(path), key=f"{key}.csv.file",
+                         expected="a CSV file of time (s) and value columns, of at most "
+                                  f"{MAX_CSV_BYTES // 10**6} MB")
     rows = []
     try:
         with path.open(encoding="utf-8") as fh:

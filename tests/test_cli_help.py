@@ -151,6 +151,19 @@ time.sleep(300)
 """
 
 
+def tiny_recording(path):
+    """A real recording of one scalar (rerun's own writer): what `rerun rrd verify` accepts
+    and `combviz replay` opens (a file that only begins with RRF2 is refused)."""
+    import rerun as rr
+
+    rec = rr.RecordingStream("combviz-test")
+    rec.save(str(path))
+    rec.log("x", rr.Scalars(1.0))
+    rec.flush()
+    rec.disconnect()
+    return path
+
+
 REPLAY_FN = "import sys; from combviz.record.replay import replay; sys.exit(replay(sys.argv[1]))"
 
 
@@ -163,8 +176,7 @@ def test_replay_stops_on_sigint_even_when_backgrounded(tmp_path, ignored, entry)
     viewer = tmp_path / "fake-rerun"
     viewer.write_text(f"#!{sys.executable}\n" + FAKE_VIEWER)
     viewer.chmod(0o755)
-    rrd = tmp_path / "x.rrd"
-    rrd.write_bytes(b"RRF2" + bytes(64))
+    rrd = tiny_recording(tmp_path / "x.rrd")  # replay verifies it first (issue 25)
     env = {**_env(), "RERUN_CLI_PATH": str(viewer), "DISPLAY": ":0"}
     cmd = ["-m", "combviz.cli", "replay"] if entry == "cli" else ["-c", REPLAY_FN]
     p = subprocess.Popen([sys.executable, *cmd, str(rrd)],

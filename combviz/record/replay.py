@@ -6,6 +6,7 @@ Ctrl-C (SIGINT, also when started in the background) or SIGTERM stops the viewer
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -72,7 +73,51 @@ def check_rrd(path: Path) -> Path:
     if head != RRD_MAGIC:
         raise InputError("not a rerun recording", file=str(path), value=head.hex(),
                          expected="an .rrd file (as `combviz run` writes)")
+    problem = verify_rrd(path)
+    if problem is not None:
+        raise InputError(f"rerun cannot read this recording ({problem})", file=str(path),
+                         expected="an .rrd file that `rerun rrd verify` accepts (as `combviz "
+                                  "run` writes)")
     return path
+
+
+# `rerun rrd verify` reads a small recording in some 30 ms and a large one in seconds; one
+# that takes longer than this is opened unverified (the viewer says what it cannot read)
+VERIFY_TIMEOUT_S = 120.0
+
+
+def _verifier() -> list[str]:
+    """rerun's own CLI (the rerun-sdk's ``rerun_cli`` binary, else ``python -m rerun``): not
+    RERUN_CLI_PATH, which names the viewer to start (a test's stand-in may be no rerun)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin:
+        b = Path(spec.origin).parent / ("rerun.exe" if sys.platform == "win32" else "rerun")
+        if b.is_file() and os.access(b, os.X_OK):
+            return [str(b)]
+    return [sys.executable, "-m", "rerun"]
+
+
+def verify_rrd(path: Path) -> str | None:
+    """Why rerun's reader rejects ``path`` (``rerun rrd verify``'s last error line), or None
+    when it accepts it, or when it cannot be asked (no rerun CLI, or no answer within
+    VERIFY_TIMEOUT_S)."""
+    try:
+        r = subprocess.run([*_verifier(), "rrd", "verify", str(path)], capture_output=True,
+                           text=True, errors="replace", timeout=VERIFY_TIMEOUT_S,
+                           stdin=subprocess.DEVNULL)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    if r.returncode == 0:
+        # a file of a header and nothing else passes, as "0 files verified": no recording
+        return ("it holds no data: `rerun rrd verify` verified 0 files"
+                if re.search(r"(^|\s)0 files verified", r.stdout + r.stderr) else None)
+    lines = [ln.strip() for ln in (r.stderr + r.stdout).splitlines() if ln.strip()]
+    lines = [ln for ln in lines if not ln.startswith("Error: Verification failed")] or lines
+    errs = [ln for ln in lines if ln.startswith("Error")] or lines or [f"exit {r.returncode}"]
+    msg = errs[-1]
+    return msg if len(msg) <= 300 else msg[:297] + "..."
 
 
 def replay(path: str | Path, *, web: bool = False, web_port: int | None = None,

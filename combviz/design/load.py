@@ -702,16 +702,26 @@ def load_session(path: str | Path, *, install: bool = True) -> LoadedSession:
             line=_line_in(path, ["design"]),
             expected=f"a built-in design {sorted(builtin_designs())} or a path relative to the "
                      "session")
-    rawd = copy.deepcopy(read_design_raw(dpath))
+    base = read_design_raw(dpath)
     overrides, origins, chain = resolve_overrides(path, sess)
-    for key, value in overrides.items():
-        set_by_path(rawd, key, value, file=origins[key][0])
-    if sess.run:
-        run = dict(rawd.get("run") or {})
-        run.update(sess.run)
-        rawd["run"] = run
-        origins.update({f"run.{k}": (path, ["run", k]) for k in sess.run})
-    design = load_design_dict(rawd, file=dpath, origins=origins, install=install)
+
+    def applied(skip: str | None = None) -> dict:
+        out = copy.deepcopy(base)
+        for key, value in overrides.items():
+            if key != skip:
+                set_by_path(out, key, value, file=origins[key][0])
+        if sess.run:
+            run = dict(out.get("run") or {})
+            run.update({k: v for k, v in sess.run.items() if f"run.{k}" != skip})
+            out["run"] = run
+        return out
+
+    rawd = applied()
+    origins.update({f"run.{k}": (path, ["run", k]) for k in sess.run})
+    try:
+        design = load_design_dict(rawd, file=dpath, origins=origins, install=install)
+    except InputError as err:
+        raise _blame_session(err, dpath=dpath, origins=origins, applied=applied) from None
     if len(chain) > 1:  # say where the values came from (summary.json, `combviz check`)
         took = [{"file": str(p), "keys": sorted(k for k, (f, _) in origins.items() if f == p)}
                 for p in chain]
@@ -720,6 +730,43 @@ def load_session(path: str | Path, *, install: bool = True) -> LoadedSession:
     if cal is not None:  # the calibration this run's values come from (summary "calibration")
         design = design.model_copy(update={"meta": {**design.meta, "calibration": cal}})
     return LoadedSession(path=path, design_path=dpath, design=design, raw_design=rawd, session=sess)
+
+
+def _blame_session(err: InputError, *, dpath: Path, origins: dict[str, tuple[Path, list]],
+                   applied) -> InputError:
+    """A refusal that names the design file although a session's value caused it (a template
+    expanded from an overridden key: "hula: the finger width ... does not fit", a generated
+    contact out of range) names the session and its key instead: the one override without
+    which the design validates.  Only for what validation refuses (``install=False``); a value
+    no single override explains keeps the design's refusal.  Error path only: at most one
+    validation per override."""
+    if err.file is None or Path(err.file).resolve() != dpath.resolve():
+        return err
+    mine = [k for k, (f, _) in origins.items() if Path(f).resolve() != dpath.resolve()]
+    if not mine:
+        return err
+
+    def fails(raw: dict) -> bool:
+        try:
+            load_design_dict(raw, file=dpath, origins=origins, install=False)
+        except InputError:
+            return True
+        return False
+
+    if not fails(applied()):  # refused while settling, not by validation: kept
+        return err
+    for key in reversed(mine):  # the last applied first
+        if not fails(applied(skip=key)):
+            where, written = origins[key]
+            detail = err.detail.replace(" (in the design generated from this ",
+                                        f" (in the design generated from {dpath.name}, a ")
+            shown = (f"{err.key}: " if err.key and err.key != _written(written)
+                     and not detail.startswith(err.key) else "")
+            value = _get_path(applied(), key)
+            return InputError(f"{shown}{detail}", file=str(where), key=_written(written),
+                              value=value if not isinstance(value, dict | list) else None,
+                              expected=err.expected, line=_line_in(where, written))
+    return err
 
 
 def calibration_meta(path: Path, sess: Session, overrides: dict[str, Any]) -> dict | None:

@@ -12,6 +12,7 @@ and a browser that goes away takes nothing with it.
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 import traceback
@@ -87,6 +88,153 @@ class ViewState:
     dirty: bool = True
 
 
+# ------------------------------------------------------------------ what browsers send
+# A browser's websocket messages reach viser, which casts a GUI update to the type of the
+# field's value (float("abc") raised) and runs the callbacks in its thread pool; a failure
+# there printed a traceback on the server's terminal (issue 25).  Every handler viser
+# registered is wrapped: a malformed message is refused with one line on stderr, the
+# connection and the other browsers unaffected.
+
+MAX_MESSAGE_TEXT = 10_000  # characters a text field's value may have (a session name, "2 mm")
+
+
+def _refused(client_id, what: str, why: str) -> None:
+    line = f"combviz serve: refused a message from browser {client_id}: {what}: {why}"
+    sys.stderr.write((line if len(line) <= 300 else line[:297] + "...") + "\n")
+    sys.stderr.flush()
+
+
+def _short(v) -> str:
+    r = repr(v)
+    return r if len(r) <= 40 else r[:37] + "..."
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def update_problem(current, value, options=None) -> str | None:
+    """Why ``value`` cannot be a GUI field's new value (its present value ``current``, its
+    choices ``options`` for a dropdown or a button group), or None: of the field's type,
+    finite, a text at most MAX_MESSAGE_TEXT characters, one of the options."""
+    if isinstance(value, str) and len(value) > MAX_MESSAGE_TEXT:
+        return f"a text of {len(value):,} characters (at most {MAX_MESSAGE_TEXT:,})"
+    if isinstance(current, bool):
+        return None if isinstance(value, bool) else f"{_short(value)} is not true or false"
+    if isinstance(current, int | float):
+        return None if _finite_number(value) else f"{_short(value)} is not a finite number"
+    if isinstance(current, tuple):
+        if not isinstance(value, list | tuple) or len(value) != len(current):
+            return f"{_short(value)} is not {len(current)} values"
+        for c, v in zip(current, value, strict=True):
+            p = update_problem(c, v)
+            if p is not None:
+                return p
+        return None
+    if isinstance(current, str) or current is None:
+        if not isinstance(value, str):
+            return f"{_short(value)} is not a text"
+        if options is not None and value not in options:
+            return f"{_short(value)} is not one of the choices"
+        return None
+    return None
+
+
+def guard_messages(server) -> None:
+    """Wrap the handlers viser registered for what browsers send: a GUI update is checked
+    first (a known field, only its value, update_problem), and any exception from a handler
+    or a callback becomes one line on stderr; so does an exception left on viser's event loop
+    or logged by the websocket server (a frame that is not a viser message)."""
+    import asyncio
+    import inspect
+    import logging
+
+    from viser import _gui_api, _messages
+
+    gui = server.gui
+    ws = server._websock_server
+
+    def check_update(client_id, msg) -> bool:
+        handle = gui._gui_input_handle_from_uuid.get(getattr(msg, "uuid", None))
+        if handle is None or handle._impl.removed:
+            return True  # viser ignores an unknown or removed field: nothing to say
+        updates = getattr(msg, "updates", None)
+        props = getattr(handle._impl, "props", None)
+        label = getattr(props, "label", None) or type(handle).__name__
+        options = getattr(props, "options", None)
+        options = tuple(options) if isinstance(options, list | tuple) else None
+        if not isinstance(updates, dict) or set(updates) - {"value"}:
+            keys = sorted(map(str, updates)) if isinstance(updates, dict) else _short(updates)
+            _refused(client_id, f"field '{label}'", f"a browser sets only a value, not {keys}")
+            return False
+        if "value" not in updates:
+            return True
+        if getattr(handle._impl, "is_button", False) and options is None:
+            ok = updates["value"] is True
+            problem = None if ok else f"{_short(updates['value'])} is not a click"
+        else:  # a button group's value is the option clicked
+            current = handle._impl.value
+            problem = update_problem(current if options is None else "", updates["value"],
+                                     options)
+        if problem is not None:
+            _refused(client_id, f"field '{label}'", problem)
+            return False
+        return True
+
+    def wrap(cls, cb):
+        name = cls.__name__
+
+        if inspect.iscoroutinefunction(cb):
+            async def guarded(client_id, msg):
+                if cls is _messages.GuiUpdateMessage and not check_update(client_id, msg):
+                    return
+                try:
+                    await cb(client_id, msg)
+                except Exception as exc:  # noqa: BLE001 - a browser's malformed message
+                    _refused(client_id, name, f"{type(exc).__name__}: {exc}")
+        else:
+            def guarded(client_id, msg):
+                try:
+                    cb(client_id, msg)
+                except Exception as exc:  # noqa: BLE001 - a browser's malformed message
+                    _refused(client_id, name, f"{type(exc).__name__}: {exc}")
+        return guarded
+
+    for cls, cbs in list(ws._incoming_handlers.items()):
+        ws._incoming_handlers[cls] = [wrap(cls, cb) for cb in cbs]
+
+    def callback_errors(future) -> None:  # viser's print_threadpool_errors, in one line
+        if future.cancelled():
+            return
+        exc = future.exception()
+        if exc is not None:
+            _refused("?", "a field's callback", f"{type(exc).__name__}: {exc}")
+
+    if hasattr(_gui_api, "print_threadpool_errors"):
+        _gui_api.print_threadpool_errors = callback_errors
+
+    def loop_errors(loop, context) -> None:
+        exc = context.get("exception")
+        _refused("?", "the websocket server",
+                 f"{type(exc).__name__}: {exc}" if exc else str(context.get("message")))
+
+    loop = getattr(server, "_event_loop", None)
+    if isinstance(loop, asyncio.AbstractEventLoop):
+        loop.call_soon_threadsafe(loop.set_exception_handler, loop_errors)
+
+    class OneLine(logging.Handler):
+        def emit(self, record) -> None:
+            exc = record.exc_info[1] if record.exc_info else None
+            if record.levelno >= logging.ERROR:
+                _refused("?", "the websocket server", f"{record.getMessage()}"
+                         + (f" ({type(exc).__name__}: {exc})" if exc else ""))
+
+    for name in ("websockets", "websockets.server", "websockets.asyncio.server"):
+        lg = logging.getLogger(name)
+        lg.handlers = [OneLine()]
+        lg.propagate = False
+
+
 class ViewerApp:
     def __init__(self, sim: SimThread, *, host: str = "127.0.0.1", port: int = 8080):
         self.sim = sim
@@ -94,6 +242,7 @@ class ViewerApp:
         self.shared = sim.shared
         self.view = ViewState()
         self.server = viser.ViserServer(host=host, port=port, label="combviz", verbose=False)
+        guard_messages(self.server)
         self.host = host
         self._stop = threading.Event()
         self._seen: dict[str, int] = {}
@@ -936,6 +1085,8 @@ class ViewerApp:
             return
         self._chart_picks = chart_picks(layout)
         opts = tuple(self._chart_picks)
+        if not opts:  # a design without contacts: nothing to chart
+            return
         self.h_chart_pick.options = opts
         if self.view.chart not in opts:
             self.view.chart = opts[0]
@@ -1030,7 +1181,7 @@ def chart_data(layout, history, pick: str):
     from combviz import figures as fg
 
     t, load, speed = history
-    if len(t) < 2:
+    if len(t) < 2 or not layout.contact_names:  # (a design without contacts has no chart)
         return None
     kind, key = chart_picks(layout).get(pick) or ("group", chart_groups(layout)[0])
     if kind == "contact" and key in layout.contact_names:

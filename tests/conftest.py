@@ -114,6 +114,7 @@ SERIAL = (
     "tests/test_record.py::test_interrupted_run_leaves_a_valid_recording",
     "tests/test_record.py::test_ctrl_c_on_the_cli_keeps_the_recording",
     "tests/test_serve_exit.py::test_serve_stopped_by_a_signal_exits_130",
+    "tests/test_sizing.py::test_sigterm_during_a_pybullet_build_ends_the_run_at_once",
 )
 
 

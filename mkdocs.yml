@@ -77,6 +77,7 @@ nav:
       - Session file: reference/session-file.md
       - Combustor template: reference/combustor-template.md
       - Command line: reference/cli.md
+      - Limits: reference/limits.md
       - Python API: reference/api.md
   - Verification: verification.md
   - Mutation score: mutation.md

@@ -144,6 +144,31 @@ def test_a_run_whose_time_series_would_not_fit_names_the_duration(tmp_path, run_
     _refused(r, "long.toml:", "key 'run.duration_s'", "50,000,000 steps", "GB")
 
 
+def test_the_counts_from_the_file_are_the_validated_designs():
+    """What sizing counts from a raw design dict (patterns multiplied out, templates
+    expanded) is what the validated model holds, for every built-in design: the MS9E's
+    70 contacts come from patterns of the template."""
+    from combviz.design import sizing
+    from combviz.design.load import builtin_designs, expand_template, load_design
+
+    for name, path in builtin_designs().items():
+        design, raw, _ = load_design(path, install=False)
+        n = sizing.counts(expand_template(raw, file=path))
+        assert n["bodies"] == len(design.bodies), name
+        assert n["contacts"] == len(design.contacts), name
+        dofs = sum(len(j.dof_axes()) if j.type != "fixed" else 0 for j in design.joints.values())
+        assert n["joint_dofs"] == dofs, name
+        assert sizing.design_counts(design)["contacts"] == len(design.contacts)
+
+
+def test_check_says_the_size(tmp_path, run_main):
+    """`check` prints the estimate it held to the limits."""
+    r = run_main(["check", str(_bodies(tmp_path / "few.toml", 10))], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert re.search(r"size: ~[\d.]+ [kMG]B and under a second to build, ~[\d.]+ [kMG]B for "
+                     r"the run", r.stdout), r.stdout
+
+
 # ------------------------------------------------------------------ 2. SIGTERM in a build
 def test_sigterm_during_a_pybullet_build_ends_the_run_at_once(tmp_path):
     """A run of 1,000 free bodies (allowed: its mobility measurement is 6,000 PyBullet steps,

@@ -28,6 +28,10 @@ def cmd_check(args) -> int:
     r = sess.run
     print(f"  run: {'until steady, at most ' if r.stop_when_steady else ''}{r.duration_s:g} s at "
           f"dt {r.dt_s:g} s ({int(round(r.duration_s / r.dt_s))} steps)")
+    from combviz.design.load import sample_rate_hz
+    from combviz.design.sizing import summary_line
+
+    print(f"  {summary_line(d, sample_rate_hz=sample_rate_hz(d))}")
     from combviz.engine.sim import time_step_note
 
     accurate, note = time_step_note(worst)

@@ -426,13 +426,19 @@ def load_design_dict(raw: dict[str, Any], *, file: Path,
         raise err from None
 
 
-def _run_size(raw: dict, design: Design) -> sizing.Over | None:
-    """The run's size (sizing.check_run) at the sample rate engine.sim uses: ``sample_rate_hz``,
-    else 20 samples per cycle of the highest load harmonic (2 kHz without), at most 1/dt."""
+def sample_rate_hz(design: Design) -> float:
+    """The sample rate engine.sim uses: ``run.sample_rate_hz``, else 20 samples per cycle of
+    the highest load harmonic (2 kHz without), at most 1/dt."""
     run = design.run
     freqs = [h[1] for ld in design.loads.values() for h in ld.harmonics_si()
              if h[1] > 0 and h[0] != 0]
-    rate = run.sample_rate_hz or min(20.0 * max(freqs) if freqs else 2000.0, 1.0 / run.dt_s)
+    return run.sample_rate_hz or min(20.0 * max(freqs) if freqs else 2000.0, 1.0 / run.dt_s)
+
+
+def _run_size(raw: dict, design: Design) -> sizing.Over | None:
+    """The run's size (sizing.check_run) at the sample rate engine.sim uses."""
+    run = design.run
+    rate = sample_rate_hz(design)
     return sizing.check_run(sizing.counts(raw), n_loads=len(design.loads),
                             n_accels=len(design.accelerometers), duration_s=run.duration_s,
                             dt_s=run.dt_s, sample_rate_hz=rate)

@@ -223,3 +223,32 @@ def check_run(n: dict[str, int], *, n_loads: int, n_accels: int, duration_s: flo
                 "run.duration_s",
                 f"a run of at most {_bytes(MAX_RUN_BYTES)}: a shorter duration_s, a lower "
                 "sample_rate_hz or fewer contacts")
+
+
+def design_counts(design) -> dict[str, int]:
+    """counts() of a validated Design (a template already expanded)."""
+    raw = {"bodies": dict.fromkeys(design.bodies, {}),
+           "joints": {k: {"type": j.type, "chain": list(j.chain), "parent": j.parent,
+                          "child": j.child} for k, j in design.joints.items()},
+           "contacts": {k: ({"wear": {"map": {"cells": list(c.wear.map.cells)}}}
+                            if c.wear is not None and c.wear.map is not None else {})
+                        for k, c in design.contacts.items()},
+           "springs": dict.fromkeys(design.springs, {})}
+    return counts(raw)
+
+
+def summary_line(design, *, sample_rate_hz: float) -> str:
+    """What `combviz check` says of a design's size: the build's and the run's estimates."""
+    n = design_counts(design)
+    run = design.run
+    steps = int(round(run.duration_s / run.dt_s))
+    every = max(1, int(round(1.0 / (sample_rate_hz * run.dt_s))))
+    mem_b, build_s, step_s = build_estimate(n["bodies"], n["joint_dofs"], n["contacts"],
+                                            n["map_cells"])
+    mem_r, _ = run_estimate(n["bodies"], n["joint_dofs"], n["contacts"], n["map_cells"],
+                            n_loads=len(design.loads), n_accels=len(design.accelerometers),
+                            steps=steps, every=every)
+    took = "under a second" if build_s < 1 else f"~{_duration(build_s)}"
+    return (f"size: ~{_bytes(mem_b)} and {took} to build, ~{_bytes(mem_r)} for "
+            f"the run (limits {_bytes(MAX_RUN_BYTES)}, {_fmt(MAX_BODIES)} bodies, "
+            f"{_fmt(MAX_CONTACTS)} contacts)")

@@ -209,6 +209,45 @@ def test_sigterm_during_a_pybullet_build_ends_the_run_at_once(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing half-written
 
 
+def test_the_run_loop_returns_to_python_often_and_the_results_do_not_change(monkeypatch):
+    """A compiled call of the run loop lasts at most about SEGMENT_S (a signal's handler runs
+    only between calls; a large design's 1 % of a run took minutes): with SEGMENT_S tiny the
+    oscillator's run is cut into a call every step or so, and every sample is the same, bit
+    for bit, as in 1 % segments."""
+    import numpy as np
+
+    from combviz.design.load import load_session
+    from combviz.engine import capi
+    from combviz.engine import sim as S
+
+    sess = load_session(Path(__file__).parents[1] / "assets" / "designs" / "oscillator.toml")
+    run = sess.run.model_copy(update={"duration_s": 0.2, "steady_window_s": 0.1})
+    calls = []
+    real = capi.run_steps
+
+    def counted(*a):
+        calls.append(1)
+        return real(*a)
+
+    monkeypatch.setattr(capi, "run_steps", counted)
+    res = {}
+    for seg in (S.SEGMENT_S, 1e-9):
+        monkeypatch.setattr(S, "SEGMENT_S", seg)
+        calls.clear()
+        sim = S.Simulation(sess.design, dt_s=run.dt_s)
+        try:
+            if sim._c is None:
+                pytest.skip(f"no compiled loop here: {sim.capi_reason}")
+            res[seg] = (sim.run(run), len(calls))
+        finally:
+            sim.close()
+    (a, n_a), (b, n_b) = res.values()
+    steps = int(round(run.duration_s / run.dt_s))
+    assert n_a <= 110 and n_b >= steps // 2, (n_a, n_b, steps)
+    for x, y in ((a.t_s, b.t_s), (a.bodies, b.bodies), (a.loads, b.loads)):
+        assert np.array_equal(x, y)
+
+
 # ------------------------------------------------------------------ 3. load CSVs, other inputs
 def _csv_session(tmp_path: Path, csv: str) -> Path:
     d = tmp_path / "csvd.toml"

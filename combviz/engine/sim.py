@@ -37,6 +37,10 @@ _TORQUE = pb.TORQUE_CONTROL
 # the implicit friction solve (engine.kernel.friction_solve): at most this many projected
 # Gauss-Seidel sweeps per step, fewer once no friction force changes by more than FRICTION_TOL of
 # its limit mu N in a sweep (warm-started from the last step's forces)
+# the longest a compiled call of the run loop lasts (seconds, about): a signal's Python
+# handler runs only between two calls, so a large design's 1 % of a run (minutes) is cut into
+# calls of this length; the steps are the same, only where the loop returns to Python moves
+SEGMENT_S = 0.5
 FRICTION_SWEEPS = 12
 FRICTION_TOL = 1e-5
 
@@ -886,13 +890,19 @@ class Simulation:
         tap = math.gcd(*(t for t, _ in self.taps)) if self.taps else 0
         n = k = 0
         step0 = self.step_index
+        seg = report_every  # the steps of one compiled call: a signal waits for its end
         while n < n_steps:
             end = min(n_steps, (n // report_every + 1) * report_every)
             if check is not None:
                 end = min(end, max(n + 1, check.next_step - step0))
             if self._c is not None:
+                end = min(end, n + seg)
+                t0 = time.perf_counter()
                 done, k2 = capi.run_steps(*self._c_args(n, end - n, every, tap,
                                                             on_sample is not None, k, out))
+                wall = time.perf_counter() - t0
+                if done > 0 and wall > 0:  # a call of at most SEGMENT_S: Ctrl-C, SIGTERM
+                    seg = max(1, min(report_every, int(SEGMENT_S * done / wall)))
                 n += done
                 self.step_index += done
                 self.t = self.step_index * self.dt_s

@@ -13,7 +13,8 @@ import numpy as np
 from combviz.engine import capi
 from combviz.engine import kernel as K
 from combviz.engine.steady import group_block_change, steady_check
-from combviz.engine.world import World, build_world, matrix_to_quat, pb, quat_to_matrix
+from combviz.engine.world import (World, build_world, matrix_to_quat, pb, quat_to_matrix,
+                                  signals_end_at_once)
 from combviz.errors import InputError, SimulationError
 from combviz.laws import registry
 from combviz.design.model import Design, Run
@@ -36,6 +37,10 @@ _TORQUE = pb.TORQUE_CONTROL
 # the implicit friction solve (engine.kernel.friction_solve): at most this many projected
 # Gauss-Seidel sweeps per step, fewer once no friction force changes by more than FRICTION_TOL of
 # its limit mu N in a sweep (warm-started from the last step's forces)
+# the longest a compiled call of the run loop lasts (seconds, about): a signal's Python
+# handler runs only between two calls, so a large design's 1 % of a run (minutes) is cut into
+# calls of this length; the steps are the same, only where the loop returns to Python moves
+SEGMENT_S = 0.5
 FRICTION_SWEEPS = 12
 FRICTION_TOL = 1e-5
 
@@ -189,6 +194,22 @@ class Simulation:
         self.design = design
         self.dt_s = float(dt_s if dt_s is not None else design.run.dt_s)
         self.design_file = design_file
+        # the build and the first measurement of the mobility (a PyBullet step per velocity
+        # row) write nothing: a signal there ends the process at once (signals_end_at_once)
+        with signals_end_at_once():
+            self._build(design, design_file)
+        # the compiled loop over PyBullet's C API (None: the Python path, see capi_reason)
+        self.taps: list[tuple[int, Callable[[], None]]] = []  # (stride, fn): recorders
+        self._c: tuple | None = None
+        self.capi_reason: str | None = None
+        self._setup_capi()
+        self._warm_up()
+        self.installed: dict | None = None
+        if design.settle.enabled:
+            self.installed = self.settle()
+            self.measure_mobility()  # at the installed state the run starts from
+
+    def _build(self, design: Design, design_file: str) -> None:
         self.world: World = build_world(design, dt_s=self.dt_s, design_file=design_file)
         w = self.world
         a = w.arrays
@@ -265,16 +286,6 @@ class Simulation:
         self.read_states()
         self.jd[:, K.JD_ANCHOR] = self.jd[:, K.JD_Q]
         self.measure_mobility()
-        # the compiled loop over PyBullet's C API (None: the Python path, see capi_reason)
-        self.taps: list[tuple[int, Callable[[], None]]] = []  # (stride, fn): recorders
-        self._c: tuple | None = None
-        self.capi_reason: str | None = None
-        self._setup_capi()
-        self._warm_up()
-        self.installed: dict | None = None
-        if design.settle.enabled:
-            self.installed = self.settle()
-            self.measure_mobility()  # at the installed state the run starts from
 
     def _setup_capi(self) -> None:
         """Plans for the compiled loop: which body/link fills which slot, where each joint
@@ -879,13 +890,19 @@ class Simulation:
         tap = math.gcd(*(t for t, _ in self.taps)) if self.taps else 0
         n = k = 0
         step0 = self.step_index
+        seg = report_every  # the steps of one compiled call: a signal waits for its end
         while n < n_steps:
             end = min(n_steps, (n // report_every + 1) * report_every)
             if check is not None:
                 end = min(end, max(n + 1, check.next_step - step0))
             if self._c is not None:
+                end = min(end, n + seg)
+                t0 = time.perf_counter()
                 done, k2 = capi.run_steps(*self._c_args(n, end - n, every, tap,
                                                             on_sample is not None, k, out))
+                wall = time.perf_counter() - t0
+                if done > 0 and wall > 0:  # a call of at most SEGMENT_S: Ctrl-C, SIGTERM
+                    seg = max(1, min(report_every, int(SEGMENT_S * done / wall)))
                 n += done
                 self.step_index += done
                 self.t = self.step_index * self.dt_s

@@ -64,44 +64,9 @@ import tomli_w
 REPO = Path(__file__).resolve().parents[1]
 DESIGNS = REPO / "assets" / "designs"
 
-_NAMES_DESIGN = ("item 6 (sizing): the refusal names the built-in ms9e.toml, not the "
-                 "session's override")
 PENDING: dict[str, str] = {
-    # a material name the session overrides is refused naming assets/designs/ms9e.toml and a
-    # contact key the user never wrote
-    # (which values a key meets is the turn of MS9E_PER_KEY: change it, and these ids change)
-    "override-ms9e-collar.material-long-unit": _NAMES_DESIGN,
-    "override-ms9e-floating_seals.material-unicode": _NAMES_DESIGN,
-    "override-ms9e-floating_seals.material-long": _NAMES_DESIGN,
-    "size-grid-1e7-points": "item 4 (studies): a 10^7-point grid is built before it is sized",
-    "size-levels-1e6": "item 4 (studies): 10^6 explicit levels are built before they are sized",
-    "size-bodies-1e5": "item 4 (sizing): a 100k-body design sticks in the PyBullet build",
-    "size-csv-dev-zero": "item 4 (sizing): a load CSV of /dev/zero is read until MemoryError",
-    "size-csv-fifo": "item 4 (sizing): a load CSV that is a FIFO blocks for ever",
-    "out-rerun-keeps-what-the-user-added": "item 2 (folders): a rerun deletes the user's files",
-    "out-slug-collision": "item 2 (folders): 'my run' and 'my_run' share runs/my_run/",
-    "out-output-dir-is-read": "item 2 (folders): output_dir is never read",
-    "out-debris-lookalikes-beside-the-output":
-        "item 2 (folders): the debris cleanup works in the parent of --out",
-    "out-debris-lookalikes-and-a-rerun":
-        "item 2 (folders): the debris cleanup works in the parent of --out",
-    "study-rerun-into-a-finished-folder":
-        "item 3 (studies): a rerun without --resume deletes results.jsonl",
-    "study-resume-with-a-garbage-line":
-        "item 3 (studies): --resume truncates results.jsonl at its first bad line",
-    "study-resume-with-a-non-utf8-line":
-        "item 6 (studies): --resume on a non-UTF-8 record",
-    "study-resume-results-link-outside":
-        "item 2 (folders; the --resume path is studies'): --resume writes through a "
-        "symlinked results.jsonl",
-    "signal-run-second-sigint-while-writing":
-        "item 3 (folders): a second Ctrl-C while the run writes leaves no folder",
-    "serve-ws-binary-garbage": "item 6 (sizing): a malformed websocket message, a traceback",
-    "serve-ws-text-garbage": "item 6 (sizing): a malformed websocket message, a traceback",
-    "serve-ws-msgpack-not-a-message":
-        "item 6 (sizing): a malformed websocket message, a traceback",
-    "serve-ws-msgpack-bad-type": "item 6 (sizing): a malformed websocket message, a traceback",
-    "serve-ws-huge-frame": "item 6 (sizing): a malformed websocket message, a traceback",
+    # every entry of the branches' time was fixed by the merge of issue 25's parts (each
+    # XPASSed); a case that fails for a defect being fixed elsewhere goes here again
 }
 
 # every case of this module runs on one xdist worker (the serve child and the finished sweep
@@ -720,7 +685,8 @@ def sized_cases() -> list[Case]:
              run=as_child(["sweep", "st.toml", "--quiet", "--workers", "1"], SIZED_LIMIT_S),
              setup=_files(**{"osc.toml": OSC_SESSION, "st.toml": _study_text(**grid_params)}),
              not_says=()),
-        Case("size-levels-1e6", "sizes", "refuse", ("st.toml", "point"),
+        # 10^6 levels make a 14 MB study file: refused for its size before it is parsed
+        Case("size-levels-1e6", "sizes", "refuse", ("st.toml", "point|too large"),
              run=as_child(["sweep", "st.toml", "--quiet", "--workers", "1"], SIZED_LIMIT_S),
              setup=_files(**{"osc.toml": OSC_SESSION, "st.toml": _study_text(**levels)}),
              not_says=()),
@@ -730,9 +696,14 @@ def sized_cases() -> list[Case]:
                  design="mc", n=10**6, parameters={"joints.rail.stiffness": {
                      "distribution": "uniform", "min": 5000.0, "max": 10000.0,
                      "unit": "N/m"}})}), not_says=()),
-        Case("size-bodies-1e5", "sizes", "refuse", ("d.toml", "bodies"),
+        # 10^5 bodies make an 11 MB design file: refused for its size before it is parsed;
+        # 2,000 bodies (a 0.2 MB file) are counted and refused for their number
+        Case("size-bodies-1e5", "sizes", "refuse", ("d.toml", "bodies|too large"),
              run=as_child(["check", "d.toml"], SIZED_LIMIT_S),
              setup=_files(**{"d.toml": _bodies_design(10**5)}), not_says=()),
+        Case("size-bodies-2e3", "sizes", "refuse", ("d.toml", "2,000 bodies"),
+             run=in_process(["check", "d.toml"]),
+             setup=_files(**{"d.toml": _bodies_design(2000)}), not_says=()),
         Case("size-csv-dev-zero", "sizes", "refuse", ("/dev/zero",),
              run=as_child(["check", "s.toml"], SIZED_LIMIT_S),
              setup=_files(**{"s.toml": csv.replace("l.csv", "/dev/zero")}), not_says=()),

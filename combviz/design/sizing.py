@@ -77,10 +77,14 @@ def _joint_links(j: Any) -> tuple[int, int]:
         n = len(j.get("chain")) if isinstance(j.get("chain"), list) else 1
         return max(1, n), n
     t = j.get("type", "pin")
+    if not isinstance(t, str):  # a table, a list: the validation's to refuse
+        return 1, 0
     return _LINKS.get(t, 1), _DOFS.get(t, 1)
 
 
 def _fmt(n: float) -> str:
+    if isinstance(n, int):  # a count may be any integer TOML holds (10**400: no float)
+        return f"{n:,}" if n < 10**15 else f"more than 10^{len(str(n)) - 1}"
     return f"{n:,.0f}"
 
 
@@ -151,6 +155,10 @@ def build_estimate(n_bodies: int, n_dofs: int, n_contacts: int, map_cells: int
     """(bytes, seconds to build and measure, seconds of PyBullet a step) of a world: the dense
     mobility matrix (rows x rows, three copies while it is symmetrized), one PyBullet step per
     row to measure it (the simple broadphase's step grows with the square of the bodies)."""
+    # an estimate: counts past 1e15 (any integer TOML holds) are taken as 1e15, which keeps the
+    # float arithmetic finite and is past every limit anyway
+    n_bodies, n_dofs, n_contacts, map_cells = (min(int(v), 10**15) for v in (
+        n_bodies, n_dofs, n_contacts, map_cells))
     rows = mobility_rows(n_bodies, n_dofs)
     step_s = PYBULLET_STEP_S_PER_BODY_PAIR * n_bodies ** 2
     mem = (24.0 * rows ** 2 + BYTES_PER_BODY * n_bodies + BYTES_PER_CONTACT * n_contacts
@@ -163,8 +171,10 @@ def check_counts(raw: dict) -> Over | None:
     n = counts(raw)
     mem, build_s, step_s = build_estimate(n["bodies"], n["joint_dofs"], n["contacts"],
                                           n["map_cells"])
-    est = (f"building it would take ~{_bytes(mem)} and ~{_duration(build_s)} "
-           f"(PyBullet ~{_duration(step_s)} a step)")
+    est = (f"building it would take ~{_bytes(mem)} and "
+           f"{'under a second' if build_s < 1 else '~' + _duration(build_s)} "
+           f"(PyBullet {'under a millisecond' if step_s < 1e-3 else '~' + _duration(step_s)}"
+           " a step)")
     if n["bodies"] > MAX_BODIES:
         return Over(f"the design has {_fmt(n['bodies'])} bodies, more than the "
                     f"{_fmt(MAX_BODIES)} combviz builds; {est}", "bodies",

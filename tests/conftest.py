@@ -105,7 +105,7 @@ def pytest_runtest_makereport(item, call):
 SERIAL = (
     "tests/test_campaign_outputs.py::test_ctrl_c_before_the_steady_window_says_so",
     "tests/test_campaign_outputs.py::test_sigkill_keeps_the_earlier_output_and_the_next_run",
-    "tests/test_campaign_outputs.py::test_a_killed_assembly_and_a_killed_replace_are_cleaned_up",
+    "tests/test_campaign_outputs.py::test_a_killed_assembly_is_cleaned_up",
     "tests/test_campaign_outputs.py::test_ctrl_c_on_a_sweep_is_one_line",
     "tests/test_campaign_outputs.py::test_killing_calibrate_leaves_no_pool_worker",
     "tests/test_campaign_outputs.py::test_serve_fails_fast_on_an_address_it_cannot_bind",

@@ -95,17 +95,41 @@ def _s(file) -> str | None:
 # ----------------------------------------------------------------------------- marker
 
 
-def session_owner(path, name: str = "") -> dict:
-    """The owner a marker records: {"path": the session file's resolved path, "sha256": of its
-    content, "name": the session's name}."""
+def _sha256(p: Path) -> str | None:
+    """The sha256 of a regular file's content (None for anything else: a FIFO is not read)."""
     import hashlib
 
-    p = Path(path).resolve()
     try:
-        digest = hashlib.sha256(p.read_bytes()).hexdigest()
+        if not p.is_file() or p.stat().st_size > 1 << 28:
+            return None
+        return hashlib.sha256(p.read_bytes()).hexdigest()
     except OSError:
-        digest = None
-    return {"path": str(p), "sha256": digest, "name": str(name)}
+        return None
+
+
+def session_owner(path, name: str = "", *, role: str | None = None) -> dict:
+    """The owner a marker records: {"path": the session file's resolved path, "sha256": of its
+    content, "name": the session's name}.  ``role`` says what the file is when it is not a
+    session (``"study file"``: a sweep's, an optimization's, a Monte Carlo's folder); the
+    marker keeps it, the refusal says it."""
+    p = Path(path).resolve()
+    own = {"path": str(p), "sha256": _sha256(p), "name": str(name)}
+    if role:
+        own["role"] = role
+    return own
+
+
+def sessions_owner(paths, name: str = "") -> dict:
+    """The owner of a folder made from several session files in this order (an attribution's
+    A and B): their resolved paths and sha256s as lists."""
+    ps = [Path(x).resolve() for x in paths]
+    return {"path": [str(p) for p in ps], "sha256": [_sha256(p) for p in ps],
+            "name": str(name), "role": "session files"}
+
+
+def _owner_text(role, path) -> str:
+    files = " and ".join(map(str, path)) if isinstance(path, list) else str(path)
+    return f"{role or 'session'} {files}"
 
 
 def marker_data(kind: str, *, owner: dict | None = None, files=None, **extra) -> dict:
@@ -116,6 +140,8 @@ def marker_data(kind: str, *, owner: dict | None = None, files=None, **extra) ->
                                                               time.gmtime())}
     if owner is not None:
         data["session"] = {"path": owner.get("path"), "sha256": owner.get("sha256")}
+        if owner.get("role"):
+            data["session"]["role"] = owner["role"]
         data["name"] = owner.get("name", "")
     if files is not None:
         data["files"] = sorted(files)
@@ -248,9 +274,19 @@ def _check_owner(path: Path, mark: dict, owner: dict | None, force: bool,
                  key: str | None, file=None) -> None:
     """A folder whose marker names another session file than ``owner``'s is refused, naming
     its owner (``force``: accepted)."""
-    theirs = (mark.get("session") or {}).get("path")
+    sess = mark.get("session") if isinstance(mark.get("session"), dict) else {}
+    theirs = sess.get("path")
     if owner is None or force or not theirs or theirs == owner.get("path"):
         return
+    role = sess.get("role")
+    if role:  # a study folder: its results would mix with another study's
+        raise InputError(
+            f"{path} is the output folder of {_owner_text(role, theirs)} (name "
+            f"{mark.get('name')!r}), not of {_owner_text(owner.get('role'), owner.get('path'))}"
+            f" (name {owner.get('name')!r}): two studies whose names give the same folder "
+            "name, or one folder for two studies, would mix their results",
+            key=key, value=str(path), file=_s(file),
+            expected="another name or --out, or --force to write this study there")
     raise InputError(
         f"{path} is the output folder of session {theirs} (name {mark.get('name')!r}), not of "
         f"{owner.get('path')} (name {owner.get('name')!r}): two sessions whose names give the "
@@ -289,27 +325,38 @@ def ours(mark: dict | None, folder: Path, kind: str) -> set[str]:
                                                               for p in pats)}
 
 
-def claim_dir(path: str | Path, kind: str, *, key: str | None = "--out") -> Path:
-    """Check ``path`` (:func:`check_dir`), create it and write the marker first: the folder a
-    study writes into as its points arrive."""
-    path = check_dir(path, kind, key=key)
+def claim_dir(path: str | Path, kind: str, *, key: str | None = "--out",
+              owner: dict | None = None, force: bool = False,
+              file: str | Path | None = None) -> Path:
+    """Check ``path`` (:func:`check_dir`: a folder of another ``owner`` refused unless
+    ``force``), create it and write the marker first: the folder a study writes into as its
+    points arrive.  With ``owner`` the marker records it (rewritten when it named none, as an
+    older marker, or another owner taken with ``force``, or the owner file's content changed)."""
+    path = check_dir(path, kind, key=key, owner=owner, force=force, file=file)
     try:
         path.mkdir(parents=True, exist_ok=True)
-        if read_marker(path) is None:
-            write_marker(path, kind)
+        mark = read_marker(path)
+        if mark is None:
+            write_marker(path, kind, owner=owner)
+        elif owner is not None and (mark.get("session") != marker_data(
+                kind, owner=owner)["session"] or mark.get("name") != owner.get("name", "")):
+            keep = {k: v for k, v in mark.items() if k in ("created_utc",)}
+            write_marker(path, kind, owner=owner, **keep)
     except OSError as exc:
         raise _os_error(exc, path, key, "create") from None
     return path
 
 
 @contextlib.contextmanager
-def study_dir(path: str | Path, kind: str, *, key: str | None = "--out"):
+def study_dir(path: str | Path, kind: str, *, key: str | None = "--out",
+              owner: dict | None = None, force: bool = False,
+              file: str | Path | None = None):
     """:func:`claim_dir` for the body of the block; a folder the block created is removed
     again when the block fails before any result was stored (a refused scheduler, a bad
     point), so a failure leaves nothing behind."""
     path = Path(path)
     existed = path.exists()
-    claim_dir(path, kind, key=key)
+    claim_dir(path, kind, key=key, owner=owner, force=force, file=file)
     try:
         yield path
     except BaseException:

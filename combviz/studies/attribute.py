@@ -896,22 +896,27 @@ def prepare(session_a: str | Path, session_b: str | Path,
 def run_attribute(session_a: str | Path, session_b: str | Path, out_dir: str | Path | None = None,
                   *, groups: list[str] | None = None, scheduler: str | None = None,
                   workers: int | None = None, resume: bool = False, quiet: bool = False,
-                  split_acoustics: bool = False, fresh: bool = False) -> dict:
+                  split_acoustics: bool = False, fresh: bool = False,
+                  force: bool = False) -> dict:
     from combviz.fileio import atomic_save_figure, atomic_write_text
-    from combviz.outdir import check_dir, default_dir, study_dir
+    from combviz.outdir import check_dir, default_dir, sessions_owner, study_dir
     from combviz.studies.store import check_rerun
     from combviz.studies.tables import write_csv, write_json
 
+    own = {"owner": sessions_owner([session_a, session_b]), "force": force}
     if out_dir:  # refused before the sessions are compared (a few seconds)
-        check_rerun(check_dir(out_dir, "attribute") / "results.jsonl", resume=resume,
+        check_rerun(check_dir(out_dir, "attribute", **own) / "results.jsonl", resume=resume,
                     fresh=fresh)
     prep = prepare(session_a, session_b, groups, split_acoustics=split_acoustics)
     sa, sb = prep["a"], prep["b"]
     out = Path(out_dir) if out_dir else default_dir(
         sa.name, sb.name, fmt="attribute_{}_vs_{}", file=f"{session_a} / {session_b}")
-    out = check_dir(out, "attribute")
+    own["owner"]["name"] = f"{sa.name} vs {sb.name}"
+    if not out_dir:
+        own.update(key="name", file=f"{session_a} / {session_b}")
+    out = check_dir(out, "attribute", **own)
     check_rerun(out / "results.jsonl", resume=resume, fresh=fresh)
-    with study_dir(out, "attribute"):
+    with study_dir(out, "attribute", **own):
         records, stats = evaluate_jobs(prep["jobs"], out / "results.jsonl", scheduler=scheduler,
                                        workers=workers, resume=resume, fresh=fresh,
                                        label=f"attribute {sa.name} vs {sb.name}", quiet=quiet)

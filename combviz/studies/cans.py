@@ -272,16 +272,33 @@ def _import_plots() -> None:  # pragma: no mutate block
         import combviz.studies.plots  # noqa: F401
 
 
+def session_file_owner(path: str | Path) -> dict:
+    """The owner of a study folder made from one session file (cans, frequency-sweep): the
+    file (outdir.session_owner), named by its ``name`` (read without loading the design; a
+    file that is not a readable table is refused later, where it is loaded)."""
+    from combviz.design.load import read_toml
+    from combviz.errors import CombvizError
+    from combviz.outdir import session_owner
+
+    try:
+        name = read_toml(Path(path)).get("name") or ""
+    except (CombvizError, OSError, AttributeError):
+        name = ""
+    return session_owner(path, str(name))
+
+
 def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | None = None,
              workers: int | None = None, resume: bool = False, quiet: bool = False,
-             run: dict | None = None, fresh: bool = False) -> dict:  # pragma: no mutate block
+             run: dict | None = None, fresh: bool = False,
+             force: bool = False) -> dict:  # pragma: no mutate block
     import threading
 
     from combviz.fileio import atomic_write, atomic_write_text
     from combviz.outdir import check_dir, study_dir
 
     session_path = Path(session_path)
-    out = check_dir(out_dir, "cans")
+    own = {"owner": session_file_owner(session_path), "force": force}
+    out = check_dir(out_dir, "cans", **own)
     from combviz.studies.store import check_rerun
 
     check_rerun(out / "results.jsonl", resume=resume, fresh=fresh)
@@ -289,7 +306,7 @@ def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | 
     # the ring figure's imports (matplotlib, about 1 s) while the cans compute, not after
     plots_import = threading.Thread(target=_import_plots, daemon=True)
     plots_import.start()
-    with study_dir(out, "cans"):
+    with study_dir(out, "cans", **own):
         records, stats = evaluate_jobs(jobs, out / "results.jsonl", scheduler=scheduler,
                                        workers=workers, resume=resume, fresh=fresh,
                                        label="cans",

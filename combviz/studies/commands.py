@@ -50,6 +50,11 @@ def _common(p: argparse.ArgumentParser, *, out_help: str) -> None:
                        help="start over in an output folder that holds results: the old "
                             "results.jsonl is kept aside as results.replaced-<UTC>.jsonl "
                             "(without --resume or --fresh such a folder is refused)")
+    p.add_argument("--force", action="store_true",
+                   help="write into a study folder that belongs to another study (its marker "
+                        "names another study file; for cans and frequency-sweep another "
+                        "session, for attribute another pair of sessions): with --resume its "
+                        "results there are reused, with --fresh kept aside")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -98,7 +103,7 @@ def cmd_cans(args) -> int:
         sess = load_session(args.session, install=False)
         out = default_dir(sess.name, file=sess.path or sess.design_path, fmt="{}_cans")
     rep = run_cans(args.session, out, scheduler=args.scheduler, workers=args.workers,
-                   resume=args.resume, quiet=args.quiet, fresh=args.fresh)
+                   resume=args.resume, quiet=args.quiet, fresh=args.fresh, force=args.force)
     print(_done_line(rep, f"{rep['cans']} can positions"))
     print(f"  {'can':>3} {'clock':>5} {'hula mm':>8} {'hula h':>9} {'hula':>7} {'seal mm':>8} "
           f"{'seal h':>9} {'seal':>7} {'nozzle mm':>9} {'nozzle h':>9} {'nozzle':>7} "
@@ -136,7 +141,7 @@ def cmd_sweep(args) -> int:
     from combviz.studies.sweep import run_sweep
 
     rep = run_sweep(args.study, args.out, scheduler=args.scheduler, workers=args.workers,
-                    resume=args.resume, quiet=args.quiet, fresh=args.fresh)
+                    resume=args.resume, quiet=args.quiet, fresh=args.fresh, force=args.force)
     print(_done_line(rep, f"sweep of {rep['points']} points ({rep['design']})"))
     b = rep.get("best_interval")
     if b:
@@ -160,7 +165,7 @@ def cmd_optimize(args) -> int:
     from combviz.studies.optimize import run_optimize
 
     rep = run_optimize(args.study, args.out, scheduler=args.scheduler, workers=args.workers,
-                       resume=args.resume, quiet=args.quiet, fresh=args.fresh,
+                       resume=args.resume, quiet=args.quiet, fresh=args.fresh, force=args.force,
                        session_out=args.session_out)
     o = rep["objective"]
     print(f"{o['sense']} {o['quantity']}: {rep['evaluations']} designs ({rep['computed']} run, "
@@ -192,7 +197,7 @@ def cmd_uq(args) -> int:
     from combviz.studies.uq import run_uq
 
     rep = run_uq(args.study, args.out, scheduler=args.scheduler, workers=args.workers,
-                 resume=args.resume, quiet=args.quiet, fresh=args.fresh)
+                 resume=args.resume, quiet=args.quiet, fresh=args.fresh, force=args.force)
     print(f"{rep['samples']} samples: {rep['ran']} ran, {rep['failed']} failed "
           f"({rep['computed']} computed, {rep['skipped']} resumed) in {rep['wall_s']:.1f} s")
     print(f"  {'component':<34} {'P(limit < ' + _h(rep['interval_h']) + ' h)':>20} {'95 % CI':>13}"
@@ -218,6 +223,7 @@ def cmd_frequency_sweep(args) -> int:
                               cycles=args.cycles, harmonics=args.harmonics,
                               scheduler=args.scheduler, workers=args.workers,
                               resume=args.resume, quiet=args.quiet, fresh=args.fresh,
+                              force=args.force,
                               modes=None if args.no_modes else "installed")
     print(_done_line(rep, f"frequency sweep of {rep['points']} frequencies "
                           f"({rep['from_hz']:g}-{rep['to_hz']:g} Hz)"))
@@ -360,7 +366,7 @@ def cmd_attribute(args) -> int:
     rep = run_attribute(args.session_a, args.session_b, args.out, groups=args.group,
                         split_acoustics=args.split_acoustics,
                         scheduler=args.scheduler, workers=args.workers, resume=args.resume,
-                        quiet=args.quiet, fresh=args.fresh)
+                        quiet=args.quiet, fresh=args.fresh, force=args.force)
     print(_done_line(rep, f"attribution {rep['a']['label']} -> {rep['b']['label']}: "
                           f"{len(rep['changes'])} changes, {rep['points']} points"))
     for n in rep["run_notes"]:

@@ -165,21 +165,23 @@ def run_frequency_sweep(session_path: str | Path, out_dir: str | Path | None = N
                         cycles: int | None = None, harmonics: str = "scale",
                         scheduler: str | None = None, workers: int | None = None,
                         resume: bool = False, quiet: bool = False, modes=None,
-                        client=None, fresh: bool = False) -> dict:
+                        client=None, fresh: bool = False, force: bool = False) -> dict:
     """Run the sweep and write its outputs to ``out_dir`` (default runs/<session>_fsweep).
     ``client``: an existing distributed.Client to use (else one from ``study_client``).
     ``modes``: optional modes to mark (see ``mode_marks``), or "installed": the installed
     assembly's own (``installed_modes``).  Returns the report dict."""
     import contextlib
 
-    from combviz.outdir import check_dir, default_dir, study_dir
+    from combviz.outdir import check_dir, default_dir, session_owner, study_dir
     from combviz.studies.executor import RunStats, run_points, study_client
     from combviz.studies.store import ResultStore, check_rerun
 
     sw = FrequencySweep(session_path, f_from=f_from, f_to=f_to, points=points, refine=refine,
                         band_pct=band_pct, cycles=cycles, harmonics=harmonics)
     out = Path(out_dir) if out_dir else default_dir(sw.name, file=sw.file, fmt="{}_fsweep")
-    out = check_dir(out, KIND)
+    own = {"owner": session_owner(sw.file, sw.name), "force": force,
+           "key": "--out" if out_dir else "name", "file": None if out_dir else sw.file}
+    out = check_dir(out, KIND, **own)
     check_rerun(out / "results.jsonl", resume=resume, fresh=fresh)  # before the modes' work
     modes_note = None
     if isinstance(modes, str) and modes == "installed":
@@ -188,7 +190,7 @@ def run_frequency_sweep(session_path: str | Path, out_dir: str | Path | None = N
     total = RunStats()
     t0 = time.perf_counter()
     jobs_all = []
-    with study_dir(out, KIND), ResultStore(out / "results.jsonl", resume=resume,
+    with study_dir(out, KIND, **own), ResultStore(out / "results.jsonl", resume=resume,
                                                     fresh=fresh,
                                                     required={"round": 0,
                                                               "highest_harmonic_hz": 1.0}

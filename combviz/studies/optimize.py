@@ -36,6 +36,7 @@ from combviz.studies.study import (
     load_study,
     point_id,
     quantity,
+    study_owner,
 )
 from combviz.studies.tables import flat_rows, write_csv, write_json, write_parquet
 
@@ -143,7 +144,8 @@ def write_best_session(study: Study, best: dict, base: dict,
 def run_optimize(study_path: str | Path, out_dir: str | Path | None = None, *,
                  scheduler: str | None = None, workers: int | None = None, resume: bool = False,
                  quiet: bool = False, fresh: bool = False,
-                 session_out: str | Path | None = None) -> dict:  # pragma: no mutate block
+                 session_out: str | Path | None = None,
+                 force: bool = False) -> dict:  # pragma: no mutate block
     from scipy.optimize import differential_evolution
 
     from combviz.fileio import atomic_save_figure
@@ -152,7 +154,8 @@ def run_optimize(study_path: str | Path, out_dir: str | Path | None = None, *,
     study = load_study(study_path)
     check_optimize(study)
     out = Path(out_dir) if out_dir else default_dir(study.name, file=study.path)
-    out = check_dir(out, "optimize")
+    own = study_owner(study, out_dir, force=force)
+    out = check_dir(out, "optimize", **own)
     check_rerun(out / "results.jsonl", resume=resume, fresh=fresh)
     session_out = (Path(session_out) if session_out
                    else out / f"{safe_name(study.name, file=study.path)}_best.toml")
@@ -164,7 +167,7 @@ def run_optimize(study_path: str | Path, out_dir: str | Path | None = None, *,
     total = RunStats()
     opt = study.optimizer
 
-    with study_dir(out, "optimize"), ResultStore(out / "results.jsonl", resume=resume,
+    with study_dir(out, "optimize", **own), ResultStore(out / "results.jsonl", resume=resume,
                                                    fresh=fresh) as store, \
             study_client(scheduler, workers, quiet=quiet) as client:
 

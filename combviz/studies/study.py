@@ -596,3 +596,14 @@ def check_quantity(study: Study, name: str, key: str) -> None:
     if not ok:
         raise InputError("unknown quantity", file=str(study.path), key=key, value=name,
                          expected=QUANTITY_HELP)
+
+
+def study_owner(study, out_dir, *, force: bool = False) -> dict:
+    """check_dir's arguments for the folder of ``study`` (a sweep's, an optimization's, a
+    Monte Carlo's): its owner is the study file; without --out the folder comes from the
+    study's ``name``."""
+    from combviz.outdir import session_owner
+
+    return {"owner": session_owner(study.path, study.name, role="study file"),
+            "force": force, "key": "--out" if out_dir else "name",
+            "file": None if out_dir else study.path}

@@ -23,7 +23,7 @@ import numpy as np
 from combviz.outdir import check_dir, default_dir, study_dir
 from combviz.studies.executor import Job, evaluate_jobs
 from combviz.studies.store import check_rerun
-from combviz.studies.study import Study, load_study
+from combviz.studies.study import Study, load_study, study_owner
 from combviz.studies.tables import flat_rows, write_csv, write_json, write_parquet
 
 QUANTITIES = ("lv_w", "hours_to_limit")
@@ -128,16 +128,17 @@ def best_point(records: list[dict]) -> dict | None:
 
 def run_sweep(study_path: str | Path, out_dir: str | Path | None = None, *,
               scheduler: str | None = None, workers: int | None = None, resume: bool = False,
-              quiet: bool = False, fresh: bool = False) -> dict:
+              quiet: bool = False, fresh: bool = False, force: bool = False) -> dict:
     from combviz.fileio import atomic_save_figure
     from combviz.studies.plots import tornado
 
     study = load_study(study_path)
     out = Path(out_dir) if out_dir else default_dir(study.name, file=study.path)
-    out = check_dir(out, "sweep")
+    own = study_owner(study, out_dir, force=force)
+    out = check_dir(out, "sweep", **own)
     check_rerun(out / "results.jsonl", resume=resume, fresh=fresh)
     jobs = study_jobs(study)
-    with study_dir(out, "sweep"):
+    with study_dir(out, "sweep", **own):
         records, stats = evaluate_jobs(jobs, out / "results.jsonl", scheduler=scheduler,
                                        workers=workers, resume=resume, fresh=fresh,
                                        label=f"sweep {study.name}", quiet=quiet)

@@ -23,7 +23,7 @@ from combviz.errors import InputError
 from combviz.outdir import check_dir, default_dir, study_dir
 from combviz.studies.executor import evaluate_jobs
 from combviz.studies.store import check_rerun
-from combviz.studies.study import load_study
+from combviz.studies.study import load_study, study_owner
 from combviz.studies.sweep import study_jobs
 from combviz.studies.tables import flat_rows, write_csv, write_json, write_parquet
 
@@ -59,7 +59,8 @@ def distribution(hours: list[float], interval_h: float) -> dict:
 
 def run_uq(study_path: str | Path, out_dir: str | Path | None = None, *,
            scheduler: str | None = None, workers: int | None = None, resume: bool = False,
-           quiet: bool = False, fresh: bool = False) -> dict:  # pragma: no mutate block
+           quiet: bool = False, fresh: bool = False,
+           force: bool = False) -> dict:  # pragma: no mutate block
     from combviz.fileio import atomic_save_figure
     from combviz.studies.plots import histograms
 
@@ -69,10 +70,11 @@ def run_uq(study_path: str | Path, out_dir: str | Path | None = None, *,
                          key="design", value=study.design,
                          expected='"mc" with a distribution for every parameter')
     out = Path(out_dir) if out_dir else default_dir(study.name, file=study.path)
-    out = check_dir(out, "uq")
+    own = study_owner(study, out_dir, force=force)
+    out = check_dir(out, "uq", **own)
     check_rerun(out / "results.jsonl", resume=resume, fresh=fresh)
     points = study.points("mc")
-    with study_dir(out, "uq"):
+    with study_dir(out, "uq", **own):
         records, stats = evaluate_jobs(study_jobs(study, points), out / "results.jsonl",
                                        scheduler=scheduler, workers=workers, resume=resume,
                                        fresh=fresh,

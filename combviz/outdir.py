@@ -11,7 +11,11 @@ else there is refused with an InputError before any work starts, and never moved
 A folder that belongs to another session (its marker names another session file) is refused
 unless ``force``: the owner is the session file's resolved path, not its content (editing a
 session and running it again is the normal case).  That also refuses two sessions whose names
-give the same slug (``"my run"`` and ``"my_run"`` -> ``runs/my_run``).
+give the same slug (``"my run"`` and ``"my_run"`` -> ``runs/my_run``).  A study folder's owner
+is its study file (a sweep's, an optimization's, a Monte Carlo's; ``role`` "study file"), its
+session file (a can ring's, a frequency sweep's) or its two session files in order (an
+attribution's, ``role`` "session files", the path and sha256 as lists): :func:`claim_dir`
+checks it and records it.  A marker naming no owner (older) is accepted.
 
 A rerun replaces only the files the marker lists; a file or folder a user added is kept.  A
 user's entry at a name the run is about to write (``summary.json``...) is refused before any

@@ -976,6 +976,11 @@ def _from_sweep(edit=None):
         for name in ("osc.toml", "st.toml"):
             shutil.copy(sweep / name, ws / name)
         shutil.copytree(sweep / "sw", ws / "sw", symlinks=True)
+        # the folder as the sweep of this workspace's st.toml would have left it: its marker
+        # names its owner, the study file (a folder of another study file is refused)
+        mark = json.loads((ws / "sw" / ".combviz-run").read_text())
+        mark["session"] = {**mark["session"], "path": str((ws / "st.toml").resolve())}
+        (ws / "sw" / ".combviz-run").write_text(json.dumps(mark) + "\n")
         _ORIGINAL[ws] = (ws / "sw" / "results.jsonl").read_bytes().splitlines()
         if edit is not None:
             edit(ws)

@@ -284,11 +284,13 @@ def _check_owner(path: Path, mark: dict, owner: dict | None, force: bool,
         return
     role = sess.get("role")
     if role:  # a study folder: its results would mix with another study's
+        mine = owner.get("name")
         raise InputError(
             f"{path} is the output folder of {_owner_text(role, theirs)} (name "
             f"{mark.get('name')!r}), not of {_owner_text(owner.get('role'), owner.get('path'))}"
-            f" (name {owner.get('name')!r}): two studies whose names give the same folder "
-            "name, or one folder for two studies, would mix their results",
+            + (f" (name {mine!r})" if mine else "")
+            + ": two studies whose names give the same folder name, or one folder for two "
+            "studies, would mix their results",
             key=key, value=str(path), file=_s(file),
             expected="another name or --out, or --force to write this study there")
     raise InputError(

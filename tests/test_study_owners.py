@@ -92,8 +92,9 @@ def test_a_slug_collision_of_two_study_files_is_refused_naming_the_first(first, 
         r = run_main(["sweep", "b.toml", "--quiet", *flags], cwd=d)
         assert r.returncode == 2, (flags, r.stderr)
         line = _one_line(r.stderr)
+        assert line.startswith("combviz: error: b.toml: key 'name': "), line
         assert str((d / "a.toml").resolve()) in line and "'my study'" in line, line
-        assert "--force" in line and "name" in line
+        assert "--force" in line
         assert _files(out) == before
     r = run_main(["sweep", "a.toml", "--resume", "--quiet"], cwd=d)
     assert r.returncode == 0, r.stderr
@@ -217,3 +218,19 @@ def test_a_study_without_a_study_file_records_its_session_files(first, run_main,
         r = run_main(["attribute", str(BASELINE_U), str(BASELINE), "--out", out.name,
                       "--quiet"], cwd=d)
         assert r.returncode == 2 and " and ".join(paths) in _one_line(r.stderr), r.stderr
+
+
+def test_a_can_ring_in_its_default_folder_names_the_session_key(first, run_main):
+    """cans without --out writes runs/<session name>_cans: another owner's folder there is
+    refused naming the session file and its key 'name' (before the ring is built)."""
+    d, done = first
+    out = d / "runs" / "ms9e_baseline_cans"  # the MS9E baseline's name = "ms9e_baseline"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / ".combviz-run").write_text(json.dumps(
+        {"combviz": "0", "kind": "cans", "name": "theirs",
+         "session": {"path": "/elsewhere/theirs.toml", "sha256": None}}) + "\n")
+    r = run_main(["cans", str(BASELINE), "--quiet"], cwd=d)
+    assert r.returncode == 2
+    line = _one_line(r.stderr)
+    assert line.startswith(f"combviz: error: {BASELINE}: key 'name': "), line
+    assert "/elsewhere/theirs.toml" in line and "'theirs'" in line

@@ -290,7 +290,7 @@ def session_file_owner(path: str | Path) -> dict:
 def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | None = None,
              workers: int | None = None, resume: bool = False, quiet: bool = False,
              run: dict | None = None, fresh: bool = False,
-             force: bool = False) -> dict:  # pragma: no mutate block
+             force: bool = False, named: bool = False) -> dict:  # pragma: no mutate block
     import threading
 
     from combviz.fileio import atomic_write, atomic_write_text
@@ -298,6 +298,8 @@ def run_cans(session_path: str | Path, out_dir: str | Path, *, scheduler: str | 
 
     session_path = Path(session_path)
     own = {"owner": session_file_owner(session_path), "force": force}
+    if named:  # out_dir came from the session's name (cmd_cans), not from --out
+        own.update(key="name", file=session_path)
     out = check_dir(out_dir, "cans", **own)
     from combviz.studies.store import check_rerun
 

@@ -103,7 +103,8 @@ def cmd_cans(args) -> int:
         sess = load_session(args.session, install=False)
         out = default_dir(sess.name, file=sess.path or sess.design_path, fmt="{}_cans")
     rep = run_cans(args.session, out, scheduler=args.scheduler, workers=args.workers,
-                   resume=args.resume, quiet=args.quiet, fresh=args.fresh, force=args.force)
+                   resume=args.resume, quiet=args.quiet, fresh=args.fresh, force=args.force,
+                   named=args.out is None)
     print(_done_line(rep, f"{rep['cans']} can positions"))
     print(f"  {'can':>3} {'clock':>5} {'hula mm':>8} {'hula h':>9} {'hula':>7} {'seal mm':>8} "
           f"{'seal h':>9} {'seal':>7} {'nozzle mm':>9} {'nozzle h':>9} {'nozzle':>7} "

@@ -33,8 +33,8 @@ def _read_until(stream, word: str, timeout: float = 180.0) -> str:
 
 def test_a_second_ctrl_c_while_the_rest_is_written_keeps_the_summary(tmp_path):
     (tmp_path / "lt.toml").write_text(
-        'name = "lt"\ndesign = "liner_tp_demo"\n[run]\nduration_s = 100.0\nramp_s = 0.05\n'
-        "steady_window_s = 99.5\n")
+        'name = "lt"\ndesign = "liner_tp_demo"\n[run]\nduration_s = 30.0\nramp_s = 0.05\n'
+        "steady_window_s = 29.5\n")  # long enough to be interrupted (~1.4 GB: within the limit)
     out = tmp_path / "lt_out"
     env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"}
     p = subprocess.Popen([sys.executable, "-m", "combviz.cli", "run", "lt.toml", "--out",
@@ -59,6 +59,8 @@ def test_a_second_ctrl_c_while_the_rest_is_written_keeps_the_summary(tmp_path):
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
         p.wait(timeout=60)
+        for fh in (p.stdout, p.stderr):  # closed here too when an assertion failed early
+            fh.close()
     err += more_err
     assert p.returncode == 130, err
     assert "Traceback" not in err + more_out
@@ -114,6 +116,8 @@ def test_a_second_ctrl_c_while_the_summary_is_written_waits_for_it(tmp_path):
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
         p.wait(timeout=60)
+        for fh in (p.stdout, p.stderr):  # closed here too when an assertion failed early
+            fh.close()
     err += more_err
     assert p.returncode == 130, err
     assert "Traceback" not in err + more_out

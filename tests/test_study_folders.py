@@ -288,8 +288,14 @@ def test_resume_never_follows_a_symlinked_results_file(finished, run_main, tmp_p
 # ------------------------------------------------------------------ sizing
 
 SIZING_CHILD = textwrap.dedent("""
-    import io, json, resource, sys, time, contextlib
+    import io, json, sys, time, contextlib
     from combviz.cli import main
+
+    def peak_kb():  # this process's own high-water RSS (VmHWM starts afresh at exec; the
+        # getrusage figure keeps the forking parent's, a large pytest worker's)
+        with open("/proc/self/status") as fh:
+            return next(int(ln.split()[1]) for ln in fh if ln.startswith("VmHWM:"))
+
     out = []
     for args in json.loads(sys.argv[1]):
         err = io.StringIO()
@@ -300,7 +306,7 @@ SIZING_CHILD = textwrap.dedent("""
             except SystemExit as exc:
                 rc = exc.code
         out.append({"rc": rc, "s": time.monotonic() - t0, "err": err.getvalue(),
-                    "peak_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss})
+                    "peak_kb": peak_kb()})
     print(json.dumps(out))
 """)
 

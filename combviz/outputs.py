@@ -512,8 +512,10 @@ def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: s
         if "contacts" in outputs:
             atomic_write_text(tmp / "contacts.csv", contacts_csv(rows))
         if "timeseries" in outputs and not (tmp / "timeseries.npz").exists():
+            # an interrupted run stores it uncompressed, with or without a window (compressing
+            # 8 s of MS9E samples took 5-7 s: past the first Ctrl-C's 2 s)
             atomic_write(tmp / "timeseries.npz",
-                         lambda p: save_timeseries(res, Path(p), stored=pending))
+                         lambda p: save_timeseries(res, Path(p), stored=pending or first))
         return wear, summ
 
     pending = False

@@ -518,32 +518,30 @@ def _write_files(res: Results, st: Stage, outputs: list[str], *, session_name: s
                          lambda p: save_timeseries(res, Path(p), stored=pending or first))
         return wear, summ
 
+    def held_core():
+        """The core files of an interrupted run, a further Ctrl-C held back from here until
+        they are committed (released below; here only when writing them fails)."""
+        held = _main_thread()
+        if held:
+            _hold()
+        try:
+            return (*core(window), held)
+        except BaseException:
+            _unhold()
+            raise
+
     pending = False
     held = False  # Ctrl-C held back from here until the core files are committed
     if first:
         pending = window
-        if _main_thread():
-            _hold()
-            held = True
-        try:
-            wear, summ = core(pending)
-        except BaseException:
-            _unhold()
-            raise
+        wear, summ, held = held_core()
     else:
         try:
             wear, summ = core(False)
         except KeyboardInterrupt:  # a first Ctrl-C while a finished run is written
             first = ctrl_c_while_writing = True
             pending = window
-            if _main_thread():
-                _hold()
-                held = True
-            try:
-                wear, summ = core(pending)
-            except BaseException:
-                _unhold()
-                raise
+            wear, summ, held = held_core()
     core_files = [n for n in ("contacts.csv", "timeseries.npz") if (tmp / n).exists()]
 
     def maps():

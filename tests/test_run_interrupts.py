@@ -31,15 +31,31 @@ def _read_until(stream, word: str, timeout: float = 180.0) -> str:
     return buf
 
 
+def _start(cwd: Path, out: Path, *args: str) -> subprocess.Popen:
+    """``combviz run lt.toml --out OUT`` as a child in its own process group (signals go to
+    the group), its stderr read as it comes."""
+    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen([sys.executable, "-m", "combviz.cli", "run", "lt.toml", "--out",
+                             str(out), *args], cwd=cwd, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _reap(p: subprocess.Popen) -> None:
+    """The child gone and its pipes closed, also when an assertion failed early (an open pipe's
+    ResourceWarning fails the worker's next test)."""
+    if p.poll() is None:
+        os.killpg(p.pid, signal.SIGKILL)
+    p.wait(timeout=60)
+    for fh in (p.stdout, p.stderr):
+        fh.close()
+
+
 def test_a_second_ctrl_c_while_the_rest_is_written_keeps_the_summary(tmp_path):
     (tmp_path / "lt.toml").write_text(
         'name = "lt"\ndesign = "liner_tp_demo"\n[run]\nduration_s = 30.0\nramp_s = 0.05\n'
         "steady_window_s = 29.5\n")  # long enough to be interrupted (~1.4 GB: within the limit)
     out = tmp_path / "lt_out"
-    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"}
-    p = subprocess.Popen([sys.executable, "-m", "combviz.cli", "run", "lt.toml", "--out",
-                          str(out)], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    p = _start(tmp_path, out)
     try:
         err = _read_until(p.stderr, "simulating")
         # past the window's start (0.5 s of simulated time at about 1x real time, loaded)
@@ -56,11 +72,7 @@ def test_a_second_ctrl_c_while_the_rest_is_written_keeps_the_summary(tmp_path):
         os.killpg(p.pid, signal.SIGINT)  # the second, while the rest is written
         more_out, more_err = p.communicate(timeout=120)
     finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-        p.wait(timeout=60)
-        for fh in (p.stdout, p.stderr):  # closed here too when an assertion failed early
-            fh.close()
+        _reap(p)
     err += more_err
     assert p.returncode == 130, err
     assert "Traceback" not in err + more_out
@@ -95,11 +107,7 @@ def test_a_second_ctrl_c_while_the_summary_is_written_waits_for_it(tmp_path):
         'name = "lt"\ndesign = "liner_tp_demo"\n[run]\nduration_s = 30.0\nramp_s = 0.05\n'
         "steady_window_s = 29.5\nsample_rate_hz = 2000.0\n")
     out = tmp_path / "lt_out"
-    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"}
-    p = subprocess.Popen([sys.executable, "-m", "combviz.cli", "run", "lt.toml", "--out",
-                          str(out), "--no-record"], cwd=tmp_path, env=env,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
+    p = _start(tmp_path, out, "--no-record")
     try:
         err = _read_until(p.stderr, "simulating")
         time.sleep(3.0)
@@ -113,11 +121,7 @@ def test_a_second_ctrl_c_while_the_summary_is_written_waits_for_it(tmp_path):
         os.killpg(p.pid, signal.SIGINT)
         more_out, more_err = p.communicate(timeout=120)
     finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-        p.wait(timeout=60)
-        for fh in (p.stdout, p.stderr):  # closed here too when an assertion failed early
-            fh.close()
+        _reap(p)
     err += more_err
     assert p.returncode == 130, err
     assert "Traceback" not in err + more_out

@@ -82,6 +82,46 @@ def run_main(capfd):
     return run
 
 
+# ----------------------------------------------------------------------------- file checks
+# (the hostile-input tests' one way to say "nothing of the user's changed")
+
+
+def tree_snapshot(root: Path) -> dict[str, str]:
+    """Every path below ``root`` (links not followed, never read through) with a digest of
+    its content: its size and the sha1 of its first 16 MB (a 5 GB sparse file is not read
+    whole), "dir", "link:TARGET", or "special" (a FIFO or socket: never opened)."""
+    import hashlib
+    import os
+
+    out = {}
+    for p in sorted(root.rglob("*")):
+        rel = str(p.relative_to(root))
+        if p.is_symlink():
+            out[rel] = "link:" + os.readlink(p)
+        elif p.is_dir():
+            out[rel] = "dir"
+        elif p.is_file():
+            with open(p, "rb") as fh:
+                out[rel] = f"{p.stat().st_size}:{hashlib.sha1(fh.read(1 << 24)).hexdigest()}"
+        else:
+            out[rel] = "special"
+    return out
+
+
+def files_of(folder: Path) -> dict[str, bytes]:
+    """The regular files below ``folder`` (links left out) and their bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and not p.is_symlink()}
+
+
+def one_line(err: str) -> str:
+    """A refusal's stderr: no traceback and exactly one non-empty line, returned."""
+    assert "Traceback" not in err, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
     """In CI (``CI=true``, which `.ci/run` sets) a skipped test is a failure: CI runs every test

@@ -42,7 +42,6 @@ its entry then).
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
 import re
@@ -60,6 +59,7 @@ from pathlib import Path
 
 import pytest
 import tomli_w
+from conftest import tree_snapshot as snapshot
 
 REPO = Path(__file__).resolve().parents[1]
 DESIGNS = REPO / "assets" / "designs"
@@ -160,23 +160,6 @@ def plant(ws: Path) -> None:
     (ws / "mine" / "notes.md").write_text("my notes\n")
     (ws / "runs" / "earlier").mkdir(parents=True)
     (ws / "runs" / "earlier" / "summary.json").write_text('{"steps": 1}\n')
-
-
-def snapshot(root: Path) -> dict[str, str]:
-    """Every path below ``root`` (links not followed) with a digest of its content."""
-    out = {}
-    for p in sorted(root.rglob("*")):
-        rel = str(p.relative_to(root))
-        if p.is_symlink():
-            out[rel] = "link:" + os.readlink(p)
-        elif p.is_dir():
-            out[rel] = "dir"
-        elif p.is_file():
-            with open(p, "rb") as fh:
-                out[rel] = hashlib.sha1(fh.read(1 << 24)).hexdigest()
-        else:
-            out[rel] = "special"
-    return out
 
 
 class Hang(BaseException):

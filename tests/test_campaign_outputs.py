@@ -16,7 +16,6 @@ server that binds (and could block) and a Dask client; the faults (signals, kill
 from __future__ import annotations
 
 import errno
-import hashlib
 import json
 import os
 import signal
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import pytest
 import tomli_w
+from conftest import tree_snapshot as snapshot
 
 REPO = Path(__file__).resolve().parents[1]
 SESSIONS = REPO / "sessions"
@@ -93,20 +93,6 @@ def make_workspace(root: Path) -> Path:
            parameters={"joints.rail.stiffness": {"distribution": "uniform", "min": 5000.0,
                                                  "max": 10000.0, "unit": "N/m"}})
     return ws
-
-
-def snapshot(root: Path) -> dict[str, str]:
-    """Every path below ``root`` (links not followed) with a digest of its content."""
-    out = {}
-    for p in sorted(root.rglob("*")):
-        rel = str(p.relative_to(root))
-        if p.is_symlink():
-            out[rel] = "link:" + os.readlink(p)
-        elif p.is_dir():
-            out[rel] = "dir"
-        else:
-            out[rel] = hashlib.sha1(p.read_bytes()).hexdigest()
-    return out
 
 
 def combviz(ws: Path, *args: str, timeout: float = 180) -> subprocess.CompletedProcess:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 import tomli_w
+from conftest import tree_snapshot as _tree
 
 REPO = Path(__file__).resolve().parents[1]
 TINY_RUN = {"duration_s": 0.1, "ramp_s": 0.01, "steady_window_s": 0.05}
@@ -39,20 +40,6 @@ def _run(run_main, ws: Path, *args: str):
 
 def _marker(folder: Path) -> dict:
     return json.loads((folder / ".combviz-run").read_text())
-
-
-def _tree(root: Path) -> dict[str, str]:
-    """Every path below ``root`` (links not followed) with its content's digest."""
-    out = {}
-    for p in sorted(root.rglob("*")):
-        rel = str(p.relative_to(root))
-        if p.is_symlink():
-            out[rel] = "link:" + os.readlink(p)
-        elif p.is_dir():
-            out[rel] = "dir"
-        else:
-            out[rel] = hashlib.sha1(p.read_bytes()).hexdigest()
-    return out
 
 
 def _one_error(r) -> str:

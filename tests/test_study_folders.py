@@ -20,6 +20,8 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import files_of as _files
+from conftest import one_line as _one_line
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINE = REPO / "sessions" / "ms9e_baseline.toml"
@@ -54,18 +56,6 @@ def _copy(finished, name: str = "sw") -> Path:
     shutil.rmtree(out, ignore_errors=True)
     shutil.copytree(done, out, symlinks=True)
     return out
-
-
-def _files(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
-            if p.is_file() and not p.is_symlink()}
-
-
-def _one_line(err: str) -> str:
-    assert "Traceback" not in err, err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 # ------------------------------------------------------------------ a rerun without a flag

@@ -17,6 +17,8 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import files_of as _files
+from conftest import one_line as _one_line
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINE = REPO / "sessions" / "ms9e_baseline.toml"
@@ -24,18 +26,6 @@ BASELINE_U = REPO / "sessions" / "ms9eu_baseline.toml"
 NO_SCHEDULER = "tcp://127.0.0.1:nonsense"  # refused at once
 STUDY = ('session = "osc.toml"\n[parameters."joints.rail.stiffness"]\nunit = "N/m"\n'
          "levels = [9000.0, 10000.0, 11000.0]\n")
-
-
-def _files(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
-            if p.is_file() and not p.is_symlink()}
-
-
-def _one_line(err: str) -> str:
-    assert "Traceback" not in err, err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def _marker(folder: Path) -> dict:

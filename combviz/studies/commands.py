@@ -34,6 +34,12 @@ def _float(text: str):
         return text
 
 
+def _study_kw(args) -> dict:
+    """The keywords every study's runner takes from the flags :func:`_common` adds."""
+    return {"scheduler": args.scheduler, "workers": args.workers, "resume": args.resume,
+            "quiet": args.quiet, "fresh": args.fresh, "force": args.force}
+
+
 def _common(p: argparse.ArgumentParser, *, out_help: str) -> None:
     p.add_argument("--out", help=out_help)
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
@@ -102,8 +108,7 @@ def cmd_cans(args) -> int:
     if out is None:  # the session's name names the folder (the cans settle, not this)
         sess = load_session(args.session, install=False)
         out = default_dir(sess.name, file=sess.path or sess.design_path, fmt="{}_cans")
-    rep = run_cans(args.session, out, scheduler=args.scheduler, workers=args.workers,
-                   resume=args.resume, quiet=args.quiet, fresh=args.fresh, force=args.force,
+    rep = run_cans(args.session, out, **_study_kw(args),
                    named=args.out is None)
     print(_done_line(rep, f"{rep['cans']} can positions"))
     print(f"  {'can':>3} {'clock':>5} {'hula mm':>8} {'hula h':>9} {'hula':>7} {'seal mm':>8} "
@@ -141,8 +146,7 @@ def cmd_cans(args) -> int:
 def cmd_sweep(args) -> int:
     from combviz.studies.sweep import run_sweep
 
-    rep = run_sweep(args.study, args.out, scheduler=args.scheduler, workers=args.workers,
-                    resume=args.resume, quiet=args.quiet, fresh=args.fresh, force=args.force)
+    rep = run_sweep(args.study, args.out, **_study_kw(args))
     print(_done_line(rep, f"sweep of {rep['points']} points ({rep['design']})"))
     b = rep.get("best_interval")
     if b:
@@ -165,8 +169,7 @@ def cmd_sweep(args) -> int:
 def cmd_optimize(args) -> int:
     from combviz.studies.optimize import run_optimize
 
-    rep = run_optimize(args.study, args.out, scheduler=args.scheduler, workers=args.workers,
-                       resume=args.resume, quiet=args.quiet, fresh=args.fresh, force=args.force,
+    rep = run_optimize(args.study, args.out, **_study_kw(args),
                        session_out=args.session_out)
     o = rep["objective"]
     print(f"{o['sense']} {o['quantity']}: {rep['evaluations']} designs ({rep['computed']} run, "
@@ -197,8 +200,7 @@ def cmd_optimize(args) -> int:
 def cmd_uq(args) -> int:
     from combviz.studies.uq import run_uq
 
-    rep = run_uq(args.study, args.out, scheduler=args.scheduler, workers=args.workers,
-                 resume=args.resume, quiet=args.quiet, fresh=args.fresh, force=args.force)
+    rep = run_uq(args.study, args.out, **_study_kw(args))
     print(f"{rep['samples']} samples: {rep['ran']} ran, {rep['failed']} failed "
           f"({rep['computed']} computed, {rep['skipped']} resumed) in {rep['wall_s']:.1f} s")
     print(f"  {'component':<34} {'P(limit < ' + _h(rep['interval_h']) + ' h)':>20} {'95 % CI':>13}"
@@ -222,9 +224,7 @@ def cmd_frequency_sweep(args) -> int:
     rep = run_frequency_sweep(args.session, args.out, f_from=args.f_from, f_to=args.f_to,
                               points=args.points, refine=args.refine, band_pct=args.band,
                               cycles=args.cycles, harmonics=args.harmonics,
-                              scheduler=args.scheduler, workers=args.workers,
-                              resume=args.resume, quiet=args.quiet, fresh=args.fresh,
-                              force=args.force,
+                              **_study_kw(args),
                               modes=None if args.no_modes else "installed")
     print(_done_line(rep, f"frequency sweep of {rep['points']} frequencies "
                           f"({rep['from_hz']:g}-{rep['to_hz']:g} Hz)"))
@@ -366,8 +366,7 @@ def cmd_attribute(args) -> int:
 
     rep = run_attribute(args.session_a, args.session_b, args.out, groups=args.group,
                         split_acoustics=args.split_acoustics,
-                        scheduler=args.scheduler, workers=args.workers, resume=args.resume,
-                        quiet=args.quiet, fresh=args.fresh, force=args.force)
+                        **_study_kw(args))
     print(_done_line(rep, f"attribution {rep['a']['label']} -> {rep['b']['label']}: "
                           f"{len(rep['changes'])} changes, {rep['points']} points"))
     for n in rep["run_notes"]:
